@@ -1,0 +1,2 @@
+"""Registers every subcommand module on the ``cli`` group (one import line each)."""
+from .main import cli  # noqa: F401

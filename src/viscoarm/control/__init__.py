@@ -1,0 +1,1 @@
+"""Control: viscoelastic feedback, feedforward, operator-based robust design, control system."""

@@ -1,0 +1,1 @@
+"""Experiments: trajectories, closed-loop runner, sweeps, metrics."""

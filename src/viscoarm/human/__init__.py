@@ -1,0 +1,1 @@
+"""Human arm viscoelasticity: published data, scaling to the robot, hand space, estimation."""

@@ -1,0 +1,1 @@
+"""Learning: training datasets logged under PD control and the SVR feedforward learner."""

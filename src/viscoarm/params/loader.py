@@ -1,0 +1,185 @@
+"""Load and validate parameter sets from presets or user TOML files.
+
+A file has a ``[arm]`` and an ``[equipment]`` table and optional top-level ``sample_time`` and
+``name``. With ``base = "paper"`` (or another preset name) at top level, fields not given are taken
+from that preset; without ``base`` every field must be present. Unknown fields, wrong types and
+out-of-range values are errors that name the field, the expected and the received value.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from ..errors import ParameterError
+from .model import ArmParams, EquipmentParams, Params
+
+PRESETS = ("paper", "flexible")
+_SECTIONS = {"arm": ArmParams, "equipment": EquipmentParams}
+
+
+def list_presets() -> list[str]:
+    """Names of the shipped presets."""
+    return sorted(p.name[:-5] for p in resources.files(__package__).joinpath("presets").iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def _read_toml(text: str, origin: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{origin}: expected a valid TOML file, got a syntax error ({exc})")
+
+
+def _preset_text(name: str) -> str:
+    path = resources.files(__package__).joinpath("presets", f"{name}.toml")
+    if not path.is_file():
+        raise ParameterError(
+            f"preset: expected one of {', '.join(list_presets())} or a .toml file path, got {name!r}")
+    return path.read_text()
+
+
+def _check_value(where: str, f: dataclasses.Field, value):
+    md = f.metadata
+    check = md.get("check", "positive")
+    is_tuple = isinstance(f.default, tuple)
+    want_int = check.startswith("int")
+    if f.type in ("str",) or isinstance(f.default, str):
+        if not isinstance(value, str):
+            raise ParameterError(f"{where}: expected a string, got {value!r}")
+        if check == "choice" and value not in md["choices"]:
+            raise ParameterError(f"{where}: expected one of {', '.join(md['choices'])}, got {value!r}")
+        return value
+    items = value if is_tuple else [value]
+    if is_tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != len(f.default):
+            raise ParameterError(
+                f"{where}: expected a list of {len(f.default)} numbers (joint 1, joint 2), got {value!r}")
+    out = []
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            kind = "an integer" if want_int else "a number"
+            raise ParameterError(f"{where}: expected {kind} [{md.get('unit', '')}], got {v!r}")
+        if want_int and not (isinstance(v, int) or float(v).is_integer()):
+            raise ParameterError(f"{where}: expected an integer, got {v!r}")
+        if not math.isfinite(v):
+            raise ParameterError(f"{where}: expected a finite number, got {v!r}")
+        if check == "positive" and not v > 0:
+            raise ParameterError(f"{where}: expected a positive number [{md['unit']}], got {v!r}")
+        if check == "nonnegative" and v < 0:
+            raise ParameterError(f"{where}: expected a number >= 0 [{md['unit']}], got {v!r}")
+        if check == "nonpositive" and v > 0:
+            raise ParameterError(f"{where}: expected a number <= 0 [{md['unit']}], got {v!r}")
+        if check.startswith("int>="):
+            lo = int(check[5:])
+            if v < lo:
+                raise ParameterError(f"{where}: expected an integer >= {lo}, got {v!r}")
+        out.append(int(v) if want_int else float(v))
+    return tuple(out) if is_tuple else out[0]
+
+
+def params_from_dict(data: dict, origin: str = "parameters", base: Params | None = None) -> Params:
+    """Build a validated :class:`Params` from a nested dict (as read from TOML).
+
+    Parameters
+    ----------
+    data : dict
+        ``{"arm": {...}, "equipment": {...}, "sample_time": ..., "name": ...}``.
+    origin : str
+        Name of the source shown in error messages.
+    base : Params, optional
+        Fields missing from ``data`` are taken from ``base``; without it they are errors.
+    """
+    if not isinstance(data, dict):
+        raise ParameterError(f"{origin}: expected a table of parameters, got {type(data).__name__}")
+    allowed = {"arm", "equipment", "sample_time", "name", "base", "description"}
+    for key in data:
+        if key not in allowed:
+            raise ParameterError(f"{origin}: unknown top-level key {key!r}; expected one of "
+                                 f"{', '.join(sorted(allowed))}")
+    sections = {}
+    for sec, cls in _SECTIONS.items():
+        given = data.get(sec)
+        if given is None and base is None:
+            raise ParameterError(f"{origin}: missing table [{sec}]")
+        given = given or {}
+        if not isinstance(given, dict):
+            raise ParameterError(f"{origin}: [{sec}] expected a table, got {given!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key in given:
+            if key not in names:
+                raise ParameterError(f"{origin}: unknown field {sec}.{key}")
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            where = f"{origin}: {sec}.{f.name}"
+            if f.name in given:
+                kwargs[f.name] = _check_value(where, f, given[f.name])
+            elif base is not None:
+                kwargs[f.name] = getattr(getattr(base, sec), f.name)
+            else:
+                raise ParameterError(f"{where}: missing field (expected a value in "
+                                     f"[{f.metadata.get('unit', '')}])")
+        sections[sec] = cls(**kwargs)
+    st_field = next(f for f in dataclasses.fields(Params) if f.name == "sample_time")
+    if "sample_time" in data:
+        sample_time = _check_value(f"{origin}: sample_time", st_field, data["sample_time"])
+    elif base is not None:
+        sample_time = base.sample_time
+    else:
+        raise ParameterError(f"{origin}: sample_time: missing field (expected a value in [s])")
+    name = data.get("name", origin)
+    if not isinstance(name, str):
+        raise ParameterError(f"{origin}: name: expected a string, got {name!r}")
+    p = Params(name=name, sample_time=sample_time, **sections)
+    eq = p.equipment
+    for j in range(2):
+        if p.arm.q_min[j] >= p.arm.q_max[j]:
+            raise ParameterError(f"{origin}: arm.q_min[{j}]: expected < q_max[{j}] = "
+                                 f"{p.arm.q_max[j]}, got {p.arm.q_min[j]}")
+    if p.arm.mode_shape == "clamped-mass" and p.arm.tip_mass <= 0 and p.arm.n_modes > 0:
+        raise ParameterError(f"{origin}: arm.tip_mass: expected > 0 with mode_shape "
+                             f"'clamped-mass', got {p.arm.tip_mass}")
+    del eq
+    return p
+
+
+def load_params(name_or_path: str | Path = "paper") -> Params:
+    """Load a shipped preset (``"paper"``, ``"flexible"``) or a user TOML file, validated.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        Preset name, or path of a ``.toml`` file.
+
+    Raises
+    ------
+    ParameterError
+        With a one-line message naming the field, the expected and the received value.
+    """
+    text_name = str(name_or_path)
+    path = Path(text_name)
+    if text_name.endswith(".toml") or path.exists():
+        if not path.is_file():
+            raise ParameterError(f"parameter file: expected an existing .toml file, got {text_name!r}")
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ParameterError(f"parameter file {text_name}: expected a readable UTF-8 TOML file, "
+                                 f"got {exc.__class__.__name__}")
+        origin = path.name
+    else:
+        text = _preset_text(text_name)
+        origin = text_name
+    data = _read_toml(text, origin)
+    base = None
+    if "base" in data:
+        b = data["base"]
+        if not isinstance(b, str) or b == text_name:
+            raise ParameterError(f"{origin}: base: expected a preset name, got {b!r}")
+        base = load_params(b)
+    params = params_from_dict(data, origin=origin, base=base)
+    if "name" not in data:
+        params = dataclasses.replace(params, name=origin if base is None else text_name)
+    return params

@@ -1,0 +1,248 @@
+"""Parameter dataclasses of the arm and of the experimental equipment (SI units).
+
+Every field carries metadata: ``unit``, ``source`` (``"paper ..."``, ``"literature ..."`` or
+``"assumed"``) and ``doc``. The class docstrings are generated from that metadata so that
+``help(ArmParams)`` shows unit and source of every value, and :func:`assumptions` lists every
+value the paper leaves open (the report prints that list).
+
+The numbers are the paper's Table 2 and section 3.2 (see ``shared/REFERENCE.md`` section 1);
+values the paper does not give are marked "assumed" with the reason.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+PAPER = "paper"
+ASSUMED = "assumed"
+
+
+def _f(default, unit: str, source: str, doc: str, check: str = "positive", choices=None):
+    return field(default=default, metadata=dict(unit=unit, source=source, doc=doc,
+                                                check=check, choices=choices))
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Mechanical parameters of the horizontal two-link direct-drive arm (paper Table 2)."""
+
+    rho1: float = _f(8030.0, "kg/m^3", "paper Table 2", "Link 1 density.")
+    rho2: float = _f(8030.0, "kg/m^3", "paper Table 2", "Link 2 density.")
+    L1: float = _f(0.2, "m", "paper Table 2", "Link 1 length (shoulder to elbow axis).")
+    L2: float = _f(0.2, "m", "paper Table 2", "Link 2 length (elbow axis to tip).")
+    A1: float = _f(127.5e-6, "m^2", "paper Table 2", "Link 1 cross-sectional area.")
+    A2: float = _f(25e-6, "m^2", "paper Table 2", "Link 2 cross-sectional area.")
+    I_s: float = _f(7.33e-6, "kg m^2", "paper Table 2",
+                    "Shoulder motor rotor inertia (Table 1 writes kg/m^2; it means kg m^2).")
+    J_m: float = _f(1.08e-6, "kg m^2", "paper Table 2",
+                    "Elbow motor rotor inertia; turns with link 2 (the paper's I_me).")
+    J_L: float = _f(8.71e-9, "kg m^2", "paper Table 2",
+                    "Set-collar inertia; clamps link 2 to the elbow shaft, turns with link 2.")
+    m_e: float = _f(0.13, "kg", ASSUMED,
+                    "Elbow motor (maxon RE25 118752) mass carried at the end of link 1; not given "
+                    "by the paper, taken from the motor's catalogue class. m_e*L1^2 dominates m11.")
+    I_e: float = _f(1.0e-5, "kg m^2", ASSUMED,
+                    "Elbow motor stator inertia about its own axis; not given by the paper.")
+    EI2: float = _f(359.0, "N m^2", "paper Table 2",
+                    "Flexural rigidity of link 2 (359 gives a first mode at 591.6 Hz; the "
+                    "'flexible' preset uses 0.359, first mode 18.7 Hz).")
+    C1: float = _f(1.88e-5, "s", "paper Table 2",
+                   "Attenuation coefficient, read as Kelvin-Voigt damping: zeta_j = C1*omega_j/2 "
+                   "(assumed reading; the paper gives no unit).", check="nonnegative")
+    B1: float = _f(2.1e-3, "N m s/rad", "paper Table 2",
+                   "Viscous friction of joint 1 (Table 2 writes N s/m; rotational joint).",
+                   check="nonnegative")
+    B2: float = _f(2.1e-3, "N m s/rad", "paper Table 2", "Viscous friction of joint 2.",
+                   check="nonnegative")
+    tip_mass: float = _f(0.0, "kg", ASSUMED,
+                         "Point mass at the tip of link 2 (none in the paper); changes the mode "
+                         "shapes to the clamped-mass ones when mode_shape='clamped-mass'.",
+                         check="nonnegative")
+    n_modes: int = _f(1, "-", ASSUMED,
+                      "Number of assumed modes of link 2 (0 = rigid). One mode keeps the stiffest "
+                      "retained frequency at 591.6 Hz for the paper preset.", check="int>=0")
+    mode_shape: str = _f("clamped-free", "-", ASSUMED,
+                         "Assumed-mode shapes: 'clamped-free' or 'clamped-mass' (tip mass).",
+                         check="choice", choices=("clamped-free", "clamped-mass"))
+    q_min: tuple = _f((-3.14159, -2.6), "rad", ASSUMED,
+                      "Lower joint limits (theta1, theta2); the paper gives none.", check="any")
+    q_max: tuple = _f((3.14159, 2.6), "rad", ASSUMED,
+                      "Upper joint limits (theta1, theta2).", check="any")
+    qd_max: tuple = _f((10.0, 10.0), "rad/s", ASSUMED,
+                       "Joint speed limits used to validate trajectories.")
+
+    # ---- derived quantities (paper eq. 50, 57; REFERENCE.md section 1-2) ----
+    @property
+    def mu1(self) -> float:
+        """Mass per length of link 1 [kg/m]."""
+        return self.rho1 * self.A1
+
+    @property
+    def mu2(self) -> float:
+        """Mass per length of link 2 [kg/m]."""
+        return self.rho2 * self.A2
+
+    @property
+    def m1(self) -> float:
+        """Link 1 mass [kg]."""
+        return self.mu1 * self.L1
+
+    @property
+    def m2(self) -> float:
+        """Link 2 mass [kg] (without tip mass)."""
+        return self.mu2 * self.L2
+
+    @property
+    def J1(self) -> float:
+        """int_0^L1 mu1 x^2 dx, link 1 inertia about the shoulder [kg m^2]."""
+        return self.mu1 * self.L1**3 / 3.0
+
+    @property
+    def S2(self) -> float:
+        """int_0^L2 mu2 x dx + m_tip L2, first moment of link 2 about the elbow [kg m]."""
+        return self.mu2 * self.L2**2 / 2.0 + self.tip_mass * self.L2
+
+    @property
+    def J2(self) -> float:
+        """int_0^L2 mu2 x^2 dx + m_tip L2^2, link 2 inertia about the elbow [kg m^2]."""
+        return self.mu2 * self.L2**3 / 3.0 + self.tip_mass * self.L2**2
+
+    @property
+    def J2_axis(self) -> float:
+        """Everything turning with link 2 about the elbow axis: J2 + J_m + J_L [kg m^2]."""
+        return self.J2 + self.J_m + self.J_L
+
+    @property
+    def m2_total(self) -> float:
+        """Link 2 mass plus tip mass [kg]."""
+        return self.m2 + self.tip_mass
+
+    @property
+    def hub1(self) -> float:
+        """Inertia turning with link 1 only: I_s + I_e + m_e L1^2 + J1 [kg m^2]."""
+        return self.I_s + self.I_e + self.m_e * self.L1**2 + self.J1
+
+
+@dataclass(frozen=True)
+class EquipmentParams:
+    """Drive and sensing chain (paper section 3.2.3): DA board, buffer amplifier, servo
+    amplifier with dead zone, motors, encoders. Per-joint values are (joint 1, joint 2)."""
+
+    Kt: tuple = _f((0.38, 0.0234), "N m/A", "paper Table 2", "Motor torque constants.")
+    da_bits: int = _f(12, "bit", ASSUMED, "DA board (PCI-3521) resolution.", check="int>=1")
+    da_range: float = _f(10.0, "V", ASSUMED,
+                         "DA output range is +-da_range (LSB = 2*da_range/2^bits = 4.88 mV).")
+    buffer_gain: tuple = _f((1.0, 1.0), "V/V", ASSUMED,
+                            "Buffer-circuit voltage gain between DA and servo amplifier; its "
+                            "effect is lumped with servo_gain.")
+    servo_gain: tuple = _f((0.1, 0.1), "A/V", ASSUMED,
+                           "Servo amplifier transconductance; chosen so the default reach needs "
+                           "a few volts (REFERENCE.md section 7).")
+    current_limit: tuple = _f((1.0, 0.5), "A", ASSUMED,
+                              "Servo amplifier current limit (saturation).")
+    deadzone_right: tuple = _f((0.2, 0.2), "V", ASSUMED,
+                               "Dead-zone right break b_r of the motor driver (Tao & Kokotovic "
+                               "1994): out = m_r (v - b_r) for v >= b_r.", check="nonnegative")
+    deadzone_left: tuple = _f((-0.2, -0.2), "V", ASSUMED,
+                              "Dead-zone left break b_l: out = m_l (v - b_l) for v <= b_l.",
+                              check="nonpositive")
+    deadzone_slope_right: tuple = _f((1.0, 1.0), "V/V", ASSUMED, "Dead-zone slope m_r.")
+    deadzone_slope_left: tuple = _f((1.0, 1.0), "V/V", ASSUMED, "Dead-zone slope m_l.")
+    coulomb: tuple = _f((2e-3, 2e-4), "N m", ASSUMED,
+                        "Coulomb friction torque per joint (on top of the paper's viscous B).",
+                        check="nonnegative")
+    coulomb_velocity: float = _f(1e-3, "rad/s", ASSUMED,
+                                 "Velocity scale of the smooth Coulomb model "
+                                 "tau_c = F_c tanh(qd / v_c); keeps the ODE Lipschitz.")
+    encoder_counts: tuple = _f((16384, 4096), "counts/rev", "paper section 3.2.3",
+                               "Quadrature counts per revolution (4096 and 1024 pulses/rev, x4).",
+                               check="int>=1")
+    encoder_noise: tuple = _f((0.1, 0.1), "counts", ASSUMED,
+                              "Std of Gaussian noise added to the angle (in counts) before "
+                              "quantisation: edge jitter from vibration and electrical noise.",
+                              check="nonnegative")
+    max_step: float = _f(1e-3, "s", ASSUMED,
+                         "Largest internal integration step of the simulated arm.")
+    mode_step_factor: float = _f(0.5, "rad", ASSUMED,
+                                 "Internal step h satisfies omega_max*h <= this (RK4 is stable "
+                                 "below 2.8 and accurate to ~1e-3 phase per step at 0.5).")
+
+
+@dataclass(frozen=True)
+class Params:
+    """All parameters of a study: arm, equipment and the controller sampling time."""
+
+    name: str = _f("paper", "-", "-", "Preset name or file path this set came from.", check="any")
+    sample_time: float = _f(0.01, "s", "paper section 5.1", "Controller sampling time.")
+    arm: ArmParams = field(default_factory=ArmParams, metadata=dict(check="section"))
+    equipment: EquipmentParams = field(default_factory=EquipmentParams,
+                                       metadata=dict(check="section"))
+
+    def replace(self, **changes) -> "Params":
+        """Return a copy with changes; ``"arm.EI2": 0.359`` style keys reach into sections."""
+        top, arm, eq = {}, {}, {}
+        for k, v in changes.items():
+            if k.startswith("arm."):
+                arm[k[4:]] = v
+            elif k.startswith("equipment."):
+                eq[k[10:]] = v
+            else:
+                top[k] = v
+        p = self
+        if arm:
+            p = dataclasses.replace(p, arm=dataclasses.replace(p.arm, **arm))
+        if eq:
+            p = dataclasses.replace(p, equipment=dataclasses.replace(p.equipment, **eq))
+        return dataclasses.replace(p, **top) if top else p
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (JSON/TOML serialisable)."""
+        def conv(v):
+            return list(v) if isinstance(v, tuple) else v
+        out = {"name": self.name, "sample_time": self.sample_time}
+        for sec in ("arm", "equipment"):
+            obj = getattr(self, sec)
+            out[sec] = {f.name: conv(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return out
+
+
+def _document(cls) -> None:
+    lines = [cls.__doc__ or "", "", "Attributes", "----------"]
+    for f in dataclasses.fields(cls):
+        md = f.metadata
+        if "unit" not in md:
+            lines.append(f"{f.name} : section")
+            continue
+        lines.append(f"{f.name} : {f.type}, default {f.default!r} [{md['unit']}]")
+        lines.append(f"    {md['doc']} Source: {md['source']}.")
+    cls.__doc__ = "\n".join(lines)
+
+
+for _cls in (ArmParams, EquipmentParams, Params):
+    _document(_cls)
+
+
+def assumptions(params: Params) -> list[dict]:
+    """List every parameter whose source is 'assumed', with its value, unit and reason.
+
+    Returns
+    -------
+    list of dict
+        ``{"name": "equipment.servo_gain", "value": ..., "unit": ..., "doc": ...}``.
+    """
+    out = []
+    for sec in ("arm", "equipment"):
+        obj = getattr(params, sec)
+        for f in dataclasses.fields(obj):
+            if f.metadata.get("source") == ASSUMED:
+                v = getattr(obj, f.name)
+                out.append({"name": f"{sec}.{f.name}", "value": list(v) if isinstance(v, tuple) else v,
+                            "unit": f.metadata["unit"], "doc": f.metadata["doc"]})
+    return out
+
+
+def per_joint(value) -> np.ndarray:
+    """(joint 1, joint 2) tuple as a float array of shape (2,)."""
+    return np.asarray(value, dtype=float)
