@@ -1,0 +1,149 @@
+"""Simulated experimental equipment: the paper's arm behind the :mod:`.protocol` I/O protocol.
+
+Signal chain per sample (section 3.2.3): the command voltage is held (zero-order hold) from one
+``write`` to the next; DA quantisation and saturation, buffer amplifier, motor-driver dead zone,
+servo amplifier current limit and torque constant (:mod:`.chain`) give a constant motor torque over
+the sample; the joints feel viscous and smooth Coulomb friction; the assumed-mode dynamics are
+integrated by classical RK4 at an internal step ``h`` that satisfies ``h <= max_step`` and
+``omega_max h <= mode_step_factor`` for the stiffest retained mode with free joints (with one mode
+at EI = 359 N m^2 that mode is at about 3.3 kHz, not the clamped 591.6 Hz: the elbow rotor is
+nearly free); encoders return quantised counts with optional Gaussian edge noise. Every random
+number comes from one ``numpy.random.Generator`` seeded at ``reset``.
+
+``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels`;
+``backend="reference"`` with :class:`viscoarm.dynamics.flexible.FlexibleModel` in plain numpy.
+Both follow the same RK4 rule and agree to round-off (tests).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..dynamics.flexible import FlexibleModel
+from ..errors import ParameterError
+from ..params import Params
+from . import chain
+from .kernels import rk4_advance
+from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading
+
+
+class SimulatedArm:
+    """The simulated two-link arm and its drive chain (implements ``Equipment``).
+
+    Parameters
+    ----------
+    params : Params
+        Arm and equipment parameters.
+    seed : int
+        Seed of the sensor noise (used by ``reset`` unless it is given a seed).
+    n_modes : int, optional
+        Overrides ``params.arm.n_modes`` (0 = rigid arm).
+    backend : {"compiled", "reference"}
+        Integrator implementation (see module docstring).
+    """
+
+    def __init__(self, params: Params, *, seed: int = 0, n_modes: int | None = None,
+                 backend: str = "compiled"):
+        if backend not in ("compiled", "reference"):
+            raise ParameterError(f"backend: expected 'compiled' or 'reference', got {backend!r}")
+        self.params = params
+        self.backend = backend
+        self.model = FlexibleModel(params, n_modes)
+        self.dof = self.model.dof
+        self.counts_per_rev = tuple(int(c) for c in params.equipment.encoder_counts)
+        eq, a = params.equipment, params.arm
+        self._consts = self.model.pack()
+        self._fric = np.array([a.B1, a.B2, eq.coulomb[0], eq.coulomb[1], eq.coulomb_velocity])
+        w = self.model.highest_frequency()
+        h = eq.max_step
+        if w > 0:
+            h = min(h, eq.mode_step_factor / w)
+        self.h_target = h
+        self._seed = seed
+        self.reset(seed=seed)
+
+    # -- protocol ----------------------------------------------------------------------------
+    def reset(self, *, q0=None, seed: int | None = None) -> Reading:
+        """Place the arm at rest at ``q0`` [rad] (default (0, 0)), modes undeflected, t = 0."""
+        q0 = np.zeros(2) if q0 is None else np.asarray(q0, float)
+        if q0.shape != (2,) or not np.all(np.isfinite(q0)):
+            raise ParameterError(f"q0: expected 2 finite angles [rad], got {q0!r}")
+        self._seed = self._seed if seed is None else seed
+        self.rng = np.random.default_rng(self._seed)
+        self.x = np.zeros(2 * self.dof)
+        self.x[:2] = q0
+        self.t = 0.0
+        self.volts = np.zeros(2)
+        self.v_da = np.zeros(2)
+        self.tau_m = np.zeros(2)
+        self.status = STATUS_OK
+        return self.read()
+
+    def write(self, volts) -> None:
+        """Command voltages [V] (2,), held until the next write."""
+        v = np.asarray(volts, float).reshape(2)
+        eq = self.params.equipment
+        self.volts = v
+        self.v_da, self.tau_m, limited = chain.motor_torque(v, eq)
+        status = STATUS_OK
+        if np.any(limited):
+            status |= STATUS_CURRENT_LIMIT
+        if np.any(~np.isfinite(v)) or np.any(np.abs(v) > eq.da_range):
+            status |= STATUS_DA_SATURATED
+        self.status = status
+
+    def wait_until(self, t: float) -> None:
+        """Integrate the arm from the current time to ``t`` [s] under the held command."""
+        span = t - self.t
+        if span <= 1e-12:
+            return
+        nsub = max(1, math.ceil(span / self.h_target - 1e-9))
+        h = span / nsub
+        if self.backend == "compiled":
+            self.x = rk4_advance(self.x, self.tau_m, self._fric, self._consts, h, nsub)
+        else:
+            self.x = self._rk4_reference(self.x, h, nsub)
+        self.t = t
+
+    def read(self) -> Reading:
+        """Encoder counts (with edge noise) and time; ``info`` holds the true state and torque."""
+        eq = self.params.equipment
+        q = self.x[:2]
+        noise = self.rng.standard_normal(2) * np.asarray(eq.encoder_noise)
+        counts = chain.encoder_counts(q, eq, noise)
+        info = {"q_true": q.copy(), "qd_true": self.x[self.dof:self.dof + 2].copy(),
+                "tau": self.tau_m.copy(), "v_da": self.v_da.copy(),
+                "modes": self.x[2:self.dof].copy()}
+        return Reading(t=self.t, counts=counts, status=self.status, info=info)
+
+    def close(self) -> None:
+        """Nothing to release for the simulation."""
+
+    # -- reference integrator -----------------------------------------------------------------
+    def _deriv_reference(self, x):
+        dof = self.dof
+        z, zd = x[:dof], x[dof:]
+        tau = self.tau_m - chain.friction(zd[:2], self.params)
+        return np.concatenate([zd, self.model.forward(z, zd, tau)])
+
+    def _rk4_reference(self, x, h, nsub):
+        y = x.copy()
+        for _ in range(nsub):
+            k1 = self._deriv_reference(y)
+            k2 = self._deriv_reference(y + 0.5 * h * k1)
+            k3 = self._deriv_reference(y + 0.5 * h * k2)
+            k4 = self._deriv_reference(y + h * k3)
+            y = y + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y
+
+    # -- diagnostics ---------------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """True state (z, zd) [rad, m, rad/s, m/s], copy."""
+        return self.x.copy()
+
+    def energy(self) -> float:
+        """Kinetic plus elastic energy [J] of the true state."""
+        z, zd = self.x[:self.dof], self.x[self.dof:]
+        return self.model.kinetic_energy(z, zd) + self.model.elastic_energy(z)
