@@ -1,0 +1,61 @@
+"""Training data for the SVR feedforward, logged under PD control as the paper does (section 4.2).
+
+``collect_training_data`` runs the PD baseline (no feedforward, no operator design) on a target
+trajectory through the simulated equipment, logs the voltage applied to each motor driver and the
+measured angles, and processes them like the paper (RC filter on link 2's velocity). Several
+excitation trajectories can be logged the same way and joined (``learning.dataset.concat``).
+"""
+from __future__ import annotations
+
+
+from ..equipment.simulated import SimulatedArm
+from ..learning.dataset import DEFAULT_FC, Dataset, concat, dataset_from_arrays
+from .closedloop import run_closed_loop
+
+
+def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | None = None) -> Dataset:
+    """Turn a logged :class:`~viscoarm.experiments.run.Run` into a training :class:`Dataset`.
+
+    The velocity is the encoder backward difference (link 2's through the RC filter of cutoff
+    ``fc_link2`` [Hz]); the output is the commanded voltage [V] of every tick.
+    """
+    m = {"source": "PD run", "trajectory": run.meta.get("trajectory"), "seed": run.meta.get("seed")}
+    m.update(meta or {})
+    return dataset_from_arrays(run.t, run.q, None, run.volts, fc_link2=fc_link2, meta=m)
+
+
+def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | None = DEFAULT_FC,
+                          feedforward="none", n_modes: int | None = None,
+                          return_runs: bool = False):
+    """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
+
+    Parameters
+    ----------
+    params : Params
+    trajs : Trajectory or list of Trajectory
+        Excitation trajectories (the paper uses the target trajectory itself).
+    seed : int
+        Seed of the first run's sensor noise (run i uses ``seed + i``).
+    fc_link2 : float or None
+        RC cutoff of link 2's velocity [Hz] (assumed 10 Hz; paper section 4.2).
+    feedforward : str or object
+        Feedforward active while logging ("none" for the paper's PD data; a learned one for
+        iterative refinement).
+    return_runs : bool
+        Also return the list of runs.
+    """
+    from ..control.system import make_controller
+
+    if not isinstance(trajs, (list, tuple)):
+        trajs = [trajs]
+    datasets, runs = [], []
+    for i, traj in enumerate(trajs):
+        ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None)
+        dev = SimulatedArm(params, seed=seed + i, n_modes=n_modes)
+        run = run_closed_loop(dev, ctrl, traj, params=params, seed=seed + i, label="PD (training)")
+        runs.append(run)
+        datasets.append(dataset_from_run(run, fc_link2=fc_link2,
+                                         meta={"params": params.name, "controller": "pd"}))
+    ds = datasets[0] if len(datasets) == 1 else concat(datasets)
+    return (ds, runs) if return_runs else ds
+
