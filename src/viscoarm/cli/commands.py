@@ -1,2 +1,3 @@
 """Registers every subcommand module on the ``cli`` group (one import line each)."""
 from .main import cli  # noqa: F401
+from . import viscoelasticity  # noqa: F401
