@@ -169,7 +169,8 @@ def rc_coefficient(fc: float, dt: float) -> float:
         ``a`` in (0, 1).
     """
     for name, v in (("fc", fc), ("dt", dt)):
-        if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) and v > 0):
+        number = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+        if not (number and math.isfinite(v) and v > 0):
             raise ParameterError(f"{name}: expected a positive number, got {v!r}")
     tau = 1.0 / (2.0 * math.pi * float(fc))
     return float(dt) / (tau + float(dt))
@@ -209,7 +210,8 @@ def rc_filter(x, fc: float = DEFAULT_FC, dt: float = 0.01, *, axis: int = 0, y0=
         return x.copy()
     x0 = np.take(x, [0], axis=axis)
     prev = x0 if y0 is None else np.broadcast_to(np.asarray(y0, dtype=float), x0.shape)
-    # direct form II transposed: y_k = a x_k + z_{k-1}, z_k = (1 - a) y_k, so z_{-1} = (1 - a) y_{-1}
+    # direct form II transposed: y_k = a x_k + z_{k-1}, z_k = (1 - a) y_k,
+    # so z_{-1} = (1 - a) y_{-1}
     y, _ = lfilter([a], [1.0, -(1.0 - a)], x, axis=axis, zi=(1.0 - a) * prev)
     return y
 
@@ -411,7 +413,8 @@ def _read_sidecar(path: Path) -> dict | None:
     try:
         info = json.loads(side.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(f"{side}: expected a JSON dataset sidecar, got unreadable JSON ({exc})")
+        raise InputFileError(
+            f"{side}: expected a JSON dataset sidecar, got unreadable JSON ({exc})")
     if not isinstance(info, dict) or info.get("format") != DATASET_FORMAT:
         got = info.get("format") if isinstance(info, dict) else type(info).__name__
         raise InputFileError(f"{side} format: expected {DATASET_FORMAT!r}, got {got!r}")
@@ -452,9 +455,11 @@ def load_dataset(path) -> Dataset:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(f"{path}: expected a readable UTF-8 CSV file, got {exc}")
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)]
+    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text)))
+            if any(c.strip() for c in r)]
     if not rows:
-        raise InputFileError(f"{path}: expected a header line {','.join(CSV_COLUMNS)}, got an empty file")
+        raise InputFileError(
+            f"{path}: expected a header line {','.join(CSV_COLUMNS)}, got an empty file")
     header_line, header = rows[0]
     header = [h.strip() for h in header]
     dup = sorted({h for h in header if header.count(h) > 1})
@@ -463,7 +468,8 @@ def load_dataset(path) -> Dataset:
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise InputFileError(
-            f"{path} header: expected columns {', '.join(CSV_COLUMNS)}, missing {', '.join(missing)}")
+            f"{path} header: expected columns {', '.join(CSV_COLUMNS)}, "
+            f"missing {', '.join(missing)}")
     idx = [header.index(c) for c in CSV_COLUMNS]
     data = np.empty((len(rows) - 1, len(CSV_COLUMNS)))
     prev_t = -math.inf
@@ -476,7 +482,8 @@ def load_dataset(path) -> Dataset:
             try:
                 v = float(cell)
             except ValueError:
-                raise InputFileError(f"{where} column {c}: expected a number, got {cell!r}") from None
+                raise InputFileError(
+                    f"{where} column {c}: expected a number, got {cell!r}") from None
             if not math.isfinite(v):
                 raise InputFileError(f"{where} column {c}: expected a finite number, got {cell!r}")
             data[r, j] = v

@@ -1,0 +1,94 @@
+"""The SVR feedforward as a member of the control system's feedforward family (paper Fig. 5).
+
+Implements the feedforward call shape of ``docs/ARCHITECTURE.md``: ``name``, ``plan(traj)`` and
+``voltage(q_ref, qd_ref, qdd_ref)``. As the paper deploys it (section 4.2), the learner's input
+is the *target* angle, velocity (and, for the ``extended`` features, acceleration), not the
+measured state: a feedforward sees only the reference. Both calls go through the compiled fast
+path (:class:`~viscoarm.learning.fast.FastSVRPredictor`), which equals ``SVR.predict`` to 1e-9 V.
+"""
+from __future__ import annotations
+
+import numpy as np
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import check_is_fitted
+
+from ..errors import ParameterError
+from .features import state_matrix
+from .svr import SVRFeedforward
+
+
+class SVRFeedforwardController:
+    """Feedforward voltage from a fitted :class:`~viscoarm.learning.svr.SVRFeedforward`.
+
+    Parameters
+    ----------
+    model : SVRFeedforward
+        A fitted learner (from ``fit`` or :func:`~viscoarm.learning.modelfile.load_model`).
+
+    Attributes
+    ----------
+    name : str
+        ``"svr"``.
+    model : SVRFeedforward
+    fast : FastSVRPredictor
+        The compiled evaluator used by :meth:`plan` and :meth:`voltage`.
+    """
+
+    name = "svr"
+
+    def __init__(self, model: SVRFeedforward):
+        if not isinstance(model, SVRFeedforward):
+            raise ParameterError(
+                f"model: expected a fitted SVRFeedforward, got {type(model).__name__}")
+        try:
+            check_is_fitted(model)
+        except NotFittedError:
+            raise ParameterError("model: expected a fitted SVRFeedforward, got an unfitted one "
+                                 "(call fit or load_model first)") from None
+        self.model = model
+        self.fast = model.fast_predictor()
+
+    def plan(self, traj) -> np.ndarray:
+        """Feedforward voltage for every tick of a reference.
+
+        Parameters
+        ----------
+        traj : Trajectory-like
+            Has ``q`` [rad], ``qd`` [rad/s], ``qdd`` [rad/s^2], each of shape (n, 2): the target.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            Voltages [V].
+        """
+        X = state_matrix(traj.q, traj.qd, traj.qdd)
+        if not np.all(np.isfinite(X)):
+            raise ParameterError("traj: expected finite q, qd, qdd, got NaN or inf")
+        return self.fast.predict(X)
+
+    def voltage(self, q_ref, qd_ref, qdd_ref) -> np.ndarray:
+        """Feedforward voltage for one tick, shape (2,) [V].
+
+        Parameters
+        ----------
+        q_ref : array_like, shape (2,)
+            Target angles [rad].
+        qd_ref : array_like, shape (2,)
+            Target angular velocities [rad/s].
+        qdd_ref : array_like, shape (2,)
+            Target angular accelerations [rad/s^2] (ignored by the ``paper`` features).
+        """
+        return self.fast.voltage(q_ref, qd_ref, qdd_ref)
+
+    def describe(self) -> dict:
+        """JSON-serialisable description (logged by the closed-loop runner)."""
+        m = self.model
+        return {"name": self.name, "features": m.features, "C": m.C_.tolist(),
+                "epsilon": m.epsilon_.tolist(), "gamma_rule": m.gamma if isinstance(m.gamma, str)
+                else "fixed", "gamma": m.gamma_.tolist(), "standardize": bool(m.standardize),
+                "n_support": m.n_support_.tolist()}
+
+    def __repr__(self) -> str:
+        m = self.model
+        return (f"SVRFeedforwardController(features={m.features!r}, C={m.C!r}, "
+                f"n_support={m.n_support_.tolist()})")

@@ -1,0 +1,344 @@
+"""The SVR feedforward learner: one RBF-kernel ``sklearn.svm.SVR`` per link (paper 2.2, 4.2).
+
+The learner maps the state of the arm to the voltage applied to each motor driver, the inverse
+of the plant's direction (paper section 4.2): trained on data logged under PD control
+(measured angle, velocity -> applied voltage), deployed with the *target* angle and velocity.
+
+Kernel width (``gamma``, with ``K(x, x') = exp(-gamma ||z - z'||^2)`` on the link's features
+``z``):
+
+``"paper"``
+    Paper eq. 44-45: ``K = exp(-||x - x'||^2 / (2 sigma^2))`` with ``sigma^2`` the variance of that
+    link's *output* data, ``sigma^2 = 1/N sum (y_i - mean(y))^2`` [V^2] (population variance,
+    1/N as eq. 45 writes). So ``gamma = 1 / (2 sigma^2)``. The paper takes this number as the
+    kernel's squared length scale in input space, which mixes units (V^2 against rad^2 and
+    (rad/s)^2); we apply it to the *standardised* inputs (each feature shifted by its training
+    mean and divided by its training standard deviation) when ``standardize=True``, so the
+    rule at least does not depend on the input units. With ``standardize=False`` it is applied
+    to the raw features (rad, rad/s, rad/s^2), literally as the paper writes.
+``"scale"``
+    scikit-learn's rule ``gamma = 1 / (n_features * Z.var())`` on the (standardised) features
+    ``Z`` of that link, 1.0 if the variance is 0.
+float or (float, float)
+    A fixed ``gamma`` [1/(unit of z)^2] for both links or per link.
+
+Standardisation uses :class:`sklearn.preprocessing.StandardScaler` statistics (mean and
+population standard deviation, scale 1 for a constant feature); the transform is
+``z = (f - mean) / scale``.
+"""
+from __future__ import annotations
+
+import math
+from numbers import Integral, Real
+
+import numpy as np
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import SVR
+from sklearn.utils._param_validation import InvalidParameterError, Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted
+
+from ..errors import ParameterError
+from .features import STATE_COLUMNS, build_features, feature_codes, feature_names
+
+N_PROBE = 16   # training rows kept in a fitted model to check a reconstructed one (model files)
+
+
+def check_state_matrix(X, name: str = "X") -> np.ndarray:
+    """Validate a state matrix: float array of shape (n, 6), finite, n >= 1.
+
+    Parameters
+    ----------
+    X : array_like, shape (n, 6)
+        Rows ``(theta1, theta2, omega1, omega2, alpha1, alpha2)`` [rad, rad/s, rad/s^2].
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    ndarray of float64, shape (n, 6), C-contiguous
+    """
+    try:
+        X = np.ascontiguousarray(X, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"{name}: expected a numeric array of shape (n, 6), got {type(X).__name__}")
+    if X.ndim != 2 or X.shape[1] != len(STATE_COLUMNS) or X.shape[0] < 1:
+        raise ParameterError(
+            f"{name}: expected an array of shape (n, 6) with columns {', '.join(STATE_COLUMNS)}, "
+            f"got shape {X.shape}")
+    if not np.all(np.isfinite(X)):
+        r, c = np.argwhere(~np.isfinite(X))[0]
+        raise ParameterError(
+            f"{name}[{r}, {c}] ({STATE_COLUMNS[c]}): expected a finite number, got {X[r, c]!r}")
+    return X
+
+
+def _check_volts(y, n: int) -> np.ndarray:
+    try:
+        y = np.ascontiguousarray(y, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"y: expected a numeric array of shape ({n}, 2), got {type(y).__name__}")
+    if y.shape != (n, 2):
+        raise ParameterError(f"y: expected an array of shape ({n}, 2) [V], got shape {y.shape}")
+    if not np.all(np.isfinite(y)):
+        r, c = np.argwhere(~np.isfinite(y))[0]
+        raise ParameterError(f"y[{r}, {c}]: expected a finite voltage, got {y[r, c]!r}")
+    return y
+
+
+def _per_link(name: str, value, *, strict: bool) -> np.ndarray:
+    """A scalar or a pair -> array (link 1, link 2), each > 0 (strict) or >= 0."""
+    vals = np.atleast_1d(np.asarray(value, dtype=object))
+    if vals.ndim != 1 or vals.shape[0] not in (1, 2):
+        raise ParameterError(f"{name}: expected a number or a pair (link 1, link 2), got {value!r}")
+    out = []
+    for v in vals:
+        ok = isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (v > 0 if strict else v >= 0)
+        if not ok:
+            want = "> 0" if strict else ">= 0"
+            raise ParameterError(f"{name}: expected finite numbers {want} (one, or one per link), "
+                                 f"got {value!r}")
+        out.append(float(v))
+    return np.array(out * 2 if len(out) == 1 else out)
+
+
+def standardise(F: np.ndarray, mean: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``(F - mean) / scale``, the StandardScaler transform (features -> standardised)."""
+    return (F - mean) / scale
+
+
+def from_dataset(ds):
+    """Learner input and target of a :class:`~viscoarm.learning.dataset.Dataset`.
+
+    Returns
+    -------
+    X : ndarray, shape (n, 6)
+        State matrix in :data:`~viscoarm.learning.features.STATE_COLUMNS` order.
+    y : ndarray, shape (n, 2)
+        Motor-driver voltages [V].
+    """
+    return ds.X, ds.y
+
+
+class SVRFeedforward(RegressorMixin, BaseEstimator):
+    """Feedforward voltage learned by support vector regression, one RBF ``SVR`` per link.
+
+    Paper sections 2.2 (epsilon-SVR, eq. 24-43; RBF kernel eq. 44; kernel width eq. 45) and 4.2
+    (input: angle and angular velocity; output: the voltage applied to the motor driver).
+
+    Parameters
+    ----------
+    features : {"paper", "extended"}, default "paper"
+        Feature set (see :mod:`viscoarm.learning.features`): ``"paper"`` gives link i its own
+        (theta_i, omega_i); ``"extended"`` gives both links (cos theta2, sin theta2, omega1,
+        omega2, alpha1, alpha2).
+    C : float or (float, float), default 0.1
+        Regularisation constant (paper section 5.2; the paper chose 0.1 for both links), one for
+        both links or one per link, > 0.
+    epsilon : float or (float, float), default 0.01
+        Width of the insensitive tube [V] (paper's epsilon, eq. 25-26), >= 0. The paper gives no
+        value; 0.01 V is assumed (REFERENCE.md section 7): about 2 LSB of a 12-bit +-10 V DA.
+    gamma : {"paper", "scale"} or float or (float, float), default "paper"
+        Kernel-width rule (module docstring): ``"paper"`` is eq. 45, gamma = 1 / (2 var(y_i)).
+    standardize : bool, default True
+        Standardise each link's features with the training mean and standard deviation before
+        the kernel. Assumed default: the kernel distance then weighs angle, velocity and
+        acceleration comparably whatever their units.
+    tol : float, default 1e-3
+        Stopping tolerance of libsvm.
+    max_iter : int, default -1
+        Iteration limit of libsvm (-1: none).
+    cache_size : float, default 200
+        libsvm kernel cache [MB].
+
+    Attributes
+    ----------
+    estimators_ : list of sklearn.svm.SVR
+        The fitted SVR of link 1 and of link 2 (inputs: standardised features).
+    feature_codes_ : tuple of tuple of int
+        Feature codes of each link.
+    feature_names_ : tuple of list of str
+        Feature names of each link.
+    x_mean_, x_scale_ : list of ndarray
+        Per link, feature means and scales of the standardisation (0 and 1 when off), in the
+        units of the features.
+    gamma_ : ndarray, shape (2,)
+        Kernel coefficient used by each link [1/(unit of z)^2].
+    C_, epsilon_ : ndarray, shape (2,)
+        Resolved per-link C and epsilon [V].
+    y_var_ : ndarray, shape (2,)
+        Population variance of each link's training voltages [V^2] (eq. 45's sigma^2).
+    n_support_ : ndarray of int, shape (2,)
+        Number of support vectors of each link.
+    n_features_in_ : int
+        Always 6.
+    X_probe_, y_probe_ : ndarray, shapes (m, 6) and (m, 2)
+        Up to 16 evenly spaced training rows and the model's predictions there, kept so that a
+        model rebuilt from a file can be checked against the original (:mod:`.modelfile`).
+    """
+
+    _parameter_constraints: dict = {
+        "features": [StrOptions({"paper", "extended"})],
+        "C": [Interval(Real, 0.0, None, closed="neither"), "array-like"],
+        "epsilon": [Interval(Real, 0.0, None, closed="left"), "array-like"],
+        "gamma": [StrOptions({"paper", "scale"}), Interval(Real, 0.0, None, closed="neither"),
+                  "array-like"],
+        "standardize": ["boolean"],
+        "tol": [Interval(Real, 0.0, None, closed="neither")],
+        "max_iter": [Interval(Integral, -1, None, closed="left")],
+        "cache_size": [Interval(Real, 0.0, None, closed="neither")],
+    }
+
+    def __init__(self, *, features="paper", C=0.1, epsilon=0.01, gamma="paper",
+                 standardize=True, tol=1e-3, max_iter=-1, cache_size=200):
+        self.features = features
+        self.C = C
+        self.epsilon = epsilon
+        self.gamma = gamma
+        self.standardize = standardize
+        self.tol = tol
+        self.max_iter = max_iter
+        self.cache_size = cache_size
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = False
+        return tags
+
+    # ---- validation ----
+    def _validated(self):
+        """Check the hyperparameters; return per-link C, epsilon and the feature codes."""
+        try:
+            self._validate_params()
+        except InvalidParameterError as exc:
+            raise ParameterError(str(exc).splitlines()[0]) from None
+        C = _per_link("C", self.C, strict=True)
+        eps = _per_link("epsilon", self.epsilon, strict=False)
+        if not isinstance(self.gamma, str):
+            _per_link("gamma", self.gamma, strict=True)
+        return C, eps, feature_codes(self.features)
+
+    def _link_gamma(self, link: int, Z: np.ndarray, y: np.ndarray) -> float:
+        if isinstance(self.gamma, str) and self.gamma == "paper":
+            var = float(np.var(y))          # eq. 45, 1/N
+            if not var > 0:
+                raise ParameterError(
+                    f"y[:, {link}]: expected voltages with non-zero variance for gamma='paper' "
+                    f"(eq. 45), got variance {var!r}")
+            return 1.0 / (2.0 * var)
+        if isinstance(self.gamma, str) and self.gamma == "scale":
+            z_var = float(Z.var())          # scikit-learn's 'scale' rule
+            return 1.0 / (Z.shape[1] * z_var) if z_var != 0 else 1.0
+        return float(_per_link("gamma", self.gamma, strict=True)[link])
+
+    # ---- estimator API ----
+    def fit(self, X, y):
+        """Fit one SVR per link.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, 6)
+            Measured states, columns ``theta1, theta2 [rad], omega1, omega2 [rad/s],
+            alpha1, alpha2 [rad/s^2]`` (``STATE_COLUMNS``).
+        y : array_like, shape (n, 2)
+            Voltage applied to each motor driver [V].
+
+        Returns
+        -------
+        self
+        """
+        C, eps, codes = self._validated()
+        X = check_state_matrix(X, "X")
+        if X.shape[0] < 2:
+            raise ParameterError(f"X: expected at least 2 training rows, got {X.shape[0]}")
+        y = _check_volts(y, X.shape[0])
+        estimators, means, scales, gammas = [], [], [], []
+        for link in range(2):
+            F = build_features(X, codes[link])
+            if self.standardize:
+                sc = StandardScaler().fit(F)
+                mean, scale = sc.mean_.copy(), sc.scale_.copy()
+            else:
+                mean, scale = np.zeros(F.shape[1]), np.ones(F.shape[1])
+            Z = standardise(F, mean, scale)
+            g = self._link_gamma(link, Z, y[:, link])
+            svr = SVR(kernel="rbf", C=C[link], epsilon=eps[link], gamma=g, tol=self.tol,
+                      max_iter=self.max_iter, cache_size=self.cache_size)
+            svr.fit(Z, y[:, link])
+            estimators.append(svr)
+            means.append(mean)
+            scales.append(scale)
+            gammas.append(g)
+        self.estimators_ = estimators
+        self.feature_codes_ = tuple(tuple(c) for c in codes)
+        self.feature_names_ = tuple(feature_names(c) for c in codes)
+        self.x_mean_, self.x_scale_ = means, scales
+        self.gamma_ = np.array(gammas)
+        self.C_, self.epsilon_ = C, eps
+        self.y_var_ = np.var(y, axis=0)
+        self.n_support_ = np.array([e.support_vectors_.shape[0] for e in estimators])
+        self.n_features_in_ = len(STATE_COLUMNS)
+        idx = np.linspace(0, X.shape[0] - 1, min(N_PROBE, X.shape[0])).round().astype(int)
+        idx = np.unique(idx)
+        self.X_probe_ = X[idx].copy()
+        self.y_probe_ = self.predict(self.X_probe_)
+        return self
+
+    def link_features(self, X, link: int) -> np.ndarray:
+        """Standardised features of ``link`` (0 or 1) for the state rows ``X`` (n, 6)."""
+        check_is_fitted(self)
+        X = check_state_matrix(X, "X")
+        return standardise(build_features(X, self.feature_codes_[link]),
+                           self.x_mean_[link], self.x_scale_[link])
+
+    def predict(self, X) -> np.ndarray:
+        """Feedforward voltage of each link through scikit-learn's ``SVR.predict``.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, 6)
+            States in ``STATE_COLUMNS`` order [rad, rad/s, rad/s^2]; at deployment the target
+            angle, velocity and acceleration.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            Voltages [V].
+        """
+        check_is_fitted(self)
+        X = check_state_matrix(X, "X")
+        return np.column_stack([self.estimators_[k].predict(self.link_features(X, k))
+                                for k in range(2)])
+
+    def link_arrays(self, link: int) -> dict:
+        """The arrays that define ``link``'s fitted function (fast path, model files).
+
+        ``f(x) = sum_k dual_coef[k] exp(-gamma ||z - support_vectors[k]||^2) + intercept``,
+        ``z = (features(x) - mean) / scale``.
+
+        Returns
+        -------
+        dict
+            ``codes`` (F,) int, ``mean``, ``scale`` (F,) [feature units], ``support_vectors``
+            (S, F) [standardised], ``dual_coef`` (S,) [V], ``intercept`` float [V],
+            ``gamma`` float.
+        """
+        check_is_fitted(self)
+        e = self.estimators_[link]
+        return {"codes": np.array(self.feature_codes_[link], dtype=np.int64),
+                "mean": np.asarray(self.x_mean_[link], dtype=float),
+                "scale": np.asarray(self.x_scale_[link], dtype=float),
+                "support_vectors": np.asarray(e.support_vectors_, dtype=float),
+                "dual_coef": np.asarray(e.dual_coef_, dtype=float).ravel(),
+                "intercept": float(e.intercept_[0]),
+                "gamma": float(self.gamma_[link])}
+
+    def fast_predictor(self):
+        """A compiled evaluator of this fitted model (:class:`~.fast.FastSVRPredictor`)."""
+        from .fast import FastSVRPredictor
+
+        return FastSVRPredictor.from_model(self)
