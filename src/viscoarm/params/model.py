@@ -159,10 +159,14 @@ class EquipmentParams:
     encoder_counts: tuple = _f((16384, 4096), "counts/rev", "paper section 3.2.3",
                                "Quadrature counts per revolution (4096 and 1024 pulses/rev, x4).",
                                check="int>=1")
-    encoder_noise: tuple = _f((0.1, 0.1), "counts", ASSUMED,
+    encoder_noise: tuple = _f((0.5, 0.5), "counts", ASSUMED,
                               "Std of Gaussian noise added to the angle (in counts) before "
-                              "quantisation: edge jitter from vibration and electrical noise.",
-                              check="nonnegative")
+                              "quantisation: edge jitter from link vibration and electrical "
+                              "noise. Calibrated, not measured: the paper says link 2's velocity "
+                              "was 'greatly affected by the measurement noise' and its C-sweep "
+                              "shows large C fitting that noise; 0.5 counts reproduces that shape "
+                              "(0.1 gives a sweep where large C does not overshoot; the report "
+                              "shows the sensitivity).", check="nonnegative")
     max_step: float = _f(1e-3, "s", ASSUMED,
                          "Largest internal integration step of the simulated arm.")
     mode_step_factor: float = _f(0.5, "rad", ASSUMED,

@@ -1,0 +1,99 @@
+"""The operator design under test (paper section 4.3): k sweep, ablation, robust-stability check.
+
+- :func:`k_sweep`: tracking RMSE for k on a grid, on the nominal plant and with inertia mismatch
+  (the simulated arm's masses and inertias scaled by ``mismatch`` while the controller keeps the
+  nominal model), with the numerical Lipschitz estimate of ``||[A(N + dN) - A N] M^-1||`` and the
+  critical k of the discrete Bezout loop.
+- :func:`ablation`: the same controller with and without the operator loop.
+A run counts as *unstable* when its RMSE exceeds :data:`UNSTABLE_RMSE` or is not finite, or the
+command sits at the DA limit for more than 5 % of the ticks (chattering).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.lipschitz import lipschitz_estimate
+from .parallel import run_tasks
+from .spec import DEFAULT_K, RunSpec, execute, scale_inertia
+
+#: RMSE [rad] beyond which a run is called unstable (about 5x the PD-only RMSE).
+UNSTABLE_RMSE = 0.1
+K_VALUES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+MISMATCHES = (1.0, 0.7, 1.3)
+
+
+def run_verdict(run, da_range: float) -> dict:
+    """RMSE [rad], share of ticks at the DA limit, and stable/unstable."""
+    r = run.rmse()
+    sat = float(np.mean(np.any(np.abs(run.volts) >= 0.999 * da_range, axis=1)))
+    stable = bool(np.all(np.isfinite(r)) and np.all(r < UNSTABLE_RMSE) and sat <= 0.05)
+    return {"rmse": r.tolist(), "saturated_fraction": sat, "stable": stable}
+
+
+def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="mechanical",
+            seed=0, n_modes=None, lipschitz=True, n_jobs=1, scheduler=None, progress=None) -> dict:
+    """Tracking and robust-stability figures for every (k, mismatch).
+
+    Returns ``{"rows": [{"k", "mismatch", "rmse", "saturated_fraction", "stable",
+    "lipschitz", "robust"}], "k_crit": float, "runs": {(k, mismatch): Run}}``; k = 0 is the
+    loop without operator compensation.
+    """
+    specs = []
+    for m in mismatches:
+        plant = scale_inertia(params, m)
+        for k in ks:
+            specs.append(RunSpec(params=params, traj=traj, feedforward=feedforward,
+                                 k=(None if k == 0 else float(k)), seed=1000 + seed,
+                                 plant_params=plant, n_modes=n_modes, label=f"k={k:g}, x{m:g}",
+                                 tags={"stage": "k_sweep", "k": k, "mismatch": m}))
+    runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
+    rows, out_runs, k_crit = [], {}, None
+    da = params.equipment.da_range
+    for spec, run in zip(specs, runs):
+        k, m = spec.tags["k"], spec.tags["mismatch"]
+        row = {"k": float(k), "mismatch": float(m), **run_verdict(run, da)}
+        if lipschitz and k > 0:
+            est = lipschitz_estimate(params, float(k), mismatch=float(m), plant="rigid",
+                                     seed=seed)
+            row["lipschitz"] = float(est["estimate"])
+            row["robust"] = bool(est["robust"])
+            k_crit = float(est["k_crit"])
+        rows.append(row)
+        out_runs[(k, m)] = run
+    return {"rows": rows, "k_crit": k_crit, "runs": out_runs}
+
+
+def ablation(params, traj, *, k=DEFAULT_K, mismatches=MISMATCHES, feedforwards=("none", "mechanical"),
+             seeds=(0,), n_modes=None, n_jobs=1, scheduler=None, progress=None) -> dict:
+    """With and without the operator loop, nominal plant and with inertia mismatch.
+
+    Returns ``{"rows": [{"feedforward", "mismatch", "rmse_without", "rmse_with",
+    "improvement" (1 - with/without per link)}]}``; RMSE averaged over ``seeds``.
+    """
+    specs = []
+    for ff in feedforwards:
+        for m in mismatches:
+            plant = scale_inertia(params, m)
+            for kk in (None, k):
+                for s in seeds:
+                    specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=kk,
+                                         seed=1000 + s, plant_params=plant, n_modes=n_modes,
+                                         label=f"{ff}, k={kk}, x{m:g}",
+                                         tags={"ff": ff, "m": m, "k": kk}))
+    rmses = run_tasks(_rmse_task, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
+    rows = []
+    per = len(seeds)
+    i = 0
+    for ff in feedforwards:
+        for m in mismatches:
+            without = np.mean(rmses[i:i + per], axis=0)
+            with_ = np.mean(rmses[i + per:i + 2 * per], axis=0)
+            i += 2 * per
+            rows.append({"feedforward": ff, "mismatch": float(m), "k": float(k),
+                         "rmse_without": without.tolist(), "rmse_with": with_.tolist(),
+                         "improvement": (1 - with_ / without).tolist()})
+    return {"rows": rows}
+
+
+def _rmse_task(spec):
+    return execute(spec).rmse()

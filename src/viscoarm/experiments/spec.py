@@ -1,0 +1,89 @@
+"""One closed-loop experiment as data: :class:`RunSpec`, and :func:`execute` that runs it.
+
+A spec is picklable, so sweeps send specs to joblib workers or a Dask cluster
+(:func:`viscoarm.experiments.parallel.run_tasks`). The plant can differ from the controller's
+model (``plant_params``), which is how model mismatch is studied: the controller, its nominal
+model and the mechanical feedforward are always built from ``params``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from ..equipment.simulated import SimulatedArm
+from ..params import Params
+from .closedloop import run_closed_loop
+
+#: Operator design parameter k of the "proposed" control system. Assumed: the paper gives no
+#: value. 0.3 is about half the critical k = 0.68 of the default differentiation filter
+#: (viscoarm.control.operators) and keeps the loop stable with +-30 % inertia mismatch; the
+#: report's k sweep shows the rest of the range.
+DEFAULT_K = 0.3
+
+INERTIAL_FIELDS = ("rho1", "rho2", "m_e", "I_e", "I_s", "J_m", "J_L", "tip_mass")
+
+
+def scale_inertia(params: Params, factor: float) -> Params:
+    """Params whose every mass and inertia is multiplied by ``factor`` (M(q) scales exactly)."""
+    a = params.arm
+    return params.replace(**{f"arm.{f}": getattr(a, f) * factor for f in INERTIAL_FIELDS})
+
+
+@dataclass
+class RunSpec:
+    """A closed-loop run to execute.
+
+    Attributes
+    ----------
+    params : Params
+        The controller's parameters (its model of the arm).
+    traj : Trajectory
+    feedforward : str or object
+        ``"none"``, ``"mechanical"`` or a feedforward object (e.g. the SVR controller).
+    feedback : str
+        ``"viscoelastic"`` or ``"pd"``.
+    k : float or None
+        Operator design parameter (None: no operator loop).
+    seed : int
+        Sensor-noise seed of the simulated equipment.
+    plant_params : Params, optional
+        The simulated arm's parameters (default ``params``).
+    n_modes : int, optional
+        Assumed modes of the simulated link 2 (default ``plant_params.arm.n_modes``).
+    label : str
+    tags : dict
+        Free JSON-able labels carried into ``run.meta["tags"]``.
+    """
+
+    params: Params
+    traj: object
+    feedforward: object = "none"
+    feedback: str = "viscoelastic"
+    k: float | None = DEFAULT_K
+    seed: int = 0
+    plant_params: Params | None = None
+    n_modes: int | None = None
+    label: str = "run"
+    tags: dict = field(default_factory=dict)
+
+    def replace(self, **kw) -> "RunSpec":
+        return dataclasses.replace(self, **kw)
+
+
+def execute(spec: RunSpec):
+    """Run ``spec`` on the simulated equipment and return the :class:`Run`."""
+    from ..control.system import make_controller
+
+    ctrl = make_controller(spec.params, spec.traj, feedforward=spec.feedforward,
+                           feedback=spec.feedback, k=spec.k)
+    plant = spec.plant_params or spec.params
+    dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
+    run = run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
+                          label=spec.label, meta={"tags": dict(spec.tags), "k": spec.k,
+                                                  "plant": plant.name})
+    return run
+
+
+def execute_rmse(spec: RunSpec) -> list:
+    """RMSE per link [rad] of ``spec`` (a light result for large sweeps)."""
+    return execute(spec).rmse().tolist()
