@@ -24,8 +24,16 @@ DEFAULT_EPSILON = 0.01
 
 
 def train_feedforward(ds, *, C=0.1, features: str = "paper", epsilon=DEFAULT_EPSILON,
-                      gamma="paper") -> SVRFeedforwardController:
-    """Fit :class:`SVRFeedforward` on dataset ``ds`` and wrap it as a feedforward member."""
+                      gamma="paper", residual_params=None):
+    """Fit :class:`SVRFeedforward` on dataset ``ds`` and wrap it as a feedforward member.
+
+    With ``residual_params`` (a Params) the SVR learns the residual over the mechanical model
+    (:mod:`viscoarm.learning.residual`, beyond the paper) instead of the whole voltage.
+    """
+    if residual_params is not None:
+        from ..learning.residual import fit_residual
+        return fit_residual(ds, residual_params, features=features, C=C, epsilon=epsilon,
+                            gamma=gamma)
     X, y = from_dataset(ds)
     model = SVRFeedforward(features=features, C=C, epsilon=epsilon, gamma=gamma).fit(X, y)
     return SVRFeedforwardController(model)

@@ -1,0 +1,50 @@
+"""Option parsing helpers shared by the subcommands (one-line errors, exit code 2)."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import click
+
+from ..errors import ParameterError
+
+
+def parse_pair(text: str, what: str, *, positive: bool = False) -> tuple[float, float]:
+    """``"0.1"`` -> (0.1, 0.1); ``"0.1,1"`` -> (0.1, 1.0)."""
+    try:
+        vals = [float(s) for s in str(text).split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) == 1:
+        vals = vals * 2
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals) or (
+            positive and not all(v > 0 for v in vals)):
+        kind = "a positive number" if positive else "a number"
+        raise ParameterError(f"{what}: expected {kind} or two 'link1,link2', got {text!r}")
+    return vals[0], vals[1]
+
+
+def load_trajectory(path, params):
+    """The default reach, or a validated trajectory CSV (columns t, theta1, theta2)."""
+    from ..experiments.trajectories import default_trajectory, load_trajectory_csv
+    if path is None:
+        return default_trajectory(params)
+    return load_trajectory_csv(path, params)
+
+
+def check_out_file(path: str | None, what: str = "--out") -> Path | None:
+    """An output path must not be an existing folder; its folder must be creatable."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        raise ParameterError(f"{what}: expected a file path, got the folder {str(p)!r}")
+    if p.parent.exists() and not p.parent.is_dir():
+        raise ParameterError(f"{what}: expected a path in a folder, got {str(p)!r}")
+    return p
+
+
+def echo_json(obj) -> None:
+    click.echo(json.dumps(obj, indent=2, default=lambda o: o.tolist() if hasattr(o, "tolist")
+                          else str(o)))

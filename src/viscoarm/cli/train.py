@@ -1,0 +1,82 @@
+"""``viscoarm train``: learn the SVR feedforward from data logged under PD control."""
+from __future__ import annotations
+
+import click
+
+from ..errors import ParameterError
+from .common import check_out_file, echo_json, load_trajectory, parse_pair
+from .main import cli
+
+
+@cli.command("train")
+@click.option("--features", type=click.Choice(["paper", "extended"]), default="extended",
+              show_default=True, help="paper: (theta_i, omega_i) per link (section 4.2); "
+              "extended: cos/sin theta2, both velocities and accelerations.")
+@click.option("--target", "target", type=click.Choice(["residual", "voltage"]), default="residual",
+              show_default=True, help="residual: learn what the mechanical model misses (best "
+              "on unseen trajectories); voltage: the whole voltage, as the paper.")
+@click.option("--data", type=click.Choice(["excitation", "target", "both"]), default="excitation",
+              show_default=True, help="Training runs: an excitation set of reaches, the target "
+              "trajectory (the paper), or both.")
+@click.option("--C", "C_text", default="0.1", show_default=True,
+              help="SVR C, one value or 'link1,link2' (> 0).")
+@click.option("--epsilon", "eps_text", default="0.01", show_default=True,
+              help="SVR epsilon [V], one value or 'link1,link2'.")
+@click.option("--gamma", default="paper", show_default=True,
+              help="Kernel width rule: paper (eq. 45), scale, or a positive number.")
+@click.option("--trajectory", type=click.Path(dir_okay=False), default=None,
+              help="Target trajectory CSV (t, theta1, theta2); default: the default reach.")
+@click.option("--preset", default="paper", show_default=True, help="Preset name or TOML file.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--fc", type=click.FloatRange(min=0, min_open=True), default=10.0,
+              show_default=True, help="RC cut-off of link 2's velocity [Hz] (assumed).")
+@click.option("--dataset-out", default=None, help="Also save the training dataset (CSV + JSON).")
+@click.option("--out", required=True, help="Model file to write (.npz).")
+@click.option("--json", "as_json", is_flag=True)
+def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, preset, seed, fc,
+              dataset_out, out, as_json):
+    """Log PD runs on the simulated arm, fit the SVR feedforward, write a model file."""
+    from ..experiments.beyond import excitation_trajectories
+    from ..experiments.training import collect_training_data
+    from ..learning.modelfile import save_model
+    from ..learning.svr import SVRFeedforward, from_dataset
+    from ..learning.residual import residual_targets
+    from ..params import load_params
+
+    params = load_params(preset)
+    out_path = check_out_file(out)
+    C = parse_pair(C_text, "--C", positive=True)
+    eps = parse_pair(eps_text, "--epsilon")
+    if min(eps) < 0:
+        raise ParameterError(f"--epsilon: expected a number >= 0 [V], got {eps_text!r}")
+    if gamma not in ("paper", "scale"):
+        try:
+            g = float(gamma)
+        except ValueError:
+            g = float("nan")
+        if not g > 0:
+            raise ParameterError(f"--gamma: expected paper, scale or a positive number, got "
+                                 f"{gamma!r}")
+        gamma = g
+    traj = load_trajectory(trajectory, params)
+    trajs = {"excitation": excitation_trajectories(params),
+             "target": [traj], "both": excitation_trajectories(params) + [traj]}[data]
+    ds = collect_training_data(params, trajs, seed=seed, fc_link2=fc)
+    if dataset_out:
+        ds.save(check_out_file(dataset_out, "--dataset-out"))
+    X, y = from_dataset(ds)
+    if target == "residual":
+        y = residual_targets(ds, params)
+    model = SVRFeedforward(features=features, C=C, epsilon=eps, gamma=gamma).fit(X, y)
+    meta = {"target": target, "data": data, "trajectories": [t.name for t in trajs],
+            "preset": params.name, "seed": seed, "fc_link2": fc, "n_samples": len(ds)}
+    path = save_model(model, out_path, meta=meta)
+    summary = {"model": str(path), **meta, "features": features, "C": list(C),
+               "epsilon": list(eps), "gamma": gamma, "n_support": model.n_support_.tolist()}
+    if as_json:
+        echo_json(summary)
+    else:
+        click.echo(f"wrote {path}: {target} SVR, {features} features, C = {C}, trained on "
+                   f"{len(ds)} samples of {len(trajs)} run(s); support vectors "
+                   f"{model.n_support_.tolist()}")
+    return 0
