@@ -131,16 +131,29 @@ class FlexibleModel:
         d = np.asarray(z, float)[2:]
         return 0.5 * float(d @ self.modes.K @ d)
 
-    def highest_frequency(self, theta2: float = np.pi / 2) -> float:
-        """Largest natural frequency [rad/s] of the linearised arm with free joints at theta2
-        (generalised eigenvalues of (K, B)); 0 for the rigid model."""
+    def highest_frequency(self, theta2: float | None = None) -> float:
+        """Largest natural frequency [rad/s] of the linearised arm with free joints
+        (generalised eigenvalues of (K, B(z)) at zero deflection); 0 for the rigid model.
+
+        Parameters
+        ----------
+        theta2 : float, optional
+            Elbow angle [rad]. By default the maximum over a grid of theta2 in [0, pi]
+            (at zero deflection B depends on cos theta2 only; the extreme lies at theta2 = 0
+            or pi, about 1.5 % above the pi/2 value for the paper arm), so that a step chosen
+            from it holds in every posture.
+        """
         if self.n_modes == 0:
             return 0.0
         from scipy.linalg import eigh
-        z = np.zeros(self.dof)
-        z[1] = theta2
-        lam = eigh(self.stiffness(), self.mass_matrix(z), eigvals_only=True)
-        return float(np.sqrt(max(lam.max(), 0.0)))
+        grid = np.linspace(0.0, np.pi, 19) if theta2 is None else [theta2]
+        best = 0.0
+        for th2 in grid:
+            z = np.zeros(self.dof)
+            z[1] = th2
+            lam = eigh(self.stiffness(), self.mass_matrix(z), eigvals_only=True)
+            best = max(best, float(np.sqrt(max(lam.max(), 0.0))))
+        return best
 
     def pack(self) -> np.ndarray:
         """Constants for the compiled kernel :func:`viscoarm.equipment.kernels.accel`.

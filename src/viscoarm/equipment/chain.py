@@ -20,7 +20,9 @@ def da_convert(volts, eq: EquipmentParams) -> np.ndarray:
     v = np.asarray(volts, dtype=float)
     lsb = 2.0 * eq.da_range / 2**eq.da_bits
     half = 2 ** (eq.da_bits - 1)
-    codes = np.clip(np.rint(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0) / lsb), -half, half - 1)
+    with np.errstate(over="ignore"):    # |v| near float max: the code saturates anyway
+        codes = np.clip(np.rint(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0) / lsb),
+                        -half, half - 1)
     return codes * lsb
 
 

@@ -6,13 +6,15 @@ servo amplifier current limit and torque constant (:mod:`.chain`) give a constan
 the sample; the joints feel viscous and smooth Coulomb friction; the assumed-mode dynamics are
 integrated by classical RK4 at an internal step ``h`` that satisfies ``h <= max_step`` and
 ``omega_max h <= mode_step_factor`` for the stiffest retained mode with free joints (with one mode
-at EI = 359 N m^2 that mode is at about 3.3 kHz, not the clamped 591.6 Hz: the elbow rotor is
-nearly free); encoders return quantised counts with optional Gaussian edge noise. Every random
+at EI = 359 N m^2 that mode is at up to 3.4 kHz, not the clamped 591.6 Hz: the elbow rotor
+is nearly free); encoders return quantised counts with optional Gaussian edge noise. Every random
 number comes from one ``numpy.random.Generator`` seeded at ``reset``.
 
-``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels`;
-``backend="reference"`` with :class:`viscoarm.dynamics.flexible.FlexibleModel` in plain numpy.
-Both follow the same RK4 rule and agree to round-off (tests).
+``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels` and runs
+the drive chain of ``write`` as scalar Python arithmetic (about 2 us instead of 30 us);
+``backend="reference"`` integrates :class:`viscoarm.dynamics.flexible.FlexibleModel` in plain
+numpy and runs the chain through the numpy functions of :mod:`.chain`. Both follow the same RK4
+rule and the same chain; they agree to round-off (tests).
 """
 from __future__ import annotations
 
@@ -60,6 +62,18 @@ class SimulatedArm:
         if w > 0:
             h = min(h, eq.mode_step_factor / w)
         self.h_target = h
+        # per-joint constants of the drive chain as plain floats for the scalar fast path of
+        # write() (the numpy functions of .chain are the reference; a test compares the two)
+        self._lsb = 2.0 * eq.da_range / 2**eq.da_bits
+        self._da_range = float(eq.da_range)
+        self._code_lo, self._code_hi = -(2 ** (eq.da_bits - 1)), 2 ** (eq.da_bits - 1) - 1
+        self._joint_consts = tuple(
+            tuple(float(x[j]) for x in (eq.buffer_gain, eq.deadzone_right, eq.deadzone_left,
+                                        eq.deadzone_slope_right, eq.deadzone_slope_left,
+                                        eq.servo_gain, eq.current_limit, eq.Kt))
+            for j in range(2))
+        self._noise_std = np.asarray(eq.encoder_noise, float)
+        self._cpr = np.asarray(eq.encoder_counts, float)
         self._seed = seed
         self.reset(seed=seed)
 
@@ -81,16 +95,58 @@ class SimulatedArm:
         return self.read()
 
     def write(self, volts) -> None:
-        """Command voltages [V] (2,), held until the next write."""
-        v = np.asarray(volts, float).reshape(2)
-        eq = self.params.equipment
+        """Command voltages [V] (2,), held until the next write.
+
+        Sets ``STATUS_DA_SATURATED`` when a command is not finite (the DA then outputs 0 V) or
+        beyond +-da_range (the output is clipped to -da_range or da_range - LSB; a command
+        within LSB/2 below +da_range is clipped by the top code without the flag), and
+        ``STATUS_CURRENT_LIMIT`` when a servo amplifier is at its current limit.
+        """
+        v = np.array(volts, dtype=float).reshape(2)
         self.volts = v
-        self.v_da, self.tau_m, limited = chain.motor_torque(v, eq)
+        if self.backend == "reference":
+            eq = self.params.equipment
+            self.v_da, self.tau_m, limited = chain.motor_torque(v, eq)
+            saturated = ~np.isfinite(v) | (np.abs(v) > eq.da_range)
+            status = STATUS_OK
+            if np.any(limited):
+                status |= STATUS_CURRENT_LIMIT
+            if np.any(saturated):
+                status |= STATUS_DA_SATURATED
+            self.status = status
+            return
         status = STATUS_OK
-        if np.any(limited):
-            status |= STATUS_CURRENT_LIMIT
-        if np.any(~np.isfinite(v)) or np.any(np.abs(v) > eq.da_range):
-            status |= STATUS_DA_SATURATED
+        out_da, out_tau = [0.0, 0.0], [0.0, 0.0]
+        lsb, lo, hi, vmax = self._lsb, self._code_lo, self._code_hi, self._da_range
+        for j in range(2):
+            gain, right, left, sr, sl, servo, lim, kt = self._joint_consts[j]
+            vj = float(v[j])
+            if math.isfinite(vj):
+                if abs(vj) > vmax:
+                    status |= STATUS_DA_SATURATED
+                x = vj / lsb
+                # half to even, as np.rint in chain.da_convert (bounded first: round(inf) fails)
+                code = hi if x > hi + 1 else (lo if x < lo - 1 else round(x))
+                code = lo if code < lo else (hi if code > hi else code)
+            else:
+                status |= STATUS_DA_SATURATED
+                code = 0
+            v_da = code * lsb
+            vb = gain * v_da
+            if vb >= right:
+                vd = sr * (vb - right)
+            elif vb <= left:
+                vd = sl * (vb - left)
+            else:
+                vd = 0.0
+            i = servo * vd
+            if abs(i) >= lim:
+                status |= STATUS_CURRENT_LIMIT
+                i = lim if i > 0 else -lim
+            out_da[j] = v_da
+            out_tau[j] = kt * i
+        self.v_da = np.array(out_da)
+        self.tau_m = np.array(out_tau)
         self.status = status
 
     def wait_until(self, t: float) -> None:
@@ -108,10 +164,12 @@ class SimulatedArm:
 
     def read(self) -> Reading:
         """Encoder counts (with edge noise) and time; ``info`` holds the true state and torque."""
-        eq = self.params.equipment
         q = self.x[:2]
-        noise = self.rng.standard_normal(2) * np.asarray(eq.encoder_noise)
-        counts = chain.encoder_counts(q, eq, noise)
+        noise = self.rng.standard_normal(2) * self._noise_std
+        if self.backend == "reference":
+            counts = chain.encoder_counts(q, self.params.equipment, noise)
+        else:   # the same operations as chain.encoder_counts without its conversions
+            counts = np.rint(q * self._cpr / (2 * np.pi) + noise).astype(np.int64)
         info = {"q_true": q.copy(), "qd_true": self.x[self.dof:self.dof + 2].copy(),
                 "tau": self.tau_m.copy(), "v_da": self.v_da.copy(),
                 "modes": self.x[2:self.dof].copy()}

@@ -55,6 +55,7 @@ def run_closed_loop(device, controller, traj, *, params=None, seed: int | None =
     volts = np.zeros((n, 2))
     tau = np.full((n, 2), np.nan)
     status = np.zeros(n, dtype=np.int64)
+    counts = np.zeros((n, 2), dtype=np.int64)
     parts: dict[str, np.ndarray] = {}
     faults: list = []
     t_start = time.perf_counter()
@@ -63,6 +64,7 @@ def run_closed_loop(device, controller, traj, *, params=None, seed: int | None =
             reading = device.read()
         qk = counts_to_angle(reading.counts, cpr)
         q[k] = qk
+        counts[k] = reading.counts
         status[k] = reading.status
         info = reading.info
         if "q_true" in info:
@@ -106,4 +108,4 @@ def run_closed_loop(device, controller, traj, *, params=None, seed: int | None =
     return Run(t=np.asarray(traj.t, float), ref=np.asarray(traj.q, float),
                ref_qd=np.asarray(traj.qd, float), q=q, q_true=q_true, qd_est=qd_est,
                volts=volts, parts=parts, tau=tau, hand=hand, hand_ref=hand_ref, status=status,
-               faults=faults, meta=m)
+               faults=faults, meta=m, counts=counts)

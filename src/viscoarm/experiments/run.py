@@ -7,7 +7,8 @@ CSV columns: ``t`` [s]; ``ref1, ref2`` [rad]; ``refd1, refd2`` [rad/s]; ``q1, q2
 (encoder) [rad]; ``q_true1, q_true2`` [rad] (NaN when the device does not report them);
 ``qd_est1, qd_est2`` [rad/s]; ``v1, v2`` commanded voltage [V]; ``<part>1, <part>2`` for each
 controller component (``feedback``, ``feedforward``, ``operator``) [V]; ``tau1, tau2`` motor
-torque [N m] (NaN if unknown); ``x, y`` hand and ``x_ref, y_ref`` target hand [m]; ``status``.
+torque [N m] (NaN if unknown); ``x, y`` hand and ``x_ref, y_ref`` target hand [m]; ``status``;
+``counts1, counts2`` raw encoder counts when the run holds them.
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ class Run:
     q_true : (n, 2) [rad]; qd_est : (n, 2) [rad/s] controller velocity estimate;
     volts : (n, 2) [V] commanded; parts : dict of (n, 2) [V] per controller component;
     tau : (n, 2) [N m] motor torque; hand, hand_ref : (n, 2) [m]; status : (n,) device flags;
-    faults : list of dict; meta : dict.
+    faults : list of dict; meta : dict; counts : (n, 2) int64 raw encoder counts, or None.
     """
 
     t: np.ndarray
@@ -50,6 +51,7 @@ class Run:
     status: np.ndarray
     faults: list = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    counts: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -78,6 +80,8 @@ class Run:
         cols["x"], cols["y"] = self.hand[:, 0], self.hand[:, 1]
         cols["x_ref"], cols["y_ref"] = self.hand_ref[:, 0], self.hand_ref[:, 1]
         cols["status"] = self.status
+        if self.counts is not None:
+            cols["counts1"], cols["counts2"] = self.counts[:, 0], self.counts[:, 1]
         return cols
 
     def to_csv_text(self) -> str:
@@ -99,7 +103,8 @@ class Run:
         meta = dict(self.meta)
         meta["faults"] = self.faults
         meta["parts"] = list(self.parts)
-        meta["rmse"] = self.rmse().tolist()
+        # strict JSON: an open-loop run has no reference, its RMSE is null rather than NaN
+        meta["rmse"] = [x if np.isfinite(x) else None for x in self.rmse().tolist()]
         atomic_write_text(csv_path, self.to_csv_text())
         atomic_write_json(json_path, meta)
         return csv_path, json_path
@@ -122,11 +127,13 @@ class Run:
             return np.column_stack([raw[f"{name}1"], raw[f"{name}2"]])
         parts = {k: pair(k) for k in meta.get("parts", [])}
         faults = meta.pop("faults", [])
+        counts = pair("counts").astype(np.int64) if "counts1" in raw.dtype.names else None
         return cls(t=raw["t"], ref=pair("ref"), ref_qd=pair("refd"), q=pair("q"),
                    q_true=pair("q_true"), qd_est=pair("qd_est"), volts=pair("v"), parts=parts,
                    tau=pair("tau"), hand=np.column_stack([raw["x"], raw["y"]]),
                    hand_ref=np.column_stack([raw["x_ref"], raw["y_ref"]]),
-                   status=raw["status"].astype(np.int64), faults=faults, meta=meta)
+                   status=raw["status"].astype(np.int64), faults=faults, meta=meta,
+                   counts=counts)
 
     # -- plotting ---------------------------------------------------------------------------
     def plot(self, axes=None, *, label: str | None = None, show_ref: bool = True):

@@ -8,6 +8,7 @@ out-of-range values are errors that name the field, the expected and the receive
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import tomllib
 from importlib import resources
@@ -97,20 +98,25 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
     allowed = {"arm", "equipment", "sample_time", "name", "base", "description"}
     for key in data:
         if key not in allowed:
-            raise ParameterError(f"{origin}: unknown top-level key {key!r}; expected one of "
-                                 f"{', '.join(sorted(allowed))}")
+            raise ParameterError(f"{origin}: {key}: expected a top-level key among "
+                                 f"{', '.join(sorted(allowed))}, got unknown key {key!r}")
     sections = {}
     for sec, cls in _SECTIONS.items():
         given = data.get(sec)
         if given is None and base is None:
-            raise ParameterError(f"{origin}: missing table [{sec}]")
-        given = given or {}
+            raise ParameterError(f"{origin}: [{sec}]: expected a table of {cls.__name__} fields "
+                                 f"(or a top-level base = \"paper\"), got no [{sec}] table")
+        given = {} if given is None else given
         if not isinstance(given, dict):
-            raise ParameterError(f"{origin}: [{sec}] expected a table, got {given!r}")
-        names = {f.name for f in dataclasses.fields(cls)}
+            raise ParameterError(f"{origin}: [{sec}]: expected a table, got {given!r}")
+        names = [f.name for f in dataclasses.fields(cls)]
         for key in given:
             if key not in names:
-                raise ParameterError(f"{origin}: unknown field {sec}.{key}")
+                close = difflib.get_close_matches(key, names, n=1)
+                hint = f"a field of {cls.__name__}" + (f" (did you mean {close[0]!r}?)"
+                                                       if close else "")
+                raise ParameterError(f"{origin}: {sec}.{key}: expected {hint}, got unknown "
+                                     f"field {key!r}")
         kwargs = {}
         for f in dataclasses.fields(cls):
             where = f"{origin}: {sec}.{f.name}"
@@ -119,8 +125,8 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
             elif base is not None:
                 kwargs[f.name] = getattr(getattr(base, sec), f.name)
             else:
-                raise ParameterError(f"{where}: missing field (expected a value in "
-                                     f"[{f.metadata.get('unit', '')}])")
+                raise ParameterError(f"{where}: expected a value [{f.metadata.get('unit', '')}] "
+                                     f"(or a top-level base preset), got a missing field")
         sections[sec] = cls(**kwargs)
     st_field = next(f for f in dataclasses.fields(Params) if f.name == "sample_time")
     if "sample_time" in data:
@@ -128,7 +134,8 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
     elif base is not None:
         sample_time = base.sample_time
     else:
-        raise ParameterError(f"{origin}: sample_time: missing field (expected a value in [s])")
+        raise ParameterError(f"{origin}: sample_time: expected a value [s] (or a top-level "
+                             f"base preset), got a missing field")
     name = data.get("name", origin)
     if not isinstance(name, str):
         raise ParameterError(f"{origin}: name: expected a string, got {name!r}")
@@ -160,7 +167,9 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
     """
     text_name = str(name_or_path)
     path = Path(text_name)
-    if text_name.endswith(".toml") or path.exists():
+    # a preset name wins over a same-named file or folder in the working directory
+    is_file = text_name.endswith(".toml") or (text_name not in list_presets() and path.exists())
+    if is_file:
         if not path.is_file():
             raise ParameterError(f"parameter file: expected an existing .toml file, got {text_name!r}")
         try:
@@ -176,8 +185,12 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
     base = None
     if "base" in data:
         b = data["base"]
-        if not isinstance(b, str) or b == text_name:
-            raise ParameterError(f"{origin}: base: expected a preset name, got {b!r}")
+        # only shipped presets can be bases: no search path questions, no cycles
+        presets = list_presets()
+        if not isinstance(b, str) or b not in presets or b == text_name:
+            raise ParameterError(f"{origin}: base: expected a preset name "
+                                 f"({', '.join(p for p in presets if p != text_name)}), "
+                                 f"got {b!r}")
         base = load_params(b)
     params = params_from_dict(data, origin=origin, base=base)
     if "name" not in data:
