@@ -1,0 +1,269 @@
+"""Benchmarks 1 and 2 of issue 7: one closed-loop run, and MuJoCo against the compiled path.
+
+1. :func:`bench_full_controller`: one 6 s run of the full controller (viscoelastic feedback, SVR
+   feedforward trained here on PD data, operator design) on the ``paper`` preset with the flexible
+   mode: the plain reference path, the fused loop with RK4 (the reference integrator) and with
+   ROS2, and the rigid arm for comparison; wall time, real-time factor, agreement with the
+   reference.
+2. :func:`bench_mujoco`: the rigid arm under the same PD loop, stepped by MuJoCo (RK4, 1 ms, a
+   Python loop of ``mj_step`` with the controller in plain Python floats) and by viscoarm's fused
+   compiled loop; the ratio, and the error of both against a tight reference
+   (:func:`~viscoarm.bench.reference.tight_reference`) on each run's own held torques.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control.system import make_controller
+from ..equipment.simulated import SimulatedArm
+from ..experiments.closedloop import run_closed_loop
+from ..experiments.fastloop import fast_run, pack_controller, pack_plant
+from ..experiments.trajectories import default_trajectory
+from ..params import load_params
+from .reference import tight_reference
+from .timing import interleaved
+
+
+def train_svr_feedforward(params, traj, *, C: float = 0.1, seed: int = 0):
+    """A small SVR feedforward trained on one PD run of ``traj`` (rigid arm, the paper's way of
+    logging data): returns an ``SVRFeedforwardController``."""
+    from ..experiments.training import collect_training_data
+    from ..learning.feedforward import SVRFeedforwardController
+    from ..learning.svr import SVRFeedforward
+
+    ds = collect_training_data(params, traj, seed=seed, n_modes=0)
+    return SVRFeedforwardController(SVRFeedforward(C=C).fit(ds.X, ds.y))
+
+
+def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: bool = True,
+                          k: float = 0.5, seeds: int = 0) -> dict:
+    """Benchmark 1: one closed-loop run of the full controller on the paper preset.
+
+    Parameters
+    ----------
+    repeats : int
+        Interleaved repetitions (medians reported).
+    traj : Trajectory, optional
+        Default: the 6 s default reach.
+    include_reference : bool
+        Also time the plain reference path (about 0.4 s per run with the flexible mode).
+    k : float
+        Operator design parameter.
+    seeds : int
+        If > 0, also the RMSE statistics over that many noise seeds of the flexible arm with
+        RK4, ROS2 and the rigid arm (the quantised loop makes single runs diverge at the count
+        level, so integrators are compared on distributions).
+
+    Returns
+    -------
+    dict
+        Per variant: ``median_s`` (whole call), ``kernel_s`` (compiled loop only, from
+        ``Run.meta``), ``realtime_factor`` (simulated / wall time), ``max_dq_true_rad`` and
+        ``rmse_rad`` against the RK4 reference run; plus ``duration_s`` and ``n_support``.
+    """
+    params = load_params("paper")
+    traj = default_trajectory(params) if traj is None else traj
+    duration = float(traj.t[-1] - traj.t[0] + (traj.t[1] - traj.t[0]))
+    ff = train_svr_feedforward(params, traj)
+    cs = make_controller(params, traj, feedforward=ff, k=k)
+    runs = {}
+
+    def fast(name, **kw):
+        def f():
+            runs[name] = fast_run(params, cs, traj, seed=0, describe=False, **kw)
+        return f
+
+    fns = {"fastloop rk4 (flexible)": fast("fastloop rk4 (flexible)", n_modes=1),
+           "fastloop ros2 1 ms (flexible)": fast("fastloop ros2 1 ms (flexible)", n_modes=1,
+                                                 integrator="ros2", implicit_step=1e-3),
+           "fastloop rk4 (rigid)": fast("fastloop rk4 (rigid)", n_modes=0)}
+    if include_reference:
+        def ref():
+            runs["reference (runner + SimulatedArm, rk4, flexible)"] = run_closed_loop(
+                SimulatedArm(params, n_modes=1), cs, traj, seed=0)
+        fns = {"reference (runner + SimulatedArm, rk4, flexible)": ref, **fns}
+    for f in fns.values():      # warm-up: compile or load the numba caches
+        f()
+    timing = interleaved(fns, repeats)
+    base = runs["fastloop rk4 (flexible)"]
+    out = {"duration_s": duration, "repeats": int(repeats), "controller": cs.label,
+           "n_support": ff.model.n_support_.tolist(), "variants": {}}
+    for name, tm in timing.items():
+        r = runs[name]
+        out["variants"][name] = {
+            "median_s": tm["median_s"], "min_s": tm["min_s"], "kernel_s": None,
+            "realtime_factor": duration / tm["median_s"],
+            "max_dq_true_rad": float(np.nanmax(np.abs(r.q_true - base.q_true))),
+            "rmse_rad": r.rmse().tolist()}
+    # the compiled loop alone (Run.meta["wall_time_s"]), median over repetitions
+    for name in ("fastloop rk4 (flexible)", "fastloop ros2 1 ms (flexible)", "fastloop rk4 (rigid)"):
+        ks = []
+        for _ in range(max(1, int(repeats))):
+            fns[name]()
+            ks.append(runs[name].meta["wall_time_s"])
+        out["variants"][name]["kernel_s"] = float(np.median(ks))
+        out["variants"][name]["kernel_realtime_factor"] = duration / float(np.median(ks))
+    if seeds > 0:
+        kinds = {"rk4 (flexible)": dict(n_modes=1),
+                 "ros2 1 ms (flexible)": dict(n_modes=1, integrator="ros2"),
+                 "rk4 (rigid)": dict(n_modes=0)}
+        rm = {name: np.array([fast_run(params, cs, traj, seed=s, describe=False, **kw).rmse()
+                              for s in range(int(seeds))]) for name, kw in kinds.items()}
+        base = rm["rk4 (flexible)"]
+        out["seed_statistics"] = {
+            "n_seeds": int(seeds),
+            **{name: {"rmse_mean_rad": v.mean(0).tolist(),
+                      "rmse_std_rad": (v.std(0, ddof=1) if len(v) > 1 else 0 * v[0]).tolist(),
+                      "mean_diff_vs_rk4_rad": (v - base).mean(0).tolist()}
+               for name, v in rm.items()}}
+    return out
+
+
+# ---------------------------------------------------------------------------------------- MuJoCo
+def mujoco_pd_loop(params, controller, traj, *, seed: int = 0, timestep: float = 1e-3):
+    """The PD closed loop in a plain Python loop around MuJoCo's ``mj_step`` (RK4).
+
+    The controller (``ControlSystem`` with a diagonal feedback, no feedforward plan beyond its
+    precomputed values, no operator) and the drive chain are written in Python floats with the
+    same arithmetic as the fused loop; the encoder noise is the same stream. The smooth Coulomb
+    friction is ``qfrc_applied`` held over each ``mj_step``; viscous friction is MuJoCo damping.
+
+    Returns
+    -------
+    q_true, tau, q_meas : ndarray (n, 2)
+        True angle at each tick [rad], motor torque held over the tick [N m], encoder angle [rad].
+    """
+    import mujoco
+
+    from ..equipment.mujoco_backend import build_model
+
+    model, data = build_model(params, integrator="RK4", timestep=timestep)
+    plant = pack_plant(params, n_modes=0)
+    cp = pack_controller(controller, traj, describe=False)
+    if cp.ctl[14] != 0:
+        raise ValueError("mujoco_pd_loop: the operator loop is not written out here")
+    n = len(traj.t)
+    dt = float(traj.t[1] - traj.t[0])
+    noise = plant.noise(seed, n).tolist()
+    ref_q, ref_qd, plan = traj.q.tolist(), traj.qd.tolist(), cp.plan.tolist()
+    R00, R01, R10, R11, D00, D01, D10, D11, g0, g1, a_rc, dt_e, l0, l1 = cp.ctl[:14].tolist()
+    e = plant.eqp.tolist()
+    lsb, half = e[0], e[1]
+    cpr0, cpr1 = e[19], e[20]
+    F1, F2, vc = plant.fric[2], plant.fric[3], plant.fric[4]
+    nsub = max(1, math.ceil(dt / timestep - 1e-9))
+    model.opt.timestep = dt / nsub
+    q0 = traj.q[0]
+    data.qpos[:] = q0
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
+    qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
+    step = mujoco.mj_step
+    tanh, rint = math.tanh, round
+    two_pi = 2.0 * math.pi
+    qp0, qp1 = float(q0[0]), float(q0[1])
+    y0 = y1 = 0.0
+    q_true = np.empty((n, 2))
+    q_meas = np.empty((n, 2))
+    tau = np.empty((n, 2))
+
+    def chain(v, j):
+        vv = v if math.isfinite(v) else 0.0
+        code = min(max(rint(vv / lsb), -half), half - 1.0)
+        vb = e[3 + j] * code * lsb
+        vd = (e[9 + j] * (vb - e[5 + j]) if vb >= e[5 + j]
+              else e[11 + j] * (vb - e[7 + j]) if vb <= e[7 + j] else 0.0)
+        i = min(max(e[13 + j] * vd, -e[15 + j]), e[15 + j])
+        return e[17 + j] * i
+
+    for k in range(n):
+        x0, x1 = qpos[0], qpos[1]
+        q_true[k] = (x0, x1)
+        m0 = two_pi * rint(x0 * cpr0 / two_pi + noise[k][0]) / cpr0
+        m1 = two_pi * rint(x1 * cpr1 / two_pi + noise[k][1]) / cpr1
+        q_meas[k] = (m0, m1)
+        y0 += a_rc * ((m0 - qp0) / dt_e - y0)
+        y1 += a_rc * ((m1 - qp1) / dt_e - y1)
+        qp0, qp1 = m0, m1
+        e0, e1 = ref_q[k][0] - m0, ref_q[k][1] - m1
+        d0, d1 = ref_qd[k][0] - y0, ref_qd[k][1] - y1
+        v0 = min(max((e0 * R00 + e1 * R01 + d0 * D00 + d1 * D01) / g0 + plan[k][0], -l0), l0)
+        v1 = min(max((e0 * R10 + e1 * R11 + d0 * D10 + d1 * D11) / g1 + plan[k][1], -l1), l1)
+        t0, t1 = chain(v0, 0), chain(v1, 1)
+        tau[k] = (t0, t1)
+        for _ in range(nsub):
+            qfrc[0] = t0 - F1 * tanh(qvel[0] / vc)
+            qfrc[1] = t1 - F2 * tanh(qvel[1] / vc)
+            step(model, data)
+    return q_true, tau, q_meas
+
+
+def bench_mujoco(repeats: int = 5, *, traj=None, reference: bool = True) -> dict:
+    """Benchmark 2: the rigid PD loop stepped by MuJoCo vs viscoarm's compiled path.
+
+    Returns
+    -------
+    dict
+        ``mujoco_loop`` (Python loop of mj_step, controller in floats), ``mujoco_protocol``
+        (``run_closed_loop(MujocoArm)``), ``mj_step_only`` (the bare stepping, no controller)
+        and ``fastloop`` (fused compiled loop, whole call and kernel): median times [s];
+        ``ratio_mujoco_loop_over_fastloop``; with ``reference``, ``max_error_rad`` of the
+        mujoco loop and of the fastloop against :func:`tight_reference` on their own held
+        torques, and the RMSE of each run.
+    """
+    import mujoco
+
+    from ..equipment.mujoco_backend import MujocoArm, build_model
+
+    params = load_params("paper")
+    traj = default_trajectory(params) if traj is None else traj
+    cs = make_controller(params, traj, feedback="pd")
+    n = len(traj.t)
+    dt = float(traj.t[1] - traj.t[0])
+    res = {}
+    model, data = build_model(params)
+    nsteps = n * max(1, math.ceil(dt / 1e-3 - 1e-9))
+
+    def steps_only():
+        mujoco.mj_resetData(model, data)
+        for _ in range(nsteps):
+            mujoco.mj_step(model, data)
+
+    def mj_loop():
+        res["mujoco"] = mujoco_pd_loop(params, cs, traj, seed=0)
+
+    def mj_protocol():
+        res["protocol"] = run_closed_loop(MujocoArm(params), cs, traj, seed=0)
+
+    def fl():
+        res["fast"] = fast_run(params, cs, traj, seed=0, n_modes=0, describe=False)
+
+    fns = {"mujoco_loop": mj_loop, "fastloop": fl, "mujoco_protocol": mj_protocol,
+           "mj_step_only": steps_only}
+    for f in fns.values():
+        f()
+    timing = interleaved(fns, repeats)
+    kern = []
+    for _ in range(max(1, int(repeats))):
+        fl()
+        kern.append(res["fast"].meta["wall_time_s"])
+    out = {"n_ticks": n, "mj_steps": nsteps, "repeats": int(repeats),
+           "times_s": {k: v["median_s"] for k, v in timing.items()},
+           "fastloop_kernel_s": float(np.median(kern))}
+    out["ratio_mujoco_loop_over_fastloop"] = out["times_s"]["mujoco_loop"] / out["times_s"]["fastloop"]
+    out["ratio_mujoco_loop_over_fastloop_kernel"] = (out["times_s"]["mujoco_loop"]
+                                                     / out["fastloop_kernel_s"])
+    q_mj, tau_mj, qm_mj = res["mujoco"]
+    fast = res["fast"]
+    out["rmse_rad"] = {"mujoco_loop": np.sqrt(np.mean((traj.q - qm_mj) ** 2, axis=0)).tolist(),
+                       "fastloop": fast.rmse().tolist(),
+                       "mujoco_protocol": res["protocol"].rmse().tolist()}
+    if reference:
+        q0 = traj.q[0]
+        ref_mj = tight_reference(params, q0, tau_mj, dt)
+        ref_fast = tight_reference(params, q0, fast.tau, dt)
+        out["max_error_rad"] = {"mujoco_loop": float(np.max(np.abs(q_mj - ref_mj))),
+                                "fastloop": float(np.max(np.abs(fast.q_true - ref_fast)))}
+    return out

@@ -1,0 +1,60 @@
+"""A tight reference for the rigid arm: scipy ``solve_ivp`` (DOP853, rtol 1e-10) on held torques.
+
+Used by the MuJoCo benchmark to give the error of each integrator against the same truth: the
+motor torque of every tick (zero-order held over the tick, as the drive chain holds it) is
+replayed from the run's initial state through ``M(q) qdd + c(q, qd) = tau - B qd - Fc tanh(qd/vc)``
+(:mod:`viscoarm.dynamics.rigid`, :func:`viscoarm.equipment.chain.friction`), restarting the
+integrator at every tick boundary (the torque jumps there).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..params import Params
+
+
+def _rhs_factory(params: Params, tau_m):
+    """Scalar right-hand side of the rigid arm with joint friction (same model as the
+    SimulatedArm with n_modes = 0, written out for speed)."""
+    a, eq = params.arm, params.equipment
+    hub1, J2a, m2L1sq, L1, S2 = a.hub1, a.J2_axis, a.m2_total * a.L1**2, a.L1, a.S2
+    B1, B2 = a.B1, a.B2
+    F1, F2 = eq.coulomb
+    vc = eq.coulomb_velocity
+    T0, T1 = float(tau_m[0]), float(tau_m[1])
+
+    def f(_t, x):
+        th2, w1, w2 = x[1], x[2], x[3]
+        c2, s2 = math.cos(th2), math.sin(th2)
+        h = L1 * S2 * s2
+        m11 = hub1 + J2a + m2L1sq + 2.0 * L1 * S2 * c2
+        m12 = J2a + L1 * S2 * c2
+        m22 = J2a
+        r1 = T0 - B1 * w1 - F1 * math.tanh(w1 / vc) + h * (2.0 * w1 * w2 + w2 * w2)
+        r2 = T1 - B2 * w2 - F2 * math.tanh(w2 / vc) - h * w1 * w1
+        det = m11 * m22 - m12 * m12
+        return [w1, w2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det]
+    return f
+
+
+def tight_reference(params: Params, q0, tau, dt: float, *, rtol: float = 1e-10,
+                    atol: float = 1e-12) -> np.ndarray:
+    """Angles [rad] (n, 2) at the start of every tick for the held torques ``tau`` [N m] (n, 2).
+
+    Row k is the state at t = k dt (row 0 = ``q0``), the same sampling as ``Run.q_true``.
+    """
+    tau = np.asarray(tau, float)
+    n = tau.shape[0]
+    x = np.array([q0[0], q0[1], 0.0, 0.0], float)
+    out = np.empty((n, 2))
+    for k in range(n):
+        out[k] = x[:2]
+        if k == n - 1:
+            break
+        sol = solve_ivp(_rhs_factory(params, tau[k]), (k * dt, (k + 1) * dt), x, method="DOP853",
+                        rtol=rtol, atol=atol)
+        x = sol.y[:, -1]
+    return out

@@ -1,0 +1,233 @@
+"""The benchmark suite of issue 7 (``viscoarm bench``): all five measured in one run.
+
+Each benchmark times its methods side by side (interleaved repetitions, medians) on this
+machine and reports ratios; :func:`aims` compares the numbers with the issue's aims. Numbers are
+what they are: nothing is tuned to pass.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .timing import machine
+
+BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce")
+
+#: the issue's aims
+AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
+        "mc_1000_s": 2.0, "mc_two_worker_speedup": 1.6}
+
+
+def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None,
+                   traj=None, mc_sizes=None, mc_parallel_n=None, svr_kwargs=None,
+                   reproduce_args=("reproduce", "--quick"), progress=None) -> dict:
+    """Run the selected benchmarks and return one JSON-serialisable dict.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer repetitions and smaller Monte Carlo sizes (10, 100; parallel at 200).
+    repeats : int, optional
+        Repetitions (default 5, quick 2).
+    only : sequence of str, optional
+        Subset of :data:`BENCHMARKS`.
+    traj : Trajectory, optional
+        Reference of benchmarks 1-2 (default: the 6 s default reach); tests pass a short one.
+    mc_sizes, mc_parallel_n : optional
+        Monte Carlo sizes (default (10, 100, 1000), quick (10, 100)) and parallel N.
+    svr_kwargs : dict, optional
+        Extra arguments of :func:`viscoarm.learning.bench.bench_svr`.
+    reproduce_args : sequence of str
+        Arguments of the end-to-end command.
+    progress : callable, optional
+        ``progress(name)`` before each benchmark.
+    """
+    sel = list(BENCHMARKS if only is None else only)
+    for s in sel:
+        if s not in BENCHMARKS:
+            from ..errors import ParameterError
+            raise ParameterError(f"--only: expected names from {', '.join(BENCHMARKS)}, got {s!r}")
+    rep = int(repeats if repeats is not None else (2 if quick else 5))
+    out = {"machine": machine(), "quick": bool(quick), "repeats": rep, "results": {},
+           "elapsed_s": {}}
+    for name in sel:
+        if progress:
+            progress(name)
+        t0 = time.perf_counter()
+        if name == "full":
+            from .closedloop import bench_full_controller
+            r = bench_full_controller(rep, traj=traj, include_reference=not quick,
+                                      seeds=0 if quick else 8)
+        elif name == "mujoco":
+            try:
+                import mujoco  # noqa: F401
+            except ImportError:
+                r = {"skipped": "mujoco is not installed (pip install 'viscoarm[mujoco]')"}
+            else:
+                from .closedloop import bench_mujoco
+                r = bench_mujoco(rep, traj=traj)
+        elif name == "svr":
+            try:
+                from ..learning.bench import bench_svr
+            except ImportError as exc:
+                r = {"skipped": f"viscoarm.learning.bench is not available ({exc})"}
+            else:
+                kw = dict(svr_kwargs or ({"n_calls": 500, "n_sklearn_calls": 50,
+                                          "features": ("paper",)} if quick else {}))
+                r = bench_svr(max(rep, 3), **kw)
+        elif name == "montecarlo":
+            from .montecarlo import bench_montecarlo
+            sizes = mc_sizes or ((10, 100) if quick else (10, 100, 1000))
+            pn = mc_parallel_n or (200 if quick else max(sizes))
+            r = bench_montecarlo(sizes, max(1, rep if not quick else 1), parallel_n=pn)
+        else:
+            from .reproduce import bench_reproduce
+            r = bench_reproduce(tuple(reproduce_args))
+        out["results"][name] = r
+        out["elapsed_s"][name] = time.perf_counter() - t0
+    out["aims"] = aims(out["results"])
+    return out
+
+
+def aims(results: dict) -> dict:
+    """Each aim of the issue with the measured value and whether it is met (None: not run)."""
+    a = {}
+    full = results.get("full")
+    if full and "variants" in full:
+        for name, v in full["variants"].items():
+            if name.startswith("fastloop") and "flexible" in name:
+                a[f"full controller 6 s run <= 6 ms: {name} (compiled loop)"] = {
+                    "value_s": v["kernel_s"], "met": v["kernel_s"] <= AIMS["full_controller_s"]}
+                a[f"full controller 6 s run <= 6 ms: {name} (whole call)"] = {
+                    "value_s": v["median_s"], "met": v["median_s"] <= AIMS["full_controller_s"]}
+    mj = results.get("mujoco")
+    if mj and "ratio_mujoco_loop_over_fastloop" in mj:
+        r = mj["ratio_mujoco_loop_over_fastloop"]
+        a["MuJoCo / compiled path >= 20x (same rigid PD loop)"] = {"value": r,
+                                                                   "met": r >= AIMS["mujoco_ratio"]}
+        if "max_error_rad" in mj:
+            e = mj["max_error_rad"]
+            a["accuracy against the tight reference: compiled <= MuJoCo"] = {
+                "value": e, "met": e["fastloop"] <= e["mujoco_loop"]}
+    svr = results.get("svr")
+    if svr and "results" in svr:
+        for feats, v in svr["results"].items():
+            a[f"SVR per tick >= 30x SVR.predict ({feats})"] = {
+                "value": v["speedup_vs_svr_predict"],
+                "met": v["speedup_vs_svr_predict"] >= AIMS["svr_ratio"]
+                and v["max_abs_diff_V"] <= 1e-9}
+    mc = results.get("montecarlo")
+    if mc and "one_worker" in mc:
+        if "1000" in mc["one_worker"]:
+            t = mc["one_worker"]["1000"]["median_s"]
+            a["1000 Monte Carlo runs <= 2 s on one core"] = {"value_s": t,
+                                                           "met": t <= AIMS["mc_1000_s"]}
+        if "fit" in mc and len(mc["one_worker"]) >= 3:
+            r = mc["fit"]["max_rel_residual"]
+            a["Monte Carlo cost linear in N (time = overhead + c N within 10 % at every N)"] = {
+                "value": r, "met": r <= 0.10}
+        if "parallel" in mc:
+            s = mc["parallel"]["speedup"]
+            a["two workers >= 1.6x one"] = {"value": s, "met": s >= AIMS["mc_two_worker_speedup"]}
+    return a
+
+
+def format_report(res: dict) -> str:
+    """Plain-text report of :func:`run_benchmarks` (ratios first, then the details)."""
+    m = res["machine"]
+    L = [f"viscoarm bench ({'quick, ' if res['quick'] else ''}medians of {res['repeats']} "
+         f"interleaved repetitions)",
+         f"machine: {m.get('cpu', m.get('processor'))}, {m.get('cpu_count')} cores, "
+         f"{m.get('platform')}, python {m.get('python')}, numba {m.get('numba')}, "
+         f"mujoco {m.get('mujoco')}, load {m.get('load_average_1min', float('nan')):.2f}", ""]
+    r = res["results"]
+    if "full" in r:
+        f = r["full"]
+        L.append(f"1. full controller ({f['controller']}), {f['duration_s']:.2f} s run, paper "
+                 f"preset, SVR with {f['n_support']} support vectors")
+        L.append(f"   {'variant':<52}{'call [ms]':>10}{'loop [ms]':>10}{'x real time':>13}"
+                 f"{'max|dq| [rad]':>15}")
+        for name, v in f["variants"].items():
+            k = "-" if v["kernel_s"] is None else f"{1e3 * v['kernel_s']:.2f}"
+            rt = v.get("kernel_realtime_factor", v["realtime_factor"])
+            L.append(f"   {name:<52}{1e3 * v['median_s']:>10.2f}{k:>10}{rt:>13.0f}"
+                     f"{v['max_dq_true_rad']:>15.2e}")
+        L.append("   (max|dq|: true angles against the RK4 reference run; 'x real time' uses the "
+                 "compiled loop time where there is one)")
+        st = f.get("seed_statistics")
+        if st:
+            L.append(f"   RMSE over {st['n_seeds']} noise seeds [mrad] (mean +- std; mean difference "
+                     f"to flexible RK4):")
+            for name, v in st.items():
+                if name == "n_seeds":
+                    continue
+                m, sd, d = (1e3 * np.asarray(v[k]) for k in ("rmse_mean_rad", "rmse_std_rad",
+                                                              "mean_diff_vs_rk4_rad"))
+                L.append(f"   {name:<22} link 1 {m[0]:.3f} +- {sd[0]:.3f} ({d[0]:+.3f}), "
+                         f"link 2 {m[1]:.3f} +- {sd[1]:.3f} ({d[1]:+.3f})")
+    if "mujoco" in r:
+        j = r["mujoco"]
+        L.append("")
+        if "skipped" in j:
+            L.append(f"2. MuJoCo: skipped ({j['skipped']})")
+        else:
+            t = j["times_s"]
+            L.append(f"2. rigid arm, PD loop, {j['n_ticks']} ticks, {j['mj_steps']} MuJoCo RK4 steps "
+                     f"of 1 ms")
+            L.append(f"   MuJoCo Python loop {1e3 * t['mujoco_loop']:.1f} ms | compiled "
+                     f"{1e3 * t['fastloop']:.2f} ms (loop {1e3 * j['fastloop_kernel_s']:.2f} ms) | "
+                     f"ratio {j['ratio_mujoco_loop_over_fastloop']:.1f}x "
+                     f"({j['ratio_mujoco_loop_over_fastloop_kernel']:.1f}x loop only)")
+            L.append(f"   mj_step alone {1e3 * t['mj_step_only']:.1f} ms; MuJoCo through the "
+                     f"I/O protocol {1e3 * t['mujoco_protocol']:.1f} ms")
+            if "max_error_rad" in j:
+                e = j["max_error_rad"]
+                L.append(f"   max error vs solve_ivp DOP853 (rtol 1e-10) on the same held torques: "
+                         f"MuJoCo {e['mujoco_loop']:.2e} rad, compiled {e['fastloop']:.2e} rad")
+            rm = j["rmse_rad"]
+            L.append(f"   RMSE MuJoCo {rm['mujoco_loop'][0]:.5f}/{rm['mujoco_loop'][1]:.5f}, "
+                     f"compiled {rm['fastloop'][0]:.5f}/{rm['fastloop'][1]:.5f} rad")
+    if "svr" in r:
+        L.append("")
+        if "skipped" in r["svr"]:
+            L.append(f"3. SVR: skipped ({r['svr']['skipped']})")
+        else:
+            from ..learning.bench import format_bench
+            L.append("3. " + format_bench(r["svr"]).replace("\n", "\n   "))
+    if "montecarlo" in r:
+        c = r["montecarlo"]
+        L.append("")
+        L.append(f"4. Monte Carlo ({c['controller']}, default config), one worker:")
+        for n, v in c["one_worker"].items():
+            L.append(f"   N = {n:>5}: {v['median_s']:.3f} s, {v['runs_per_s']:.0f} runs/s, "
+                     f"{1e3 * v['s_per_run']:.2f} ms/run")
+        L.append(f"   per-run cost largest / next largest N: {c['linearity']:.2f} (1 = linear)")
+        if "fit" in c:
+            L.append(f"   fit: {1e3 * c['fit']['overhead_s']:.1f} ms per study + "
+                     f"{1e3 * c['fit']['s_per_run']:.3f} ms per run (largest residual "
+                     f"{100 * c['fit']['max_rel_residual']:.1f} %)")
+        if "parallel" in c:
+            p = c["parallel"]
+            L.append(f"   N = {p['n']} on {p['workers']} workers: {p['median_s']:.3f} s vs "
+                     f"{p['one_worker_s']:.3f} s: speed-up {p['speedup']:.2f}x")
+    if "reproduce" in r:
+        x = r["reproduce"]
+        L.append("")
+        if "skipped" in x:
+            L.append(f"5. {x['command']}: skipped ({x['skipped']})")
+        else:
+            line = (f"5. {x['command']}: {x['wall_s']:.1f} s end to end, exit code "
+                    f"{x['returncode']}")
+            if "warm_wall_s" in x:
+                line += (f" (cold, fresh folder); warm from its cache {x['warm_wall_s']:.1f} s, "
+                         f"exit code {x['warm_returncode']}")
+            L.append(line)
+    L.append("")
+    L.append("aims:")
+    for name, v in res["aims"].items():
+        val = v.get("value_s", v.get("value"))
+        if isinstance(val, float):
+            val = f"{1e3 * val:.2f} ms" if "value_s" in v and val < 1 else f"{val:.3g}"
+        L.append(f"   [{'met' if v['met'] else 'NOT met'}] {name}: {val}")
+    return "\n".join(L)

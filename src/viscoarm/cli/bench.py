@@ -1,0 +1,50 @@
+"""``viscoarm bench``: the benchmarks of issue 7, measured side by side in one run.
+
+1 full-controller 6 s run (flexible paper arm); 2 MuJoCo vs the compiled path (rigid PD loop,
+with the error of both against a tight reference); 3 SVR fast path vs ``SVR.predict``; 4 Monte
+Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end.
+Prints ratios (medians over interleaved repetitions) and the issue's aims, met or not.
+"""
+from __future__ import annotations
+
+import json
+
+import click
+
+from .main import cli
+
+
+@cli.command("bench")
+@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
+@click.option("--quick", is_flag=True,
+              help="Fewer repetitions, Monte Carlo at N = 10, 100 (parallel 200), no reference "
+                   "path in benchmark 1.")
+@click.option("--repeats", type=click.IntRange(1, None), default=None,
+              help="Repetitions per benchmark (default 5, quick 2).")
+@click.option("--only", default=None, metavar="LIST",
+              help="Comma-separated subset of: full, mujoco, svr, montecarlo, reproduce.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the JSON results to FILE (atomically).")
+def bench(as_json, quick, repeats, only, out_path) -> int:
+    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce."""
+    from rich.console import Console
+
+    from ..bench import format_report, run_benchmarks
+    from ..experiments.io import atomic_write_json
+
+    sel = None if only is None else [s.strip() for s in only.split(",") if s.strip()]
+    err = Console(stderr=True)
+    status = err.status("benchmarking", spinner="dots") if err.is_terminal else None
+    if status:
+        status.start()
+    try:
+        res = run_benchmarks(quick=quick, repeats=repeats, only=sel,
+                             progress=(lambda n: status.update(f"benchmark: {n}")) if status
+                             else None)
+    finally:
+        if status:
+            status.stop()
+    if out_path:
+        atomic_write_json(out_path, res)
+    click.echo(json.dumps(res, indent=1) if as_json else format_report(res))
+    return 0

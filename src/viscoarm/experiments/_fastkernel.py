@@ -1,0 +1,633 @@
+"""numba kernels of the fused closed loop (:mod:`viscoarm.experiments.fastloop`).
+
+One compiled function runs a whole closed-loop run: encoder read (pre-drawn noise), velocity
+estimator, 2x2 feedback, planned feedforward, operator loop, output clip, DA converter, buffer,
+dead zone, servo amplifier limit, torque constant, joint friction and the arm's integrator, tick
+after tick, with the arithmetic of the plain objects written out in the same order
+(:class:`~viscoarm.equipment.simulated.SimulatedArm`, :class:`~viscoarm.control.system.ControlSystem`,
+:mod:`viscoarm.control.operators`, :func:`~viscoarm.experiments.closedloop.run_closed_loop`).
+
+Packed arrays (built in :mod:`.fastloop`):
+
+``eqp`` (float64, 25): [0] DA LSB [V], [1] half = 2^(bits-1), [2] DA range [V],
+[3:5] buffer gain, [5:7] dead-zone right break [V], [7:9] left break [V], [9:11] right slope,
+[11:13] left slope, [13:15] servo gain [A/V], [15:17] current limit [A], [17:19] Kt [N m/A],
+[19:21] encoder counts/rev, [21] h_target [s] (RK4 substep bound), [22] runner dt [s],
+[23] implicit step [s] (ROS2), [24] integrator code (0 RK4, 1 ROS2).
+
+``ctl`` (float64, 17): [0:4] R row-major [N m/rad], [4:8] D row-major [N m s/rad],
+[8:10] chain gain Kt servo buffer [N m/V], [10] RC coefficient a, [11] estimator dt [s],
+[12:14] volt limit [V], [14] operator mode (0 none, 1 coprime, 2 observer, 3 both),
+[15] k, [16] unused.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..equipment.kernels import _deriv_into
+
+INTEGRATOR_CODES = {"rk4": 0, "ros2": 1}
+OPERATOR_CODES = {None: 0, "coprime": 1, "observer": 2, "both": 3}
+
+# ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999, SIAM J Sci Comput 20:1456): gamma = 1 + 1/sqrt(2)
+_ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+
+# a run is stopped (and flagged) when a state component exceeds this magnitude
+_BLOWUP = 1e6
+
+
+# ----------------------------------------------------------------------------------- linear algebra
+@njit(cache=True)
+def lu_factor(A, piv):
+    """In-place LU with partial pivoting of the small square ``A``; row swaps into ``piv``."""
+    n = A.shape[0]
+    for k in range(n):
+        p = k
+        m = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > m:
+                m = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                t = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = t
+        for i in range(k + 1, n):
+            A[i, k] /= A[k, k]
+            f = A[i, k]
+            for j in range(k + 1, n):
+                A[i, j] -= f * A[k, j]
+
+
+@njit(cache=True)
+def lu_solve(A, piv, b):
+    """Solve in place ``A x = b`` with the factors of :func:`lu_factor` (``b`` overwritten)."""
+    n = A.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= A[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= A[i, j] * b[j]
+        b[i] = s / A[i, i]
+
+
+# ----------------------------------------------------------------------------------- integrators
+@njit(cache=True)
+def _rk4_inplace(y, tau_m, fric, c, h, nsub, tmp, k1, k2, k3, k4, B, rhs, L, wk):
+    """``nsub`` classical RK4 steps of ``h`` in place (same arithmetic as kernels.rk4_advance).
+
+    Stops early (returns False) when a state component leaves |x| < 1e6: an unstable step
+    would otherwise overflow inside the next stages (kernels._solve_into then divides by 0)."""
+    m = y.shape[0]
+    dof = m // 2
+    for _ in range(nsub):
+        _deriv_into(y, tau_m, fric, c, dof, k1, B, rhs, L, wk)
+        for i in range(m):
+            tmp[i] = y[i] + 0.5 * h * k1[i]
+        _deriv_into(tmp, tau_m, fric, c, dof, k2, B, rhs, L, wk)
+        for i in range(m):
+            tmp[i] = y[i] + 0.5 * h * k2[i]
+        _deriv_into(tmp, tau_m, fric, c, dof, k3, B, rhs, L, wk)
+        for i in range(m):
+            tmp[i] = y[i] + h * k3[i]
+        _deriv_into(tmp, tau_m, fric, c, dof, k4, B, rhs, L, wk)
+        ok = True
+        for i in range(m):
+            y[i] = y[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not abs(y[i]) < _BLOWUP:
+                ok = False
+        if not ok:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _rigid_accel(th2, t1d, t2d, tau0, tau1, a11, b11, J2a, LS):
+    """Rigid-arm accelerations, the n = 0 branch of ``kernels._accel_into`` written with
+    scalars (same operations in the same order: a11 = (hub1 + J2a) + m2 L1^2, b11 = 2 L1 S2,
+    LS = L1 S2)."""
+    c2 = math.cos(th2)
+    s2 = math.sin(th2)
+    hh = LS * s2
+    m11 = a11 + b11 * c2
+    m12 = J2a + LS * c2
+    m22 = J2a
+    r1 = tau0 + hh * (2.0 * t1d * t2d + t2d * t2d)
+    r2 = tau1 - hh * t1d * t1d
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+@njit(cache=True)
+def _rk4_rigid_inplace(y, tau_m, fric, c, h, nsub):
+    """``nsub`` RK4 steps of the rigid arm (dof 2) in place, scalar code: the same numbers as
+    :func:`_rk4_inplace` (bit for bit, tested) at a third of the cost."""
+    hub1, J2a, m2L1sq, L1, S2 = c[1], c[2], c[3], c[4], c[5]
+    a11 = hub1 + J2a + m2L1sq
+    b11 = 2.0 * L1 * S2
+    LS = L1 * S2
+    B1, B2, F1, F2, vc = fric[0], fric[1], fric[2], fric[3], fric[4]
+    T0, T1 = tau_m[0], tau_m[1]
+    x0, x1, x2, x3 = y[0], y[1], y[2], y[3]
+    for _ in range(nsub):
+        a0, a1 = _rigid_accel(x1, x2, x3, T0 - B1 * x2 - F1 * math.tanh(x2 / vc),
+                              T1 - B2 * x3 - F2 * math.tanh(x3 / vc), a11, b11, J2a, LS)
+        k10, k11, k12, k13 = x2, x3, a0, a1
+        p1 = x1 + 0.5 * h * k11
+        p2 = x2 + 0.5 * h * k12
+        p3 = x3 + 0.5 * h * k13
+        a0, a1 = _rigid_accel(p1, p2, p3, T0 - B1 * p2 - F1 * math.tanh(p2 / vc),
+                              T1 - B2 * p3 - F2 * math.tanh(p3 / vc), a11, b11, J2a, LS)
+        k20, k21, k22, k23 = p2, p3, a0, a1
+        p1 = x1 + 0.5 * h * k21
+        p2 = x2 + 0.5 * h * k22
+        p3 = x3 + 0.5 * h * k23
+        a0, a1 = _rigid_accel(p1, p2, p3, T0 - B1 * p2 - F1 * math.tanh(p2 / vc),
+                              T1 - B2 * p3 - F2 * math.tanh(p3 / vc), a11, b11, J2a, LS)
+        k30, k31, k32, k33 = p2, p3, a0, a1
+        p1 = x1 + h * k31
+        p2 = x2 + h * k32
+        p3 = x3 + h * k33
+        a0, a1 = _rigid_accel(p1, p2, p3, T0 - B1 * p2 - F1 * math.tanh(p2 / vc),
+                              T1 - B2 * p3 - F2 * math.tanh(p3 / vc), a11, b11, J2a, LS)
+        k40, k41, k42, k43 = p2, p3, a0, a1
+        x0 = x0 + (h / 6.0) * (k10 + 2.0 * k20 + 2.0 * k30 + k40)
+        x1 = x1 + (h / 6.0) * (k11 + 2.0 * k21 + 2.0 * k31 + k41)
+        x2 = x2 + (h / 6.0) * (k12 + 2.0 * k22 + 2.0 * k32 + k42)
+        x3 = x3 + (h / 6.0) * (k13 + 2.0 * k23 + 2.0 * k33 + k43)
+    y[0] = x0
+    y[1] = x1
+    y[2] = x2
+    y[3] = x3
+
+
+@njit(cache=True, inline="always")
+def _flex1_accel(th2, dl, t1d, t2d, dld, T0, T1, c):
+    """One-mode accelerations (theta1dd, theta2dd, deltadd): the n = 1 case of
+    ``kernels._accel_into`` written with scalars, the same operations in the same order
+    (bit for bit, tested), Cholesky of the 3x3 mass matrix inline."""
+    hub1, J2a, m2L1sq, L1, S2 = c[1], c[2], c[3], c[4], c[5]
+    v, w, M, Kp, Dp = c[6], c[7], c[8], c[9], c[10]
+    c2 = math.cos(th2)
+    s2 = math.sin(th2)
+    vd = v * dl
+    vdd = v * dld
+    Md = M * dl
+    E = dl * Md
+    Edot = 2.0 * dld * Md
+    a = S2 * c2 - vd * s2
+    da = -S2 * s2 - vd * c2
+    b00 = hub1 + J2a + m2L1sq + 2.0 * L1 * a + E
+    b01 = J2a + L1 * a + E
+    b11 = J2a + E
+    adot = da * t2d - vdd * s2
+    bd0 = (2.0 * L1 * adot + Edot) * t1d + (L1 * adot + Edot) * t2d
+    bd1 = (L1 * adot + Edot) * t1d + Edot * t2d
+    q2 = 2.0 * L1 * da * t1d * t1d + 2.0 * L1 * da * t1d * t2d
+    b02 = L1 * c2 * v + w
+    b12 = w
+    b22 = M
+    bd0 += -L1 * s2 * t2d * v * dld
+    q2 += -2.0 * L1 * s2 * v * t1d * dld
+    r0 = T0 - bd0
+    r1 = T1 - (bd1 - 0.5 * q2)
+    g = (-2.0 * L1 * v * s2 + 2.0 * Md) * t1d * t1d \
+        + 2.0 * (-L1 * v * s2 + 2.0 * Md) * t1d * t2d + 2.0 * Md * t2d * t2d
+    r2 = -(-L1 * s2 * t2d * v * t1d - 0.5 * g) - Kp * dl - Dp * dld
+    # Cholesky of the 3x3 SPD matrix (same order as kernels._solve_into)
+    l00 = math.sqrt(b00)
+    l10 = b01 / l00
+    l11 = math.sqrt(b11 - l10 * l10)
+    l20 = b02 / l00
+    l21 = (b12 - l20 * l10) / l11
+    l22 = math.sqrt(b22 - l20 * l20 - l21 * l21)
+    y0 = r0 / l00
+    y1 = (r1 - l10 * y0) / l11
+    y2 = (r2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return x0, x1, x2
+
+@njit(cache=True)
+def _rk4_flex1_inplace(y, tau_m, fric, c, h, nsub):
+    """``nsub`` RK4 steps of the one-mode arm (dof 3) in place, scalar code: the same numbers
+    as :func:`_rk4_inplace` (bit for bit, tested) at about a quarter of the cost. Returns False
+    (stopped) when a state component leaves |x| < 1e6."""
+    B1, B2, F1, F2, vc = fric[0], fric[1], fric[2], fric[3], fric[4]
+    T0, T1 = tau_m[0], tau_m[1]
+    x0, x1, x2, x3, x4, x5 = y[0], y[1], y[2], y[3], y[4], y[5]
+    ok = True
+    for _ in range(nsub):
+        a0, a1, a2 = _flex1_accel(x1, x2, x3, x4, x5, T0 - B1 * x3 - F1 * math.tanh(x3 / vc),
+                                  T1 - B2 * x4 - F2 * math.tanh(x4 / vc), c)
+        k10, k11, k12, k13, k14, k15 = x3, x4, x5, a0, a1, a2
+        p1 = x1 + 0.5 * h * k11
+        p2 = x2 + 0.5 * h * k12
+        p3 = x3 + 0.5 * h * k13
+        p4 = x4 + 0.5 * h * k14
+        p5 = x5 + 0.5 * h * k15
+        a0, a1, a2 = _flex1_accel(p1, p2, p3, p4, p5, T0 - B1 * p3 - F1 * math.tanh(p3 / vc),
+                                  T1 - B2 * p4 - F2 * math.tanh(p4 / vc), c)
+        k20, k21, k22, k23, k24, k25 = p3, p4, p5, a0, a1, a2
+        p1 = x1 + 0.5 * h * k21
+        p2 = x2 + 0.5 * h * k22
+        p3 = x3 + 0.5 * h * k23
+        p4 = x4 + 0.5 * h * k24
+        p5 = x5 + 0.5 * h * k25
+        a0, a1, a2 = _flex1_accel(p1, p2, p3, p4, p5, T0 - B1 * p3 - F1 * math.tanh(p3 / vc),
+                                  T1 - B2 * p4 - F2 * math.tanh(p4 / vc), c)
+        k30, k31, k32, k33, k34, k35 = p3, p4, p5, a0, a1, a2
+        p1 = x1 + h * k31
+        p2 = x2 + h * k32
+        p3 = x3 + h * k33
+        p4 = x4 + h * k34
+        p5 = x5 + h * k35
+        a0, a1, a2 = _flex1_accel(p1, p2, p3, p4, p5, T0 - B1 * p3 - F1 * math.tanh(p3 / vc),
+                                  T1 - B2 * p4 - F2 * math.tanh(p4 / vc), c)
+        k40, k41, k42, k43, k44, k45 = p3, p4, p5, a0, a1, a2
+        x0 = x0 + (h / 6.0) * (k10 + 2.0 * k20 + 2.0 * k30 + k40)
+        x1 = x1 + (h / 6.0) * (k11 + 2.0 * k21 + 2.0 * k31 + k41)
+        x2 = x2 + (h / 6.0) * (k12 + 2.0 * k22 + 2.0 * k32 + k42)
+        x3 = x3 + (h / 6.0) * (k13 + 2.0 * k23 + 2.0 * k33 + k43)
+        x4 = x4 + (h / 6.0) * (k14 + 2.0 * k24 + 2.0 * k34 + k44)
+        x5 = x5 + (h / 6.0) * (k15 + 2.0 * k25 + 2.0 * k35 + k45)
+        if not (abs(x0) < _BLOWUP and abs(x1) < _BLOWUP and abs(x2) < _BLOWUP
+                and abs(x3) < _BLOWUP and abs(x4) < _BLOWUP and abs(x5) < _BLOWUP):
+            ok = False
+            break
+    y[0] = x0
+    y[1] = x1
+    y[2] = x2
+    y[3] = x3
+    y[4] = x4
+    y[5] = x5
+    return ok
+
+
+@njit(cache=True)
+def _deriv_fast(x, tau_m, fric, c, dof, out, B, rhs, L, wk):
+    """``kernels._deriv_into`` with the scalar kernels for dof 2 and 3 (same numbers)."""
+    if dof == 2 or dof == 3:
+        t0 = tau_m[0] - fric[0] * x[dof] - fric[2] * math.tanh(x[dof] / fric[4])
+        t1 = tau_m[1] - fric[1] * x[dof + 1] - fric[3] * math.tanh(x[dof + 1] / fric[4])
+        for i in range(dof):
+            out[i] = x[dof + i]
+        if dof == 2:
+            a0, a1 = _rigid_accel(x[1], x[2], x[3], t0, t1, c[1] + c[2] + c[3],
+                                  2.0 * c[4] * c[5], c[2], c[4] * c[5])
+            out[2] = a0
+            out[3] = a1
+        else:
+            a0, a1, a2 = _flex1_accel(x[1], x[2], x[3], x[4], x[5], t0, t1, c)
+            out[3] = a0
+            out[4] = a1
+            out[5] = a2
+        return
+    _deriv_into(x, tau_m, fric, c, dof, out, B, rhs, L, wk)
+
+
+@njit(cache=True)
+def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, piv, B, rhs, L, wk):
+    """``nsub`` steps of ``h`` of the ROS2 Rosenbrock-W method in place.
+
+    ``W = I - gamma h J`` with ``J`` the finite-difference Jacobian at the start of the call of
+    the dynamics with friction ``fric_j`` (viscous only: the Coulomb tanh is left explicit so
+    that a Jacobian frozen over the tick does not damp it wrongly)::
+
+        W k1 = f(y),   W k2 = f(y + h k1) - 2 k1,   y+ = y + 3/2 h k1 + 1/2 h k2.
+
+    Second order for any J (W-method), L-stable for the exact J.
+    """
+    m = y.shape[0]
+    dof = m // 2
+    g = _ROS2_GAMMA
+    _deriv_fast(y, tau_m, fric_j, c, dof, f0, B, rhs, L, wk)
+    for j in range(m):
+        d = 1e-7 * (1.0 + abs(y[j]))
+        for i in range(m):
+            tmp[i] = y[i]
+        tmp[j] += d
+        _deriv_fast(tmp, tau_m, fric_j, c, dof, f1, B, rhs, L, wk)
+        for i in range(m):
+            W[i, j] = -g * h * (f1[i] - f0[i]) / d
+        W[j, j] += 1.0
+    lu_factor(W, piv)
+    for _ in range(nsub):
+        _deriv_fast(y, tau_m, fric, c, dof, k1, B, rhs, L, wk)
+        lu_solve(W, piv, k1)
+        for i in range(m):
+            tmp[i] = y[i] + h * k1[i]
+        _deriv_fast(tmp, tau_m, fric, c, dof, f1, B, rhs, L, wk)
+        for i in range(m):
+            k2[i] = f1[i] - 2.0 * k1[i]
+        lu_solve(W, piv, k2)
+        ok = True
+        for i in range(m):
+            y[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+            if not abs(y[i]) < _BLOWUP:
+                ok = False
+        if not ok:
+            return False
+    return True
+
+
+@njit(cache=True)
+def ros2_advance(x, tau_m, fric, fric_j, c, h, nsub):
+    """Allocating wrapper of :func:`_ros2_inplace` (tests): new state after ``nsub`` steps."""
+    m = x.shape[0]
+    dof = m // 2
+    y = x.copy()
+    _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, np.empty(m), np.empty(m), np.empty(m),
+                  np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m, np.int64),
+                  np.zeros((dof, dof)), np.zeros(dof), np.zeros((dof, dof)), np.zeros(dof))
+    return y
+
+
+# ----------------------------------------------------------------------------------- LTI operator
+@njit(cache=True)
+def _lti_step(b, a, z, x0, x1, out):
+    """One tick of two SISO filters in direct form II transposed (LTIOperator.step):
+    inputs (x0, x1), states ``z`` (2, nb - 1) updated, outputs into ``out`` (2,)."""
+    nz = z.shape[1]
+    for j in range(2):
+        x = x0 if j == 0 else x1
+        if nz == 0:
+            out[j] = b[j, 0] * x
+            continue
+        yj = b[j, 0] * x + z[j, 0]
+        for i in range(nz - 1):
+            z[j, i] = z[j, i + 1] + (b[j, i + 1] * x - a[j, i + 1] * yj)
+        z[j, nz - 1] = 0.0 + (b[j, nz] * x - a[j, nz] * yj)
+        out[j] = yj
+
+
+# ----------------------------------------------------------------------------------- chain
+@njit(cache=True)
+def _write(v0, v1, eqp, tau_m):
+    """DA -> buffer -> dead zone -> servo amplifier (limit) -> Kt (chain.motor_torque);
+    motor torque into ``tau_m`` (2,), returns the status bit mask."""
+    status = 0
+    lsb = eqp[0]
+    half = eqp[1]
+    for j in range(2):
+        v = v0 if j == 0 else v1
+        if not math.isfinite(v) or abs(v) > eqp[2]:
+            status |= 2
+        vv = v if math.isfinite(v) else 0.0
+        code = np.rint(vv / lsb)
+        if code < -half:
+            code = -half
+        elif code > half - 1.0:
+            code = half - 1.0
+        v_da = code * lsb
+        vb = eqp[3 + j] * v_da
+        if vb >= eqp[5 + j]:
+            vd = eqp[9 + j] * (vb - eqp[5 + j])
+        elif vb <= eqp[7 + j]:
+            vd = eqp[11 + j] * (vb - eqp[7 + j])
+        else:
+            vd = 0.0
+        i = eqp[13 + j] * vd
+        lim = eqp[15 + j]
+        if abs(i) >= lim:
+            status |= 1
+        if i < -lim:
+            i = -lim
+        elif i > lim:
+            i = lim
+        tau_m[j] = eqp[17 + j] * i
+    return status
+
+
+@njit(cache=True)
+def _clip(x, lo, hi):
+    if x < lo:
+        return lo
+    if x > hi:
+        return hi
+    return x
+
+
+# ----------------------------------------------------------------------------------- the loop
+@njit(cache=True)
+def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
+                Sb, Sa, SPb, SPa, u_limit, q_meas, q_true, qd_est, volts, v_fb, v_op, tau,
+                status):
+    """Run the fused closed loop; fills the per-tick logs (n, 2) / (n,) and returns
+    ``(ticks_done, flag)`` with flag 0 ok, 1 non-finite or blown-up state (run stopped).
+
+    ``nsub`` (n,) int64: substeps of tick k (the SimulatedArm rule for RK4, or the implicit
+    step count for ROS2); ``noise`` (n + 1, 2) [counts]: the encoder noise of the reads in
+    order (reset, ticks 1..n-1, final).
+    """
+    n = ref_q.shape[0]
+    m = x0.shape[0]
+    dof = m // 2
+    y = x0.copy()
+    tmp = np.empty(m)
+    k1 = np.empty(m)
+    k2 = np.empty(m)
+    k3 = np.empty(m)
+    k4 = np.empty(m)
+    W = np.empty((m, m))
+    piv = np.empty(m, np.int64)
+    B = np.zeros((dof, dof))
+    L = np.zeros((dof, dof))
+    rhs = np.zeros(dof)
+    wk = np.zeros(dof)
+    tau_m = np.zeros(2)
+    s_y = np.zeros(2)
+    sp_out = np.zeros(2)
+    zS = np.zeros((2, Sb.shape[1] - 1))
+    zSP = np.zeros((2, SPb.shape[1] - 1))
+    cpr0, cpr1 = eqp[19], eqp[20]
+    two_pi = 2.0 * np.pi
+    h_target, dt, h_imp, integ = eqp[21], eqp[22], eqp[23], int(eqp[24])
+    R00, R01, R10, R11 = ctl[0], ctl[1], ctl[2], ctl[3]
+    D00, D01, D10, D11 = ctl[4], ctl[5], ctl[6], ctl[7]
+    g0, g1 = ctl[8], ctl[9]
+    a_rc, dt_est = ctl[10], ctl[11]
+    lim0, lim1 = ctl[12], ctl[13]
+    mode = int(ctl[14])
+    kk = ctl[15]
+    qp0 = x0[0]          # velocity estimator state: previous angle (reset(q0)) and output
+    qp1 = x0[1]
+    ye0 = 0.0
+    ye1 = 0.0
+    qo0 = x0[0]          # operator reference posture q0
+    qo1 = x0[1]
+    st = 0
+    t_dev = 0.0
+    flag = 0
+    done = 0
+    for k in range(n):
+        # ---- read (encoder counts with the k-th noise sample) ----
+        q_true[k, 0] = y[0]
+        q_true[k, 1] = y[1]
+        if k > 0:
+            tau[k - 1, 0] = tau_m[0]
+            tau[k - 1, 1] = tau_m[1]
+        cnt0 = np.rint(y[0] * cpr0 / two_pi + noise[k, 0])
+        cnt1 = np.rint(y[1] * cpr1 / two_pi + noise[k, 1])
+        q0m = two_pi * cnt0 / cpr0
+        q1m = two_pi * cnt1 / cpr1
+        q_meas[k, 0] = q0m
+        q_meas[k, 1] = q1m
+        status[k] = st
+        # ---- controller: velocity estimate, feedback, feedforward, operator, clip ----
+        xd0 = (q0m - qp0) / dt_est
+        xd1 = (q1m - qp1) / dt_est
+        ye0 = ye0 + a_rc * (xd0 - ye0)
+        ye1 = ye1 + a_rc * (xd1 - ye1)
+        qp0 = q0m
+        qp1 = q1m
+        qd_est[k, 0] = ye0
+        qd_est[k, 1] = ye1
+        e0 = ref_q[k, 0] - q0m
+        e1 = ref_q[k, 1] - q1m
+        ed0 = ref_qd[k, 0] - ye0
+        ed1 = ref_qd[k, 1] - ye1
+        tc0 = (e0 * R00 + e1 * R01) + (ed0 * D00 + ed1 * D01)
+        tc1 = (e0 * R10 + e1 * R11) + (ed0 * D10 + ed1 * D11)
+        vc0 = tc0 / g0
+        vc1 = tc1 / g1
+        vf0 = plan[k, 0]
+        vf1 = plan[k, 1]
+        vo0 = 0.0
+        vo1 = 0.0
+        if mode != 0:
+            r0 = tc0 + vf0 * g0
+            r1 = tc1 + vf1 * g1
+            _lti_step(Sb, Sa, zS, q0m - qo0, q1m - qo1, s_y)
+            if mode == 1 or mode == 3:
+                us0 = (r0 - kk * s_y[0]) / (1.0 - kk)
+                us1 = (r1 - kk * s_y[1]) / (1.0 - kk)
+            else:
+                us0 = r0
+                us1 = r1
+            if mode == 2 or mode == 3:
+                pk0 = zSP[0, 0] if zSP.shape[1] > 0 else 0.0
+                pk1 = zSP[1, 0] if zSP.shape[1] > 0 else 0.0
+                u0 = us0 - (s_y[0] - pk0)
+                u1 = us1 - (s_y[1] - pk1)
+            else:
+                u0 = us0
+                u1 = us1
+            u0 = _clip(u0, -u_limit[0], u_limit[0])
+            u1 = _clip(u1, -u_limit[1], u_limit[1])
+            _lti_step(SPb, SPa, zSP, u0, u1, sp_out)
+            vo0 = (u0 - r0) / g0
+            vo1 = (u1 - r1) / g1
+        v0 = _clip(vc0 + vf0 + vo0, -lim0, lim0)
+        v1 = _clip(vc1 + vf1 + vo1, -lim1, lim1)
+        volts[k, 0] = v0
+        volts[k, 1] = v1
+        v_fb[k, 0] = vc0
+        v_fb[k, 1] = vc1
+        v_op[k, 0] = vo0
+        v_op[k, 1] = vo1
+        # ---- write, then let the arm run to (k + 1) dt ----
+        st = _write(v0, v1, eqp, tau_m)
+        t_next = (k + 1) * dt
+        span = t_next - t_dev
+        if span > 1e-12:
+            ns = nsub[k]
+            h = span / ns
+            if integ == 0 and dof == 2:
+                _rk4_rigid_inplace(y, tau_m, fric, c, h, ns)
+            elif integ == 0 and dof == 3:
+                _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
+            elif integ == 0:
+                _rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk)
+            else:
+                _ros2_inplace(y, tau_m, fric, fric_j, c, h, ns, tmp, k1, k2, k3, k4, W, piv,
+                              B, rhs, L, wk)
+            t_dev = t_next
+        done = k + 1
+        bad = False
+        for i in range(m):
+            if not (abs(y[i]) < _BLOWUP):
+                bad = True
+        if bad:
+            flag = 1
+            break
+    if flag == 0:
+        tau[n - 1, 0] = tau_m[0]
+        tau[n - 1, 1] = tau_m[1]
+    return done, flag
+
+
+@njit(cache=True)
+def closed_loop_many(x0, C, FRIC, FRIC_J, EQP, NSUB, ctl, ref_q, ref_qd, plan, NOISE, Sb, Sa,
+                     SPb, SPa, u_limit, qd_limit, q_lo, q_hi, div_limit, out_rmse, out_flag,
+                     out_maxerr, out_sat):
+    """Run ``N`` closed loops that differ in the plant (rows of C, FRIC, EQP, NSUB, NOISE) and
+    write per-run RMSE (N, 2) [rad], outcome flag (N,), max |e| (N, 2) [rad] and the fraction of
+    ticks with a saturation status (N,).
+
+    Flags: 0 ok, 1 non-finite / blown-up state, 2 diverged (max |e| > ``div_limit`` [rad]),
+    3 fault (at some tick the true angle left [q_lo, q_hi] [rad] or the velocity estimate
+    exceeded ``qd_limit`` [rad/s]).
+    """
+    N = C.shape[0]
+    n = ref_q.shape[0]
+    q_meas = np.empty((n, 2))
+    q_true = np.empty((n, 2))
+    qd_est = np.empty((n, 2))
+    volts = np.empty((n, 2))
+    v_fb = np.empty((n, 2))
+    v_op = np.empty((n, 2))
+    tau = np.empty((n, 2))
+    status = np.empty(n, np.int64)
+    for r in range(N):
+        done, flag = closed_loop(x0, C[r], FRIC[r], FRIC_J[r], EQP[r], NSUB[r], ctl, ref_q,
+                                 ref_qd, plan, NOISE[r], Sb, Sa, SPb, SPa, u_limit, q_meas,
+                                 q_true, qd_est, volts, v_fb, v_op, tau, status)
+        s0 = 0.0
+        s1 = 0.0
+        m0 = 0.0
+        m1 = 0.0
+        nsat = 0
+        fault = False
+        for k in range(done):
+            e0 = ref_q[k, 0] - q_meas[k, 0]
+            e1 = ref_q[k, 1] - q_meas[k, 1]
+            s0 += e0 * e0
+            s1 += e1 * e1
+            m0 = max(m0, abs(e0))
+            m1 = max(m1, abs(e1))
+            if status[k] != 0:
+                nsat += 1
+            for j in range(2):
+                if (q_true[k, j] < q_lo[j] or q_true[k, j] > q_hi[j]
+                        or abs(qd_est[k, j]) > qd_limit[j]):
+                    fault = True
+        out_rmse[r, 0] = math.sqrt(s0 / n) if flag == 0 else np.nan
+        out_rmse[r, 1] = math.sqrt(s1 / n) if flag == 0 else np.nan
+        out_maxerr[r, 0] = m0
+        out_maxerr[r, 1] = m1
+        out_sat[r] = nsat / max(done, 1)
+        if flag != 0:
+            out_flag[r] = 1
+        elif m0 > div_limit or m1 > div_limit:
+            out_flag[r] = 2
+        elif fault:
+            out_flag[r] = 3
+        else:
+            out_flag[r] = 0

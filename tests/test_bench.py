@@ -1,0 +1,106 @@
+"""The benchmarks run (tiny sizes) and compare like with like; timings are not asserted."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from viscoarm.bench import BENCHMARKS, aims, format_report, run_benchmarks
+from viscoarm.bench.reference import tight_reference
+from viscoarm.bench.reproduce import bench_reproduce
+from viscoarm.cli.main import main
+from viscoarm.control.system import make_controller
+from viscoarm.experiments.fastloop import fast_run
+from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.params import load_params
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params("paper")
+
+
+@pytest.fixture(scope="module")
+def short(params):
+    return default_trajectory(params, t_hold_before=0.1, t_move=0.3, t_hold_after=0.1)
+
+
+@pytest.fixture(scope="module")
+def results(short):
+    return run_benchmarks(quick=True, repeats=1, traj=short, mc_sizes=(3, 6), mc_parallel_n=6,
+                          svr_kwargs={"n_train": 100, "n_calls": 20, "n_sklearn_calls": 5,
+                                      "features": ("paper",)},
+                          reproduce_args=("--version",))
+
+
+def test_all_benchmarks_run(results):
+    assert set(results["results"]) == set(BENCHMARKS)
+    full = results["results"]["full"]["variants"]
+    assert {"fastloop rk4 (flexible)", "fastloop ros2 1 ms (flexible)",
+            "fastloop rk4 (rigid)"} <= set(full)
+    for v in full.values():
+        assert v["median_s"] > 0 and v["kernel_s"] > 0 and np.all(np.isfinite(v["rmse_rad"]))
+    assert full["fastloop rk4 (flexible)"]["max_dq_true_rad"] == 0.0
+    mc = results["results"]["montecarlo"]
+    assert set(mc["one_worker"]) == {"3", "6"} and mc["parallel"]["workers"] == 2
+    svr = results["results"]["svr"]["results"]["paper"]
+    assert svr["max_abs_diff_V"] <= 1e-9
+    rep = results["results"]["reproduce"]
+    assert rep["returncode"] == 0 and rep["wall_s"] > 0
+    json.dumps(results)                       # JSON-serialisable as --json prints it
+
+
+def test_mujoco_benchmark_runs_the_same_loop(results):
+    mj = results["results"]["mujoco"]
+    rm = mj["rmse_rad"]
+    np.testing.assert_allclose(rm["mujoco_loop"], rm["mujoco_protocol"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rm["mujoco_loop"], rm["fastloop"], rtol=0.1)
+    e = mj["max_error_rad"]
+    assert 0 < e["fastloop"] < 1e-4 and 0 < e["mujoco_loop"] < 2e-3
+
+
+def test_report_and_aims(results):
+    text = format_report(results)
+    for key in ("1. full controller", "2. rigid arm", "3. SVR", "4. Monte Carlo", "5. viscoarm",
+                "aims:"):
+        assert key in text
+    a = aims(results["results"])
+    assert any("MuJoCo" in k for k in a) and any("SVR" in k for k in a)
+    assert all(isinstance(v["met"], bool) for v in a.values())
+
+
+def test_tight_reference_agrees_with_fine_rk4(params, short):
+    """The reference integrator against the compiled RK4 of the same held torques: the two
+    agree to the RK4 error, which shrinks with the step (independent truth, not the same code)."""
+    cs = make_controller(params, short, feedback="pd")
+    run = fast_run(params, cs, short, seed=0, n_modes=0, describe=False)
+    ref = tight_reference(params, short.q[0], run.tau, 0.01)
+    err = np.max(np.abs(run.q_true - ref))
+    assert err < 1e-4
+    from viscoarm.equipment.kernels import rk4_advance
+    from viscoarm.equipment.simulated import SimulatedArm
+    arm = SimulatedArm(params, n_modes=0)
+    x = np.array([*short.q[0], 0.0, 0.0])
+    fine = [x[:2].copy()]
+    for k in range(len(short.t) - 1):
+        x = rk4_advance(x, run.tau[k], arm._fric, arm._consts, 0.01 / 200, 200)
+        fine.append(x[:2].copy())
+    assert np.max(np.abs(np.array(fine) - ref)) < 1e-8 < err
+
+
+def test_reproduce_skipped_when_missing(monkeypatch):
+    import viscoarm.bench.reproduce as r
+    monkeypatch.setattr(r, "reproduce_available", lambda: False)
+    out = bench_reproduce()
+    assert "skipped" in out
+    out = bench_reproduce(("--help",), check_command=True)
+    assert out["returncode"] == 0
+
+
+def test_cli_bench(capsys):
+    assert main(["bench", "--only", "svr", "--quick", "--repeats", "1", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert list(res["results"]) == ["svr"]
+    assert main(["bench", "--only", "gpu"]) == 2
+    assert "--only" in capsys.readouterr().err
