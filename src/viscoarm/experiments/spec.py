@@ -70,18 +70,29 @@ class RunSpec:
         return dataclasses.replace(self, **kw)
 
 
-def execute(spec: RunSpec):
-    """Run ``spec`` on the simulated equipment and return the :class:`Run`."""
+def execute(spec: RunSpec, *, fast: bool = True):
+    """Run ``spec`` on the simulated equipment and return the :class:`Run`.
+
+    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`,
+    RK4, the same numbers as the reference path to 1e-9, tested); ``fast=False`` the reference
+    path: :func:`run_closed_loop` driving :class:`SimulatedArm` through the I/O protocol.
+    """
     from ..control.system import make_controller
 
     ctrl = make_controller(spec.params, spec.traj, feedforward=spec.feedforward,
                            feedback=spec.feedback, k=spec.k)
     plant = spec.plant_params or spec.params
+    meta = {"tags": dict(spec.tags), "k": spec.k, "plant": plant.name,
+            "path": "fast" if fast else "reference"}
+    if fast:
+        from .fastloop import fast_run
+        run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,
+                       label=spec.label, meta=meta, describe=False)
+        run.meta["params"] = spec.params.to_dict()
+        return run
     dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
-    run = run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
-                          label=spec.label, meta={"tags": dict(spec.tags), "k": spec.k,
-                                                  "plant": plant.name})
-    return run
+    return run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
+                           label=spec.label, meta=meta)
 
 
 def execute_rmse(spec: RunSpec) -> list:
