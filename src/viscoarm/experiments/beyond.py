@@ -82,24 +82,24 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
     tests = test_trajectories(params, quick=quick)
     ds_target = collect_training_data(params, target, seed=seed, n_modes=n_modes)
     ds_excite = collect_training_data(params, excite, seed=seed + 100, n_modes=n_modes)
-    tasks, keys = [], []
+    members = {"none": "none", "mechanical": "mechanical"}
+    info = {"none": ("-", "-", "-"), "mechanical": ("-", "-", "-")}
+    for name, feats, training, gamma, resid in LEARNERS:   # fit once, test everywhere
+        ds = ds_target if training == "target" else ds_excite
+        members[name] = train_feedforward(ds, C=C, features=feats, gamma=gamma,
+                                          epsilon=DEFAULT_EPSILON,
+                                          residual_params=params if resid else None)
+        info[name] = (feats, training, gamma)
+    specs, keys = [], []
     for traj in tests:
-        for base in ("none", "mechanical"):
-            spec = RunSpec(params=params, traj=traj, feedforward=base, k=k, seed=3000 + seed,
-                           n_modes=n_modes, label=base)
-            tasks.append((spec, None, None))
-            keys.append((base, base, "-", "-", traj.name, True))
-        for name, feats, training, gamma, resid in LEARNERS:
-            ds = ds_target if training == "target" else ds_excite
-            seen = training == "target" and traj.name == target.name
-            spec = RunSpec(params=params, traj=traj, k=k, seed=3000 + seed, n_modes=n_modes,
-                           label=name)
-            tasks.append((spec, ds, {"C": C, "features": feats, "gamma": gamma,
-                                     "epsilon": DEFAULT_EPSILON,
-                                     "residual_params": params if resid else None}))
+        for name, ff in members.items():
+            feats, training, gamma = info[name]
+            seen = (name in ("none", "mechanical") or
+                    (training == "target" and traj.name == target.name))
+            specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=k, seed=3000 + seed,
+                                 n_modes=n_modes, label=name))
             keys.append((name, feats, training, gamma, traj.name, seen))
-    from .svr_study import _ff_task
-    runs = run_tasks(_ff_task, tasks, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
+    runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     rows, out_runs = [], {}
     for (name, feats, training, gamma, tname, seen), run in zip(keys, runs):
         rows.append({"learner": name, "features": feats, "training": training, "gamma": gamma,
