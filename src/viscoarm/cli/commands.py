@@ -2,6 +2,7 @@
 from .main import cli  # noqa: F401
 from . import bench  # noqa: F401
 from . import montecarlo  # noqa: F401
+from . import reproduce  # noqa: F401
 from . import run  # noqa: F401
 from . import simulate  # noqa: F401
 from . import train  # noqa: F401

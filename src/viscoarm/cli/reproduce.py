@@ -1,0 +1,46 @@
+"""``viscoarm reproduce``: the paper's whole study in one command (issue 6).
+
+Writes DIR (default ``./viscoarm-results``): results.json, report.html, figures/, runs/,
+datasets/, models/ and the stage cache (see :mod:`viscoarm.report.reproduce`). Run again with
+the same arguments on the same folder, it reuses every finished stage. Bad input (missing preset
+file, negative seed, --out naming a file) -> one line ``viscoarm: error: ...``, exit code 2; a
+stage that fails -> the report is still written, marked incomplete, exit code 1.
+"""
+from __future__ import annotations
+
+import click
+
+from .main import cli
+
+
+@cli.command("reproduce")
+@click.option("--out", "out_dir", default="viscoarm-results", show_default=True,
+              metavar="DIR", help="Output folder (created; reused with its cache if it exists).")
+@click.option("--preset", default="paper", show_default=True, metavar="NAME|FILE",
+              help="Parameter preset (paper, flexible) or a TOML parameter file.")
+@click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
+              help="Study seed (integer >= 0); noise seeds 100*seed + i.")
+@click.option("--quick", is_flag=True,
+              help="Reduced study for a smoke test (1 noise seed, fewer C and k values, rigid "
+                   "arm).")
+@click.option("--jobs", "n_jobs", type=int, default=None, metavar="N",
+              help="Local worker processes (default 1 with --quick, else 2; -1 = all cores).")
+@click.option("--scheduler", default=None, metavar="ADDR",
+              help="Dask scheduler address (tcp://host:8786): run the sweeps on that cluster.")
+def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler) -> int:
+    """Run the paper's study (section 5) on the simulated arm and write the report."""
+    import time
+
+    from rich.console import Console
+
+    from ..report.reproduce import reproduce as run
+    from ..report.terminal import RichReporter, print_summary
+
+    t0 = time.perf_counter()
+    err = Console(stderr=True)
+    with RichReporter(err) as rep:
+        res = run(out_dir, preset=preset, seed=seed, quick=quick, n_jobs=n_jobs,
+                  scheduler=scheduler, reporter=rep)
+    print_summary(res, Console(), out_dir)
+    click.echo(f"total {time.perf_counter() - t0:.1f} s")
+    return 0 if res["complete"] else 1

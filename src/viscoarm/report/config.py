@@ -1,0 +1,237 @@
+"""What the reproduce study runs: :class:`StudyConfig` and :func:`make_config`.
+
+The full study follows the paper (section 5) on the preset's arm; ``quick`` runs the same stages
+on a reduced design for a smoke test (tests, CI):
+
+==========================  ===============================  ==========================
+setting                     full                             quick
+==========================  ===============================  ==========================
+noise seeds                 3 (``100 seed + 0, 1, 2``)       1 (``100 seed``)
+C values (Table 3)          the paper's 7                    100, 1, 0.1, 0.01
+k values (operator sweep)   0, 0.1, ..., 0.8                 0, 0.3, 0.6
+inertia mismatch            x1.0, x0.7, x1.3                 x1.0, x1.3
+assumed modes of link 2     the preset's ``arm.n_modes``     0 (rigid arm, for speed)
+refinement iterations       3                                2
+beyond-the-paper studies    their full design, first         their ``quick`` design
+                            noise seed only
+==========================  ===============================  ==========================
+
+The beyond-the-paper studies (stage 7) compare learners and tuning methods with each other and
+need many runs and fits (the automatic hyperparameter choice alone fits 360 SVRs and runs about
+40 closed loops per noise seed), so they use the first noise seed only. They run on the same arm
+as the paper's experiments (``beyond_n_modes`` = the preset's ``n_modes``; a field of its own so
+that a study can move them to the rigid arm, about twenty times cheaper per run with one mode).
+
+Seeds: the study seed ``s`` gives the sensor-noise seeds ``100 s + i`` of the training runs;
+the studies of :mod:`viscoarm.experiments.svr_study` then test on seed ``1000 + 100 s + i`` so a
+test run never sees its training run's noise. Every random number of the study comes from these.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import __version__
+from ..errors import ParameterError, expect
+from ..params import Params, load_params
+
+#: Bumped when the stage code changes what it stores (invalidates every cache entry).
+REPORT_FORMAT_VERSION = 1
+
+#: Reduced design of ``--quick`` (see the module docstring).
+QUICK_CS = (100.0, 1.0, 0.1, 0.01)
+QUICK_KS = (0.0, 0.3, 0.6)
+QUICK_MISMATCHES = (1.0, 1.3)
+#: Seeds of one study: ``SEED_STRIDE * seed + i``.
+SEED_STRIDE = 100
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """Everything that decides the numbers of one reproduce study.
+
+    Attributes
+    ----------
+    preset : str
+        Preset name or parameter file as given by the user.
+    params : Params
+        The parameters used (for ``quick``: with ``arm.n_modes = 0``).
+    seed : int
+        Study seed (>= 0).
+    quick : bool
+        Reduced design (module docstring).
+    noise_seeds : tuple of int
+        Sensor-noise seeds of the training runs, one dataset each.
+    Cs : tuple of float
+        SVR C values of the C-sweep (Table 3).
+    ks : tuple of float
+        Operator design parameters of the k sweep (0 = no operator loop).
+    mismatches : tuple of float
+        True / modelled inertia of the simulated arm in the operator study [-].
+    refinement_iterations : int
+        Iterations of the iterative refinement study.
+    beyond_quick : bool
+        Run the beyond-the-paper studies with their reduced design.
+    beyond_n_modes : int
+        Assumed modes of link 2 in the beyond-the-paper studies (module docstring).
+    beyond_seeds : tuple of int
+        Noise seeds of the beyond-the-paper studies (the first of ``noise_seeds``).
+    n_jobs : int
+        Local worker processes (not part of the results: the numbers do not depend on it).
+    scheduler : str or None
+        Dask scheduler address (not part of the results either).
+    """
+
+    preset: str
+    params: Params
+    seed: int
+    quick: bool
+    noise_seeds: tuple
+    Cs: tuple
+    ks: tuple
+    mismatches: tuple
+    refinement_iterations: int
+    beyond_quick: bool = False
+    beyond_n_modes: int = 0
+    beyond_seeds: tuple = (0,)
+    n_jobs: int = 1
+    scheduler: str | None = None
+
+    @property
+    def n_modes(self) -> int:
+        """Assumed modes of link 2 in every simulated run [-]."""
+        return int(self.params.arm.n_modes)
+
+    def design(self) -> dict:
+        """The settings that decide the numbers (JSON-serialisable; no n_jobs, no scheduler)."""
+        return {"preset": self.preset, "seed": self.seed, "quick": self.quick,
+                "noise_seeds": list(self.noise_seeds), "Cs": list(self.Cs), "ks": list(self.ks),
+                "mismatches": list(self.mismatches),
+                "refinement_iterations": self.refinement_iterations, "n_modes": self.n_modes,
+                "beyond_quick": self.beyond_quick, "beyond_n_modes": self.beyond_n_modes,
+                "beyond_seeds": list(self.beyond_seeds)}
+
+    def to_dict(self) -> dict:
+        """:meth:`design` plus the execution settings."""
+        return {**self.design(), "n_jobs": self.n_jobs, "scheduler": self.scheduler}
+
+
+def default_jobs(quick: bool) -> int:
+    """Local workers when ``--jobs`` is not given: 1 for ``quick`` (rigid runs of ~50 ms do not
+    pay for starting worker processes), else 2 (or 1 on a one-core machine)."""
+    if quick:
+        return 1
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
+                n_jobs: int | None = None, scheduler: str | None = None) -> StudyConfig:
+    """Validate the user's choices and build the study configuration.
+
+    Parameters
+    ----------
+    preset : str or path
+        Preset name (``"paper"``, ``"flexible"``) or a parameter TOML file.
+    seed : int
+        Study seed, an integer >= 0.
+    quick : bool
+        Reduced design for a smoke test.
+    n_jobs : int, optional
+        Local worker processes (>= 1, or -1 for all cores); default :func:`default_jobs`.
+    scheduler : str, optional
+        Dask scheduler address; overrides ``n_jobs``.
+
+    Raises
+    ------
+    ParameterError
+        One-line message for a bad seed, job count or preset (from ``load_params``).
+    """
+    from ..experiments.operator_study import K_VALUES, MISMATCHES
+    from ..experiments.svr_study import PAPER_CS
+    from ..experiments.trajectories import default_trajectory
+
+    expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed",
+           "an integer >= 0", seed, ParameterError)
+    if n_jobs is None:
+        n_jobs = default_jobs(quick)
+    int_jobs = isinstance(n_jobs, int) and not isinstance(n_jobs, bool)
+    expect(int_jobs and (n_jobs >= 1 or n_jobs == -1), "jobs",
+           "an integer >= 1 (or -1 for all cores)", n_jobs, ParameterError)
+    expect(scheduler is None or (isinstance(scheduler, str) and scheduler.strip() != ""),
+           "scheduler", "a Dask scheduler address such as tcp://host:8786", scheduler,
+           ParameterError)
+    params = load_params(preset)
+    if quick:
+        params = params.replace(**{"arm.n_modes": 0})
+    default_trajectory(params)          # fail now, not in stage 2, if the arm cannot do the reach
+    n_seeds = 1 if quick else 3
+    seeds = tuple(SEED_STRIDE * seed + i for i in range(n_seeds))
+    return StudyConfig(
+        preset=str(preset), params=params, seed=seed, quick=bool(quick),
+        noise_seeds=seeds,
+        Cs=QUICK_CS if quick else tuple(PAPER_CS),
+        ks=QUICK_KS if quick else tuple(K_VALUES),
+        mismatches=QUICK_MISMATCHES if quick else tuple(MISMATCHES),
+        refinement_iterations=2 if quick else 3, beyond_quick=bool(quick),
+        beyond_n_modes=int(params.arm.n_modes), beyond_seeds=seeds[:1], n_jobs=n_jobs,
+        scheduler=scheduler)
+
+
+def canonical_json(obj) -> str:
+    """Deterministic JSON text (sorted keys, no spaces) used for cache keys."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_plain)
+
+
+def _plain(o):
+    import numpy as np
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    if dataclasses.is_dataclass(o):
+        return dataclasses.asdict(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+#: Source files that cannot change a stage's numbers or figures (command line, benchmarks,
+#: hardware and Monte Carlo tools, the report's presentation, redone on every run): left out of
+#: :func:`code_digest` so that editing them keeps the cache.
+DIGEST_EXCLUDE = ("cli/", "bench/", "experiments/montecarlo.py", "experiments/realtime.py",
+                  "experiments/ticklog.py", "equipment/udp.py", "equipment/device_server.py",
+                  "equipment/mujoco_backend.py", "report/html.py", "report/terminal.py",
+                  "report/bench.py", "report/reproduce.py", "report/results.py",
+                  "report/compare.py", "report/schema.py")
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """SHA-256 of the package's source and data files (``viscoarm/**/*.py``, ``*.toml``, less
+    :data:`DIGEST_EXCLUDE`), so that a changed model, controller or study invalidates the cache
+    even without a version bump (a development checkout); computed once per process (~5 ms)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for p in sorted(list(root.rglob("*.py")) + list(root.rglob("*.toml"))):
+        rel = p.relative_to(root).as_posix()
+        if "__pycache__" in p.parts or rel.startswith(DIGEST_EXCLUDE):
+            continue
+        h.update(rel.encode())
+        h.update(b"\0")
+        h.update(p.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def stage_key(stage_id: str, settings: dict, upstream: dict) -> str:
+    """Cache key of a stage: SHA-256 of its settings, its upstream stages' keys, the package
+    version, :func:`code_digest` and :data:`REPORT_FORMAT_VERSION` (hex, 64 digits)."""
+    body = canonical_json({"stage": stage_id, "settings": settings, "upstream": upstream,
+                           "version": __version__, "code": code_digest(),
+                           "format": REPORT_FORMAT_VERSION})
+    return hashlib.sha256(body.encode()).hexdigest()

@@ -1,0 +1,275 @@
+"""``reproduce``: the paper's whole study in one call (issue 6).
+
+Runs the stages of :mod:`viscoarm.report.stages` in order, each taken from the stage cache
+(``DIR/cache``) when a valid entry with the same configuration key exists, else computed and
+stored. Then publishes the outputs::
+
+    DIR/results.json          every table as data (docs/RESULTS.md), written last
+    DIR/results.schema.json   its JSON schema
+    DIR/report.html           self-contained report
+    DIR/figures/*.png         the figures
+    DIR/runs/<stage>/*.csv    one CSV (+ JSON metadata) per closed-loop run
+    DIR/datasets/*.csv        training datasets (+ JSON sidecars)
+    DIR/models/*.npz          SVR model files (viscoarm.learning.save_model format)
+    DIR/cache/                the stage cache (safe to delete: everything is recomputed)
+
+Killed at any point, the folder never holds a ``results.json`` or ``report.html`` that looks
+complete and is not: both are removed before the outputs are republished and written
+atomically at the end (report first, results.json last). A stage that fails (an exception in
+its building blocks) is recorded with its error, the stages that need it are skipped, the
+others still run, and ``results.json`` says ``"complete": false``.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+from pathlib import Path
+
+from ..errors import ParameterError, ViscoarmError
+from ..experiments.io import atomic_write_json, atomic_write_text
+from .cache import StageCache, make_readable, publish
+from .config import StudyConfig, make_config, stage_key
+from .stages import STAGES, StageContext
+
+RESULTS = "results.json"
+REPORT = "report.html"
+SCHEMA_FILE = "results.schema.json"
+MANAGED = ("figures", "runs", "datasets", "models")
+
+
+class NullReporter:
+    """Progress sink that shows nothing (the API default)."""
+
+    def stage_start(self, stage, total):
+        pass
+
+    def stage_progress(self, stage, done):
+        pass
+
+    def stage_end(self, stage, record):
+        pass
+
+
+def check_out_dir(out) -> Path:
+    """``out`` as a Path to a folder that exists or can be created.
+
+    Raises
+    ------
+    ParameterError
+        If ``out`` (or one of its parents) is an existing file.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out: expected a folder (new or existing), got the file "
+                             f"{str(out)!r}")
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ParameterError(f"--out: expected a folder path, got {str(out)!r} under the "
+                                 f"file {str(parent)!r}")
+    return out
+
+
+def check_scheduler(address: str, timeout: str = "3s") -> None:
+    """Fail early, with one line, if the Dask scheduler at ``address`` cannot be reached (else
+    every stage would fail on it in turn)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ParameterError("--scheduler: expected dask[distributed] installed (pip install "
+                             "'viscoarm[dask]'), got ImportError") from None
+    try:
+        client = Client(address, timeout=timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ParameterError(f"--scheduler: expected a reachable Dask scheduler address, got "
+                             f"{address!r} ({exc.__class__.__name__})") from None
+    client.close()
+
+
+def _needs_failed(stage, records: dict) -> str | None:
+    for n in stage.needs:
+        r = records.get(n)
+        if r is None or r["status"] in ("failed", "skipped"):
+            return n
+    return None
+
+
+def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tuple[dict, list]:
+    """Run (or load) every stage; returns ``(entries by id, stage records)``.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+    out : Path
+        Output folder (the cache is ``out / "cache"``).
+    reporter : object, optional
+        ``stage_start(stage, total)``, ``stage_progress(stage, done)``,
+        ``stage_end(stage, record)``.
+    only : sequence of str, optional
+        Run these stages and the stages they need, no others.
+    """
+    from ..experiments.trajectories import default_trajectory
+
+    reporter = reporter or NullReporter()
+    cache = StageCache(out / "cache")
+    traj = default_trajectory(cfg.params)
+    wanted = None
+    if only is not None:
+        wanted = set()
+        by_id = {s.id: s for s in STAGES}
+        todo = list(only)
+        while todo:
+            sid = todo.pop()
+            if sid not in by_id:
+                raise ParameterError(f"stages: expected names among "
+                                     f"{', '.join(by_id)}, got {sid!r}")
+            if sid not in wanted:
+                wanted.add(sid)
+                todo += list(by_id[sid].needs)
+    entries, records, keys = {}, {}, {}
+    for stage in STAGES:
+        if wanted is not None and stage.id not in wanted:
+            continue
+        t0 = time.perf_counter()
+        rec = {"id": stage.id, "number": stage.number, "title": stage.title, "status": None,
+               "wall_s": 0.0, "compute_s": None, "key": "", "error": None}
+        missing = _needs_failed(stage, records)
+        if missing is not None:
+            rec.update(status="skipped", error=f"needs stage {missing!r}, which did not finish")
+            records[stage.id] = rec
+            reporter.stage_start(stage, 1)
+            reporter.stage_end(stage, rec)
+            continue
+        upstream = {n: keys[n] for n in stage.needs}
+        key = stage_key(stage.id, stage.settings(cfg), upstream)
+        keys[stage.id] = key
+        rec["key"] = key
+        entry, why = cache.load(stage.id, key)
+        if entry is not None:
+            reporter.stage_start(stage, 1)
+            reporter.stage_progress(stage, 1)
+            rec.update(status="cached", compute_s=entry.compute_s)
+        else:
+            total = stage.units(cfg)
+            reporter.stage_start(stage, total)
+            folder = cache.begin(stage.id, key)
+            ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
+                               inputs={n: entries[n] for n in stage.needs},
+                               progress=lambda done, _s=stage: reporter.stage_progress(_s, done))
+            try:
+                data = stage.compute(ctx)
+                data = {**data, "runs": ctx.runs, "figures": ctx.figures,
+                        "datasets": ctx.datasets, "models": ctx.models}
+                entry = cache.commit(stage.id, key, _finite(data), time.perf_counter() - t0)
+                rec.update(status="computed", compute_s=entry.compute_s)
+            except KeyboardInterrupt:
+                raise
+            except Exception as exc:      # recorded, reported, the study goes on
+                msg = " ".join(str(exc).split()) or exc.__class__.__name__
+                rec.update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
+                rec["traceback"] = traceback.format_exc(limit=6)
+                entry = None
+        if entry is not None:
+            entries[stage.id] = entry
+        rec["wall_s"] = time.perf_counter() - t0
+        records[stage.id] = rec
+        reporter.stage_end(stage, rec)
+    return entries, list(records.values())
+
+
+def _finite(obj):
+    from .results import finite
+    return finite(obj)
+
+
+def _publish(out: Path, entries: dict) -> None:
+    """Link every artefact of the study into the output folder; drop stale managed files."""
+    keep = set()
+    for sid, e in entries.items():
+        for rel in e.artefacts:
+            top = rel.split("/", 1)[0]
+            if top == "runs":
+                dst = out / "runs" / sid / rel.split("/", 1)[1]
+            else:
+                dst = out / rel
+            publish(e.path(rel), dst)
+            keep.add(dst.resolve())
+    for sub in MANAGED:
+        root = out / sub
+        if not root.is_dir():
+            continue
+        for p in root.rglob("*"):
+            if p.is_file() and p.suffix in (".csv", ".json", ".png", ".npz", ".tmp") \
+                    and p.resolve() not in keep:
+                p.unlink()
+
+
+def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
+              quick: bool = False, n_jobs: int | None = None, scheduler: str | None = None,
+              reporter=None, only=None) -> dict:
+    """Run the study and write the output folder (module docstring); returns results.json's
+    content.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (created if needed; an existing one is reused: its cache too).
+    preset : str
+        Preset name or parameter TOML file.
+    seed : int
+        Study seed (>= 0).
+    quick : bool
+        Reduced study (:mod:`viscoarm.report.config`).
+    n_jobs : int, optional
+        Local workers (default 1 quick, 2 full).
+    scheduler : str, optional
+        Dask scheduler address.
+    reporter : object, optional
+        Progress sink (see :func:`run_stages`); :class:`viscoarm.report.terminal.RichReporter`
+        shows rich progress bars.
+    only : sequence of str, optional
+        Stage ids to run (with what they need); the report then covers those only.
+
+    Raises
+    ------
+    ParameterError
+        Bad preset, seed, job count, output folder or unreachable scheduler (before any stage
+        runs).
+    """
+    from .html import render
+    from .results import build_results
+    from .schema import SCHEMA, validate
+
+    t_start = time.perf_counter()
+    out = check_out_dir(out)
+    cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler)
+    if cfg.scheduler is not None:
+        check_scheduler(cfg.scheduler)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--out: expected a folder that can be created, got {str(out)!r} "
+                             f"({exc.__class__.__name__}: {exc.strerror or exc})")
+    entries, records = run_stages(cfg, out, reporter=reporter, only=only)
+    for name in (RESULTS, REPORT):          # nothing complete-looking while republishing
+        p = out / name
+        if p.exists():
+            p.unlink()
+    _publish(out, entries)
+    from ..experiments.trajectories import default_trajectory
+    traj = default_trajectory(cfg.params)
+    public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
+    results = build_results(cfg, traj, entries, public_records, time.perf_counter() - t_start)
+    errors = validate(results, SCHEMA)
+    if errors:      # our own bug: never write a results.json that breaks its schema
+        raise ViscoarmError("results.json: expected a document valid against its schema, got "
+                            f"{len(errors)} error(s), first: {errors[0]}")
+    atomic_write_json(out / SCHEMA_FILE, SCHEMA)
+    for r in records:                        # tracebacks of failed stages, for debugging
+        if "traceback" in r:
+            atomic_write_text(out / "cache" / "errors" / f"{r['id']}.txt", r["traceback"])
+    results["wall_time_s"] = results["timings"]["total_wall_s"] = time.perf_counter() - t_start
+    atomic_write_text(out / REPORT, render(results, out))
+    atomic_write_json(out / RESULTS, results)
+    for name in (SCHEMA_FILE, REPORT, RESULTS):
+        make_readable(out / name)
+    return results

@@ -1,0 +1,121 @@
+"""Assemble ``results.json`` from the stage results (layout: ``docs/RESULTS.md``).
+
+Public, stable keys: ``table3`` (list of ``{"C": float, "rmse": [link1, link2]}``) and
+``table4`` (list of ``{"feedforward": "none"|"mechanical"|"svr", "rmse": [link1, link2]}``),
+RMSE in rad (paper eq. 60), means over the study's noise seeds. Everything else is described in
+``docs/RESULTS.md`` and checked by :data:`viscoarm.report.schema.SCHEMA`. Numbers that are not
+finite (an unbounded Lipschitz estimate, a diverged run) are written as ``null``.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from .. import __version__
+from . import compare, paper
+from .assumptions import collect_assumptions
+from .stages import STAGE_IDS
+
+FORMAT = "viscoarm-results"
+FORMAT_VERSION = 1
+
+
+def finite(obj):
+    """``obj`` with every non-finite float replaced by None (strict JSON), tuples as lists."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    try:
+        import numpy as np
+        if isinstance(obj, np.generic):
+            return finite(obj.item())
+        if isinstance(obj, np.ndarray):
+            return finite(obj.tolist())
+    except ImportError:  # pragma: no cover
+        pass
+    return obj
+
+
+def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: float) -> dict:
+    """The results.json document.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+    traj : Trajectory
+        The target trajectory (its meta is recorded).
+    entries : dict
+        Stage id -> CacheEntry of every stage that finished (computed or cached).
+    stage_records : list of dict
+        ``{"id", "number", "title", "status", "wall_s", "compute_s", "key", "error"}``.
+    total_wall_s : float
+        Wall time of this invocation so far [s].
+    """
+    from ..experiments.spec import DEFAULT_K
+
+    meta_keys = ("figures", "runs", "datasets", "models")
+    d = {sid: {k: v for k, v in e.data.items() if k not in meta_keys}
+         for sid, e in entries.items()}
+    out = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "version": __version__,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "complete": (len(stage_records) == len(STAGE_IDS)
+                     and all(r["status"] in ("computed", "cached") for r in stage_records)),
+        "study": {**cfg.to_dict(), "trajectory": {"name": traj.name, "n_steps": traj.n_steps,
+                                                  "dt": traj.dt, **traj.meta}},
+        "params": cfg.params.to_dict(),
+        "assumptions": collect_assumptions(cfg.params),
+        "paper": paper.as_json(),
+        "table3": [], "table4": [], "chosen_C": None,
+    }
+    cmp: dict = {}
+    if "viscoelasticity" in d:
+        out["viscoelasticity"] = d["viscoelasticity"]
+    if "training" in d:
+        out["training"] = d["training"]
+    if "c_sweep" in d:
+        c = d["c_sweep"]
+        out["table3"] = [{"C": r["C"], "rmse": r["rmse"]} for r in c["rows"]]
+        out["chosen_C"] = c["chosen_C"]
+        out["c_sweep"] = {k: c[k] for k in ("rows", "chosen_C", "seeds", "test_seeds")}
+        cmp["table3"] = compare.table3(c["rows"], len(c["seeds"]))
+    if "feedforward" in d:
+        f = d["feedforward"]
+        out["table4"] = [{"feedforward": r["feedforward"], "rmse": r["rmse"]} for r in f["rows"]]
+        out["feedforward"] = {k: f[k] for k in ("rows", "C", "seeds")}
+        out["feedforward"]["models"] = list(entries["feedforward"].data["models"].values())
+        cmp["table4"] = compare.table4(f["rows"], d.get("c_sweep", {}).get("rows"),
+                                       d.get("c_sweep", {}).get("chosen_C"))
+    if "hand_path" in d:
+        out["hand_path"] = {"rows": d["hand_path"]["rows"]}
+    if "operator" in d:
+        o = d["operator"]
+        out["operator"] = {"k_sweep": o["k_sweep"], "ablation": o["ablation"], "k": DEFAULT_K}
+        cmp["operator"] = compare.operator(o["k_sweep"]["rows"], o["k_sweep"]["k_crit"],
+                                           o["ablation"]["rows"], DEFAULT_K)
+    beyond = {}
+    for sid in ("generalisation", "autotune", "refinement"):
+        if sid in d:
+            beyond[sid] = d[sid]
+    out["beyond"] = beyond
+    if "generalisation" in d:
+        cmp["generalisation"] = compare.generalisation(d["generalisation"])
+    if "autotune" in d:
+        cmp["autotune"] = compare.autotune(d["autotune"]["rows"])
+    if "refinement" in d:
+        cmp["refinement"] = compare.refinement(d["refinement"]["rows"])
+    out["comparisons"] = cmp
+    out["figures"] = [{**f, "stage": sid} for sid, e in entries.items()
+                      for f in e.data.get("figures", [])]
+    out["runs"] = [{"name": name, "stage": sid, **rec, "file": f"runs/{sid}/{name}"}
+                   for sid, e in entries.items() for name, rec in e.data.get("runs", {}).items()]
+    out["datasets"] = [{"name": name, "stage": sid, **rec} for sid, e in entries.items()
+                       for name, rec in e.data.get("datasets", {}).items()]
+    out["stages"] = stage_records
+    out["timings"] = {"stages": {r["id"]: r["wall_s"] for r in stage_records},
+                      "total_wall_s": total_wall_s}
+    out["wall_time_s"] = total_wall_s
+    return finite(out)

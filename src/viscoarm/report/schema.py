@@ -1,0 +1,170 @@
+"""The schema of ``results.json`` and a small validator for it (no dependency).
+
+:data:`SCHEMA` is written in a subset of JSON Schema (draft 2020-12 keywords ``type``,
+``properties``, ``required``, ``items``, ``enum``, ``minItems``, ``maxItems``, ``minimum``,
+``additionalProperties`` (as a schema), ``anyOf``), so a full JSON Schema validator accepts it
+too; :func:`validate` implements exactly that subset. The study writes it beside the results as
+``results.schema.json``. The layout is documented in ``docs/RESULTS.md``.
+"""
+from __future__ import annotations
+
+import math
+
+RMSE_PAIR = {"type": "array", "items": {"type": ["number", "null"], "minimum": 0},
+             "minItems": 2, "maxItems": 2}
+NUM_PAIR = {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 2,
+            "maxItems": 2}
+FINDINGS = {"type": "array", "items": {
+    "type": "object", "required": ["topic", "verdict", "text"],
+    "properties": {"topic": {"type": "string"},
+                   "verdict": {"enum": ["agree", "differ", "note"]},
+                   "text": {"type": "string"}}}}
+STAGE_IDS = ["viscoelasticity", "training", "c_sweep", "feedforward", "hand_path", "operator",
+             "generalisation", "autotune", "refinement"]
+FF_KINDS = ["none", "mechanical", "svr"]
+
+
+def _obj(required: dict, optional: dict | None = None) -> dict:
+    return {"type": "object", "required": list(required),
+            "properties": {**required, **(optional or {})}}
+
+
+def _rows(item: dict) -> dict:
+    return {"type": "array", "items": item}
+
+
+SCHEMA = _obj({
+    "format": {"enum": ["viscoarm-results"]},
+    "format_version": {"enum": [1]},
+    "version": {"type": "string"},
+    "created": {"type": "string"},
+    "complete": {"type": "boolean"},
+    "study": _obj({"preset": {"type": "string"}, "seed": {"type": "integer", "minimum": 0},
+                   "quick": {"type": "boolean"},
+                   "noise_seeds": {"type": "array", "items": {"type": "integer"},
+                                   "minItems": 1},
+                   "n_modes": {"type": "integer", "minimum": 0},
+                   "n_jobs": {"type": "integer"}, "trajectory": {"type": "object"}}),
+    "params": _obj({"name": {"type": "string"}, "sample_time": {"type": "number"},
+                    "arm": {"type": "object"}, "equipment": {"type": "object"}}),
+    "assumptions": {"type": "array", "minItems": 1, "items": _obj({
+        "name": {"type": "string"}, "value": {}, "unit": {"type": "string"},
+        "source": {"type": "string"}, "why": {"type": "string"}})},
+    "table3": _rows(_obj({"C": {"type": "number", "minimum": 0}, "rmse": RMSE_PAIR})),
+    "table4": _rows(_obj({"feedforward": {"enum": FF_KINDS}, "rmse": RMSE_PAIR})),
+    "chosen_C": {"anyOf": [{"type": "null"}, NUM_PAIR]},
+    "paper": _obj({"table3": _rows(_obj({"C": {"type": "number"}, "rmse": RMSE_PAIR})),
+                   "table4": _rows(_obj({"feedforward": {"enum": FF_KINDS},
+                                         "rmse": RMSE_PAIR})),
+                   "typos": {"type": "array"}}),
+    "comparisons": {"type": "object", "additionalProperties": FINDINGS},
+    "figures": _rows(_obj({"id": {"type": "string"}, "title": {"type": "string"},
+                           "caption": {"type": "string"}, "file": {"type": "string"},
+                           "paper_figure": {"type": ["integer", "null"]}})),
+    "runs": _rows(_obj({"name": {"type": "string"}, "stage": {"enum": STAGE_IDS},
+                        "file": {"type": "string"}, "rmse": RMSE_PAIR})),
+    "stages": _rows(_obj({"id": {"enum": STAGE_IDS}, "number": {"type": "string"},
+                          "title": {"type": "string"},
+                          "status": {"enum": ["computed", "cached", "failed", "skipped"]},
+                          "wall_s": {"type": "number", "minimum": 0},
+                          "key": {"type": "string"}},
+                         {"compute_s": {"type": ["number", "null"]},
+                          "error": {"type": ["string", "null"]}})),
+    "timings": _obj({"stages": {"type": "object",
+                                "additionalProperties": {"type": "number", "minimum": 0}},
+                     "total_wall_s": {"type": "number", "minimum": 0}}),
+    "wall_time_s": {"type": "number", "minimum": 0},
+}, {
+    "viscoelasticity": {"type": "object"},
+    "training": _obj({"rows": _rows(_obj({"seed": {"type": "integer"},
+                                          "n_samples": {"type": "integer", "minimum": 2}}))}),
+    "c_sweep": _obj({"rows": _rows(_obj({"C": {"type": "number"}, "rmse": RMSE_PAIR,
+                                         "rmse_std": RMSE_PAIR,
+                                         "rmse_seeds": _rows(RMSE_PAIR)})),
+                     "chosen_C": NUM_PAIR}),
+    "feedforward": _obj({"rows": _rows(_obj({"feedforward": {"enum": FF_KINDS},
+                                             "rmse": RMSE_PAIR, "rmse_std": RMSE_PAIR})),
+                         "C": NUM_PAIR}),
+    "hand_path": _obj({"rows": _rows(_obj({"feedforward": {"enum": FF_KINDS},
+                                           "hand_rmse_m": {"type": ["number", "null"]}}))}),
+    "operator": _obj({
+        "k_sweep": _obj({"rows": _rows(_obj({"k": {"type": "number"},
+                                             "mismatch": {"type": "number"},
+                                             "rmse": RMSE_PAIR, "stable": {"type": "boolean"},
+                                             "lipschitz": {"type": ["number", "null"]},
+                                             "robust": {"type": ["boolean", "null"]}})),
+                         "k_crit": {"type": ["number", "null"]}}),
+        "ablation": _obj({"rows": _rows(_obj({"feedforward": {"type": "string"},
+                                              "mismatch": {"type": "number"},
+                                              "rmse_without": RMSE_PAIR,
+                                              "rmse_with": RMSE_PAIR,
+                                              "improvement": NUM_PAIR}))})}),
+    "beyond": _obj({}, {
+        "generalisation": _obj({"rows": _rows(_obj({"learner": {"type": "string"},
+                                                    "trajectory": {"type": "string"},
+                                                    "seen": {"type": "boolean"},
+                                                    "rmse": RMSE_PAIR}))}),
+        "autotune": _obj({"rows": _rows(_obj({"method": {"type": "string"}, "C": NUM_PAIR,
+                                              "rmse_test": RMSE_PAIR,
+                                              "cost_s": {"type": "number", "minimum": 0}}))}),
+        "refinement": _obj({"rows": _rows(_obj({"iteration": {"type": "integer",
+                                                              "minimum": 0},
+                                                "rmse": RMSE_PAIR}))})}),
+})
+
+_TYPES = {"object": dict, "array": list, "string": str, "boolean": bool}
+
+
+def _is(value, t: str) -> bool:
+    if t == "null":
+        return value is None
+    if t == "integer":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if t == "number":
+        return (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and math.isfinite(value))
+    return isinstance(value, _TYPES[t])
+
+
+def validate(obj, schema: dict = SCHEMA, path: str = "$") -> list[str]:
+    """Errors of ``obj`` against ``schema`` (empty if valid), as ``"path: message"`` lines.
+
+    Numbers must be finite (JSON has no NaN/inf; the study writes null for them).
+    """
+    errs: list[str] = []
+    if "anyOf" in schema:
+        if not any(not validate(obj, s, path) for s in schema["anyOf"]):
+            errs.append(f"{path}: expected one of {len(schema['anyOf'])} alternatives, got "
+                        f"{obj!r:.60}")
+        return errs
+    if "enum" in schema and obj not in schema["enum"]:
+        return [f"{path}: expected one of {schema['enum']}, got {obj!r:.60}"]
+    t = schema.get("type")
+    if t is not None:
+        types = t if isinstance(t, list) else [t]
+        if not any(_is(obj, x) for x in types):
+            return [f"{path}: expected {' or '.join(types)}, got {type(obj).__name__} "
+                    f"{obj!r:.60}"]
+    if isinstance(obj, (int, float)) and not isinstance(obj, bool) and "minimum" in schema:
+        if obj < schema["minimum"]:
+            errs.append(f"{path}: expected >= {schema['minimum']}, got {obj!r}")
+    if isinstance(obj, dict):
+        for k in schema.get("required", []):
+            if k not in obj:
+                errs.append(f"{path}: expected key {k!r}, got none")
+        props = schema.get("properties", {})
+        extra = schema.get("additionalProperties")
+        for k, v in obj.items():
+            if k in props:
+                errs += validate(v, props[k], f"{path}.{k}")
+            elif isinstance(extra, dict):
+                errs += validate(v, extra, f"{path}.{k}")
+    if isinstance(obj, list):
+        if "minItems" in schema and len(obj) < schema["minItems"]:
+            errs.append(f"{path}: expected at least {schema['minItems']} items, got {len(obj)}")
+        if "maxItems" in schema and len(obj) > schema["maxItems"]:
+            errs.append(f"{path}: expected at most {schema['maxItems']} items, got {len(obj)}")
+        if "items" in schema:
+            for i, v in enumerate(obj):
+                errs += validate(v, schema["items"], f"{path}[{i}]")
+    return errs

@@ -1,0 +1,568 @@
+"""The stages of the reproduce study (issue 6), each a cached, self-describing computation.
+
+=====  =================  ===============================================  ==================
+ no.   id                 what                                             paper
+=====  =================  ===============================================  ==================
+ 1     viscoelasticity    human R, D and the robot's scaled values;        Figures 6, 7
+                          hand stiffness ellipses along the path
+ 2     training           PD runs on the target, one dataset per seed      Figure 8
+ 3     c_sweep            SVR feedforward for each C, chosen C per link    Table 3, Figure 10
+ 4     feedforward        none / mechanical model / SVR                    Table 4, Figs 11-13
+ 5     hand_path          hand path, target and measured                   Figure 14
+ 6     operator           k sweep with Lipschitz estimate; ablation        section 4.3
+ 7a    generalisation     learners on unseen trajectories                  (beyond)
+ 7b    autotune           automatic C, epsilon, kernel width               (beyond)
+ 7c    refinement         retrain on closed-loop data, iterate             (beyond)
+=====  =================  ===============================================  ==================
+
+A stage is a :class:`Stage`: its ``settings(cfg)`` (what decides its numbers; hashed into the
+cache key together with the keys of the stages it ``needs``) and its ``compute(ctx)``, which
+returns the stage's JSON data and writes its runs, datasets, models and figures through the
+:class:`StageContext`. Runs go through :meth:`Run.save`, datasets through ``Dataset.save``,
+models through :func:`viscoarm.learning.save_model`; a later stage reloads them from the
+cache (:func:`load_runs`, :func:`load_datasets`).
+"""
+from __future__ import annotations
+
+import inspect
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import ViscoarmError
+from ..experiments.run import Run
+from .cache import CacheEntry
+from .config import StudyConfig
+from . import figures as F
+
+
+class StageUnavailable(ViscoarmError):
+    """A building block a stage needs is not installed / not written yet."""
+
+    exit_code = 1
+
+
+# ------------------------------------------------------------------------------ context
+def slug(text) -> str:
+    """File-name-safe form of a run or dataset name (no dots: ``C0.1`` -> ``C0p1``, so that
+    ``Run.save`` does not take a decimal part for a file suffix)."""
+    s = re.sub(r"[^A-Za-z0-9+-]+", "_", str(text).replace(".", "p")).strip("_")
+    return s or "run"
+
+
+@dataclass
+class StageContext:
+    """What a stage's ``compute`` gets: the configuration, the trajectory, the upstream cache
+    entries, its own (empty) cache folder and a progress callback."""
+
+    cfg: StudyConfig
+    traj: object
+    folder: Path
+    inputs: dict
+    progress: Callable[[int], None] = lambda done: None
+    runs: dict = field(default_factory=dict)
+    figures: list = field(default_factory=list)
+    datasets: dict = field(default_factory=dict)
+    models: dict = field(default_factory=dict)
+
+    @property
+    def params(self):
+        return self.cfg.params
+
+    @property
+    def n_jobs(self) -> int:
+        return self.cfg.n_jobs
+
+    @property
+    def scheduler(self):
+        return self.cfg.scheduler
+
+    def save_run(self, name: str, run: Run, **info) -> str:
+        """Save ``run`` as ``runs/<name>.csv`` + ``.json``; returns the stem."""
+        stem = slug(name)
+        if stem in self.runs:
+            raise RuntimeError(f"duplicate run name {stem!r} in one stage")
+        run.save(self.folder / "runs" / stem)
+        r = run.rmse()
+        self.runs[stem] = {"file": f"runs/{stem}", "label": str(run.meta.get("label", name)),
+                           "rmse": [float(x) if np.isfinite(x) else None for x in r],
+                           "seed": run.meta.get("seed"), **info}
+        return stem
+
+    def save_dataset(self, name: str, ds, **info) -> str:
+        stem = slug(name)
+        (self.folder / "datasets").mkdir(parents=True, exist_ok=True)
+        ds.save(self.folder / "datasets" / f"{stem}.csv")
+        self.datasets[stem] = {"file": f"datasets/{stem}.csv", "n_samples": ds.n_samples, **info}
+        return stem
+
+    def save_model(self, name: str, model, meta: dict | None = None, **info) -> str:
+        from ..learning import save_model
+        stem = slug(name)
+        (self.folder / "models").mkdir(parents=True, exist_ok=True)
+        save_model(model, self.folder / "models" / f"{stem}.npz", meta=meta)
+        self.models[stem] = {"file": f"models/{stem}.npz", **info}
+        return stem
+
+    def save_figure(self, fig_id: str, fig, *, paper_figure, title: str, caption: str) -> dict:
+        """Write ``figures/<fig_id>.png`` and record it (``paper_figure`` None if ours)."""
+        rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
+               "file": f"figures/{fig_id}.png"}
+        F.save_png(fig, self.folder / rec["file"])
+        self.figures.append(rec)
+        return rec
+
+    def sub_progress(self, offset: int) -> Callable[[int], None]:
+        """A callback for a building block's ``progress(done)``, shifted by ``offset``."""
+        return lambda done: self.progress(offset + int(done))
+
+
+def load_runs(entry: CacheEntry, names=None) -> dict:
+    """Runs of a cached stage (``Run.load`` of its CSV/JSON pairs), by stem."""
+    recs = entry.data.get("runs", {})
+    names = list(recs) if names is None else list(names)
+    return {n: Run.load(entry.path(recs[n]["file"])) for n in names}
+
+
+def load_datasets(entry: CacheEntry) -> list:
+    """Datasets of a cached stage in the order recorded (``Dataset.load``)."""
+    from ..learning import load_dataset
+    return [load_dataset(entry.path(d["file"])) for d in entry.data["datasets"].values()]
+
+
+def _beyond(name: str):
+    try:
+        from ..experiments import beyond
+    except ImportError as exc:
+        raise StageUnavailable(f"viscoarm.experiments.beyond: expected the module of the "
+                               f"beyond-the-paper studies, got ImportError ({exc})")
+    fn = getattr(beyond, name, None)
+    if fn is None:
+        raise StageUnavailable(f"viscoarm.experiments.beyond.{name}: expected a function, got "
+                               "nothing (not written yet)")
+    return fn
+
+
+def _call(fn, /, *args, **kwargs):
+    """Call ``fn`` with the keyword arguments its signature accepts."""
+    sig = inspect.signature(fn)
+    if not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        kwargs = {k: v for k, v in kwargs.items() if k in sig.parameters}
+    return fn(*args, **kwargs)
+
+
+def _f(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _flist(a):
+    return [_f(x) for x in np.asarray(a, float).reshape(-1)]
+
+
+# ------------------------------------------------------------------------------ stages
+@dataclass(frozen=True)
+class Stage:
+    """One stage: id, display number and title, the stages it needs, its settings and its
+    computation, and the number of progress units (None: unknown)."""
+
+    id: str
+    number: str
+    title: str
+    needs: tuple
+    settings: Callable[[StudyConfig], dict]
+    compute: Callable[[StageContext], dict]
+    units: Callable[[StudyConfig], int | None]
+
+
+def _base(cfg: StudyConfig) -> dict:
+    return {"params": cfg.params.to_dict()}
+
+
+# 1 -------------------------------------------------------------------------------------
+def _viscoelasticity(ctx: StageContext) -> dict:
+    from ..human import ellipse, hand_stiffness, hand_viscosity, load_viscoelasticity
+    from ..human import DEFAULT_ENTRY, scale_to_robot
+
+    human = load_viscoelasticity(DEFAULT_ENTRY)
+    sc = scale_to_robot(human, ctx.params)
+    q, hand = ctx.traj.q, ctx.traj.hand
+    # seven postures evenly spaced in arc length along the hand path (as Figure 7 draws them)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(hand, axis=0), axis=1))])
+    idx = np.unique(np.searchsorted(arc, np.linspace(0.0, arc[-1], 7)).clip(0, len(q) - 1))
+    K = hand_stiffness(q[idx], sc.R, ctx.params)
+    B = hand_viscosity(q[idx], sc.D, ctx.params)
+    major, minor, angle = ellipse(K)
+    ell = [{"t": float(ctx.traj.t[i]), "q": q[i].tolist(), "hand": ctx.traj.hand[i].tolist(),
+            "K_hand": K[n].tolist(), "B_hand": B[n].tolist(), "major": float(major[n]),
+            "minor": float(minor[n]), "angle_deg": float(np.degrees(angle[n]))}
+           for n, i in enumerate(idx)]
+    ctx.progress(1)
+    ctx.save_figure("fig06_viscoelasticity", F.fig6_viscoelasticity(human, sc), paper_figure=6,
+                    title="Multi-joint arm stiffness and viscosity",
+                    caption=f"Figure 6: joint stiffness R [N m/rad] and viscosity D [N m s/rad] "
+                            f"of the human arm ({human.name}, {human.citation}) and the values "
+                            f"scaled to the robot at the start posture, used by the feedback "
+                            f"controller (log scale). Our stand-in for the paper's Figure 6, "
+                            f"whose numbers are not in the text.")
+    ctx.save_figure("fig07_ellipses", F.fig7_ellipses(q, sc.R, ctx.params), paper_figure=7,
+                    title="Multi-joint viscoelasticity along the path",
+                    caption="Figure 7: hand stiffness ellipses K = J^-T R J^-1 [N/m] of the "
+                            "scaled stiffness at seven postures along the target hand path "
+                            "(hand x, y in m); left: the arm at the start and the end of the "
+                            "reach, right: the path enlarged.")
+    ctx.progress(2)
+    return {"entry": human.to_dict(), "scaled": sc.to_dict(), "ellipses": ell}
+
+
+# 2 -------------------------------------------------------------------------------------
+def _training(ctx: StageContext) -> dict:
+    from ..experiments.training import collect_training_data
+    from ..learning.dataset import DEFAULT_FC
+
+    rows = []
+    first = None
+    for i, s in enumerate(ctx.cfg.noise_seeds):
+        ds, runs = collect_training_data(ctx.params, ctx.traj, seed=s, return_runs=True)
+        name = ctx.save_dataset(f"training_seed{s}", ds, seed=s)
+        ctx.save_run(f"pd_training_seed{s}", runs[0], seed=s)
+        first = ds if first is None else first
+        rows.append({"seed": s, "dataset": name, "n_samples": ds.n_samples,
+                     "volts_max_abs": _flist(np.max(np.abs(ds.volts), axis=0)),
+                     "volts_rms": _flist(np.sqrt(np.mean(ds.volts**2, axis=0))),
+                     "pd_rmse": _flist(runs[0].rmse())})
+        ctx.progress(i + 1)
+    s0 = ctx.cfg.noise_seeds[0]
+    ctx.save_figure("fig08_training", F.fig8_training(first, s0), paper_figure=8,
+                    title="Training data of link 1 and link 2",
+                    caption=f"Figure 8: training data logged under PD control on the target "
+                            f"trajectory (noise seed {s0}): voltage applied to each motor "
+                            f"driver [V], angle [rad] and angular velocity [rad/s] (link 2's "
+                            f"through an RC filter at {DEFAULT_FC:g} Hz).")
+    return {"rows": rows, "fc_link2_hz": DEFAULT_FC}
+
+
+# 3 -------------------------------------------------------------------------------------
+def _c_sweep_settings(cfg):
+    from ..experiments.spec import DEFAULT_K
+    from ..experiments.svr_study import DEFAULT_EPSILON
+    return {**_base(cfg), "Cs": list(cfg.Cs), "seeds": list(cfg.noise_seeds), "k": DEFAULT_K,
+            "epsilon": DEFAULT_EPSILON, "gamma": "paper", "features": "paper"}
+
+
+def _c_sweep(ctx: StageContext) -> dict:
+    from ..experiments.svr_study import c_sweep
+    from . import paper
+
+    datasets = load_datasets(ctx.inputs["training"])
+    res = c_sweep(ctx.params, ctx.traj, datasets, Cs=ctx.cfg.Cs, seeds=ctx.cfg.noise_seeds,
+                  n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress)
+    for C, run in res["runs"].items():
+        ctx.save_run(f"svr_C{C:g}", run, C=float(C))
+    rows = [{"C": float(r["C"]), "rmse": _flist(r["rmse"]), "rmse_std": _flist(r["rmse_std"]),
+             "rmse_seeds": [_flist(x) for x in r["rmse_seeds"]]} for r in res["rows"]]
+    chosen = [float(c) for c in res["chosen_C"]]
+    ctx.save_figure("fig10_c_sweep", F.fig10_c_sweep(res["runs"]), paper_figure=10,
+                    title="The experimental results (C-sweep)",
+                    caption="Figure 10: proposed control system with the SVR feedforward "
+                            "trained at each C: angle of link 1 and link 2 [rad] against the "
+                            "target, and tracking error [mrad] (first noise seed).")
+    ctx.save_figure("fig10b_table3", F.fig_table3(rows, paper.TABLE3, paper.TABLE3_READ, chosen),
+                    paper_figure=None, title="Table 3 as a plot",
+                    caption="Table 3 as a plot: RMSE [mrad] against C, ours (mean and std over "
+                            "the noise seeds) and the paper's; the dotted line is our choice of "
+                            "C per link.")
+    return {"rows": rows, "chosen_C": chosen, "seeds": list(ctx.cfg.noise_seeds),
+            "test_seeds": [1000 + s for s in ctx.cfg.noise_seeds]}
+
+
+# 4 -------------------------------------------------------------------------------------
+def _feedforward_settings(cfg):
+    from ..experiments.spec import DEFAULT_K
+    from ..experiments.svr_study import DEFAULT_EPSILON
+    return {**_base(cfg), "seeds": list(cfg.noise_seeds), "k": DEFAULT_K,
+            "epsilon": DEFAULT_EPSILON, "gamma": "paper", "features": "paper"}
+
+
+def _feedforward(ctx: StageContext) -> dict:
+    from ..experiments.svr_study import feedforward_comparison, train_feedforward
+
+    datasets = load_datasets(ctx.inputs["training"])
+    C = ctx.inputs["c_sweep"].data["chosen_C"]
+    res = feedforward_comparison(ctx.params, ctx.traj, datasets, C=tuple(C),
+                                 seeds=ctx.cfg.noise_seeds, n_jobs=ctx.n_jobs,
+                                 scheduler=ctx.scheduler, progress=ctx.progress)
+    for kind, run in res["runs"].items():
+        ctx.save_run(f"ff_{kind}", run, feedforward=kind)
+    ff = train_feedforward(datasets[0], C=tuple(C))
+    ctx.save_model("svr_feedforward", ff.model,
+                   meta={"C": C, "training_seed": ctx.cfg.noise_seeds[0], "stage": "feedforward"},
+                   C=C, training_seed=ctx.cfg.noise_seeds[0])
+    rows = [{"feedforward": r["feedforward"], "rmse": _flist(r["rmse"]),
+             "rmse_std": _flist(r["rmse_std"]), "rmse_seeds": [_flist(x) for x in r["rmse_seeds"]]}
+            for r in res["rows"]]
+    runs = res["runs"]
+    ctx.save_figure("fig11_none_vs_mechanical",
+                    F.fig11_13(runs, ("none", "mechanical"), 11,
+                               "no feedforward vs mechanical-model feedforward"),
+                    paper_figure=11, title="FF none vs mechanical model",
+                    caption="Figure 11: comparison of no feedforward and the feedforward of the "
+                            "mechanical (dynamic) model; angles [rad] and tracking errors [mrad].")
+    ctx.save_figure("fig12_none_vs_svr",
+                    F.fig11_13(runs, ("none", "svr"), 12, "no feedforward vs SVR feedforward"),
+                    paper_figure=12, title="FF none vs SVR",
+                    caption=f"Figure 12: comparison of no feedforward and the SVR feedforward "
+                            f"(C = {C[0]:g} / {C[1]:g} for link 1 / link 2); angles [rad] and "
+                            f"tracking errors [mrad].")
+    ctx.save_figure("fig13_all", F.fig11_13(runs, ("none", "mechanical", "svr"), 13,
+                                            "comparison of all control results"),
+                    paper_figure=13, title="All control results",
+                    caption="Figure 13: no feedforward, mechanical-model feedforward and SVR "
+                            "feedforward with the same feedback and operator loop.")
+    return {"rows": rows, "C": C, "seeds": list(ctx.cfg.noise_seeds)}
+
+
+# 5 -------------------------------------------------------------------------------------
+def _hand_path(ctx: StageContext) -> dict:
+    runs = load_runs(ctx.inputs["feedforward"], ["ff_none", "ff_mechanical", "ff_svr"])
+    runs = {k[3:]: r for k, r in runs.items()}
+    rows = []
+    for kind, r in runs.items():
+        e = np.linalg.norm(r.hand - r.hand_ref, axis=1)
+        tm = r.meta.get("t_move", [r.t[0], r.t[-1]])
+        last = r.t >= r.t[-1] - 0.5
+        move = (r.t >= tm[0]) & (r.t <= tm[1])
+        rows.append({"feedforward": kind, "hand_rmse_m": _f(np.sqrt(np.mean(e**2))),
+                     "hand_max_m": _f(np.max(e)),
+                     "hand_rmse_move_m": _f(np.sqrt(np.mean(e[move]**2))),
+                     "hand_final_m": _f(np.mean(e[last]))})
+    ctx.progress(1)
+    ctx.save_figure("fig14_hand_path", F.fig14_hand(runs), paper_figure=14,
+                    title="Multi-joint arm movement trajectory",
+                    caption="Figure 14: hand position [m], target and measured (encoder angles "
+                            "through the forward kinematics) with the proposed control system "
+                            "(SVR feedforward, bold) and the two other feedforwards; right: hand "
+                            "position error [mm] against time [s].")
+    return {"rows": rows}
+
+
+# 6 -------------------------------------------------------------------------------------
+def _lipschitz_task(task):
+    from ..control.lipschitz import lipschitz_estimate
+    params, k, m, seed = task
+    est = lipschitz_estimate(params, float(k), mismatch=float(m), plant="rigid", seed=seed)
+    return {"estimate": float(est["estimate"]), "robust": bool(est["robust"]),
+            "k_crit": float(est["k_crit"])}
+
+
+def _operator_settings(cfg):
+    from ..experiments.spec import DEFAULT_K
+    return {**_base(cfg), "ks": list(cfg.ks), "mismatches": list(cfg.mismatches),
+            "seed": cfg.noise_seeds[0], "k": DEFAULT_K, "k_sweep_feedforward": "mechanical",
+            "ablation_feedforwards": ["none", "mechanical"], "lipschitz_plant": "rigid"}
+
+
+def _operator_units(cfg):
+    nk, nm = len(cfg.ks), len(cfg.mismatches)
+    return nk * nm + sum(1 for k in cfg.ks if k > 0) * nm + 4 * nm
+
+
+def _operator(ctx: StageContext) -> dict:
+    from ..experiments.operator_study import UNSTABLE_RMSE, ablation, k_sweep
+    from ..experiments.parallel import run_tasks
+    from ..experiments.spec import DEFAULT_K
+
+    cfg, s0 = ctx.cfg, ctx.cfg.noise_seeds[0]
+    # the k sweep's runs, then its Lipschitz estimates as tasks of their own (k_sweep computes
+    # them one after the other in this process; the same call, spread over the workers)
+    ks = k_sweep(ctx.params, ctx.traj, ks=cfg.ks, mismatches=cfg.mismatches,
+                 feedforward="mechanical", seed=s0, lipschitz=False, n_jobs=ctx.n_jobs,
+                 scheduler=ctx.scheduler, progress=ctx.progress)
+    done = len(ks["rows"])
+    pairs = [(r["k"], r["mismatch"]) for r in ks["rows"] if r["k"] > 0]
+    lips = run_tasks(_lipschitz_task, [(ctx.params, k, m, s0) for k, m in pairs],
+                     n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
+                     progress=ctx.sub_progress(done))
+    done += len(pairs)
+    est = dict(zip(pairs, lips))
+    rows, k_crit = [], None
+    for r in ks["rows"]:
+        row = {"k": float(r["k"]), "mismatch": float(r["mismatch"]), "rmse": _flist(r["rmse"]),
+               "saturated_fraction": float(r["saturated_fraction"]), "stable": bool(r["stable"]),
+               "lipschitz": None, "robust": None}
+        e = est.get((r["k"], r["mismatch"]))
+        if e is not None:
+            row["lipschitz"] = _f(e["estimate"])
+            row["robust"] = e["robust"]
+            k_crit = e["k_crit"]
+        rows.append(row)
+    for (k, m), run in ks["runs"].items():
+        ctx.save_run(f"k{k:g}_x{m:g}", run, k=float(k), mismatch=float(m))
+    ab = ablation(ctx.params, ctx.traj, k=DEFAULT_K, mismatches=cfg.mismatches,
+                  feedforwards=("none", "mechanical"), seeds=(s0,), n_jobs=ctx.n_jobs,
+                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done))
+    ab_rows = [{"feedforward": r["feedforward"], "mismatch": float(r["mismatch"]),
+                "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
+                "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}
+               for r in ab["rows"]]
+    ctx.save_figure("fig_operator_k_sweep", F.fig_k_sweep(rows, k_crit), paper_figure=None,
+                    title="Operator design: k sweep",
+                    caption=f"Operator design (paper section 4.3, eq. 58-59), mechanical-model "
+                            f"feedforward: tracking RMSE [mrad] against the design parameter k "
+                            f"for the nominal arm and with all inertias scaled (model mismatch); "
+                            f"x = unstable (RMSE > {UNSTABLE_RMSE:g} rad or commands at the DA "
+                            f"limit). Right: the numerical Lipschitz estimate of "
+                            f"||[A(N + dN) - A N] M^-1|| (robust stability if < 1) and the "
+                            f"critical k of the discrete Bezout loop.")
+    ctx.save_figure("fig_operator_ablation", F.fig_ablation(ab_rows), paper_figure=None,
+                    title="Operator design: ablation",
+                    caption=f"The same controller with and without the operator loop "
+                            f"(k = {DEFAULT_K:g}), nominal arm and with inertia mismatch: RMSE "
+                            f"[mrad] per link.")
+    return {"k_sweep": {"rows": rows, "k_crit": _f(k_crit) if k_crit is not None else None,
+                        "feedforward": "mechanical", "seed": s0},
+            "ablation": {"rows": ab_rows, "seed": s0}}
+
+
+# 7 -------------------------------------------------------------------------------------
+def _beyond_params(cfg):
+    """The arm of the beyond-the-paper studies (``cfg.beyond_n_modes``, see the config module)."""
+    return cfg.params.replace(**{"arm.n_modes": cfg.beyond_n_modes})
+
+
+def _beyond_settings(cfg):
+    from ..experiments.spec import DEFAULT_K
+    return {"params": _beyond_params(cfg).to_dict(), "seed": cfg.beyond_seeds[0],
+            "quick": cfg.beyond_quick, "k": DEFAULT_K}
+
+
+def _generalisation_units(cfg):
+    try:
+        from ..experiments import beyond
+        n_tests = len(beyond.test_trajectories(_beyond_params(cfg), quick=cfg.beyond_quick))
+        return n_tests * (2 + len(beyond.LEARNERS))
+    except Exception:       # the module may not exist yet: an indeterminate bar
+        return None
+
+
+def _generalisation(ctx: StageContext) -> dict:
+    fn = _beyond("generalisation")
+    p = _beyond_params(ctx.cfg)
+    res = _call(fn, p, seed=ctx.cfg.beyond_seeds[0], quick=ctx.cfg.beyond_quick,
+                n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress)
+    rows = [{"learner": str(r["learner"]), "features": str(r.get("features", "")),
+             "training": str(r.get("training", "")), "gamma": str(r.get("gamma", "")),
+             "trajectory": str(r["trajectory"]), "seen": bool(r["seen"]),
+             "rmse": _flist(r["rmse"])} for r in res["rows"]]
+    for key, run in res.get("runs", {}).items():
+        name = "__".join(map(str, key)) if isinstance(key, tuple) else str(key)
+        ctx.save_run(f"gen_{name}", run)
+    summary = []
+    try:
+        from ..experiments.beyond import summarise_generalisation
+        summary = [{"learner": s["learner"], "rmse_unseen_mean": _flist(s["rmse_unseen_mean"]),
+                    "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
+                   for s in summarise_generalisation(res)]
+    except ImportError:
+        pass
+    tests = [str(t) for t in res.get("test_trajectories", [])]
+    ctx.save_figure("fig_generalisation", F.fig_generalisation(rows, tests), paper_figure=None,
+                    title="Generalisation to unseen trajectories",
+                    caption="Beyond the paper: RMSE [mrad] of each feedforward (rows) on each "
+                            "test trajectory (columns); * marks the one trajectory a learner was "
+                            "trained on. 'target' learners are trained on the default reach (the "
+                            "paper's way), 'excitation' learners on reaches in other directions.")
+    return {"rows": rows, "summary": summary,
+            "train_trajectories": [str(t) for t in res.get("train_trajectories", [])],
+            "target_trajectory": str(res.get("target_trajectory", ctx.traj.name)),
+            "test_trajectories": tests, "n_modes": ctx.cfg.beyond_n_modes}
+
+
+def _autotune_settings(cfg):
+    return {**_beyond_settings(cfg), "seeds": list(cfg.beyond_seeds)}
+
+
+def _autotune(ctx: StageContext) -> dict:
+    fn = _beyond("autotune")
+    p = _beyond_params(ctx.cfg)
+    seeds = ctx.cfg.beyond_seeds
+    if ctx.cfg.beyond_n_modes == ctx.cfg.n_modes:
+        datasets = load_datasets(ctx.inputs["training"])[:len(seeds)]
+    else:                                     # train on data of the arm it is tested on
+        from ..experiments.training import collect_training_data
+        datasets = [collect_training_data(p, ctx.traj, seed=s) for s in seeds]
+    res = _call(fn, p, ctx.traj, datasets, sweep_C=tuple(ctx.inputs["c_sweep"].data["chosen_C"]),
+                seeds=seeds, quick=ctx.cfg.beyond_quick, n_jobs=ctx.n_jobs,
+                scheduler=ctx.scheduler, progress=ctx.progress)
+    rows = [{"method": str(r["method"]), "C": _flist(r["C"]),
+             "epsilon": _flist(r.get("epsilon", [np.nan, np.nan])),
+             "gamma": [str(g) for g in np.atleast_1d(r.get("gamma", ["paper", "paper"]))],
+             "rmse_test": _flist(r["rmse_test"]), "cost_s": float(r["cost_s"])}
+            for r in res["rows"]]
+    ctx.save_figure("fig_autotune", F.fig_autotune(rows), paper_figure=None,
+                    title="Automatic hyperparameter choice",
+                    caption="Beyond the paper: test RMSE [mrad] (fresh noise seeds) of the SVR "
+                            "feedforward with hyperparameters chosen by the C-sweep (the "
+                            "paper's way), by cross-validated tracking error and by a "
+                            "cross-validated regression proxy; right: wall time of each choice "
+                            "[s] (timings vary from machine to machine).")
+    return {"rows": rows, "grid": res.get("grid", []), "seeds": list(seeds),
+            "n_modes": ctx.cfg.beyond_n_modes}
+
+
+def _refinement_settings(cfg):
+    return {**_beyond_settings(cfg), "iterations": cfg.refinement_iterations}
+
+
+def _refinement(ctx: StageContext) -> dict:
+    fn = _beyond("refinement")
+    p = _beyond_params(ctx.cfg)
+    C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
+    res = _call(fn, p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
+                seed=ctx.cfg.beyond_seeds[0], C=C, n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
+                progress=ctx.progress)
+    rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
+    for it, run in res.get("runs", {}).items():
+        ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
+    ctx.save_figure("fig_refinement", F.fig_refinement(rows), paper_figure=None,
+                    title="Iterative refinement",
+                    caption="Beyond the paper: RMSE [mrad] per iteration; iteration 0 is trained "
+                            "on PD data (the paper), iteration i on the data logged in the "
+                            "closed-loop run of iteration i - 1 with the learned feedforward on.")
+    return {"rows": rows, "C": list(C), "n_modes": ctx.cfg.beyond_n_modes}
+
+
+STAGES = (
+    Stage("viscoelasticity", "1", "Viscoelasticity, human and scaled (Figures 6, 7)", (),
+          lambda c: {**_base(c), "entry": "default"}, _viscoelasticity, lambda c: 2),
+    Stage("training", "2", "Training data under PD control (Figure 8)", (),
+          lambda c: {**_base(c), "seeds": list(c.noise_seeds)}, _training,
+          lambda c: len(c.noise_seeds)),
+    Stage("c_sweep", "3", "C-sweep of the SVR feedforward (Table 3, Figure 10)", ("training",),
+          _c_sweep_settings, _c_sweep, lambda c: len(c.Cs) * len(c.noise_seeds)),
+    Stage("feedforward", "4", "Feedforward comparison (Table 4, Figures 11-13)",
+          ("training", "c_sweep"), _feedforward_settings, _feedforward,
+          lambda c: 3 * len(c.noise_seeds)),
+    Stage("hand_path", "5", "Hand path, target and measured (Figure 14)", ("feedforward",),
+          lambda c: {}, _hand_path, lambda c: 1),
+    Stage("operator", "6", "Operator design: k sweep and ablation", (), _operator_settings,
+          _operator, _operator_units),
+    Stage("generalisation", "7a", "Beyond the paper: generalisation to unseen trajectories", (),
+          _beyond_settings, _generalisation, _generalisation_units),
+    Stage("autotune", "7b", "Beyond the paper: automatic hyperparameter choice",
+          ("training", "c_sweep"), _autotune_settings, _autotune,
+          lambda c: 3 * len(c.beyond_seeds)),
+    Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("c_sweep",),
+          _refinement_settings, _refinement, lambda c: c.refinement_iterations + 1),
+)
+STAGE_IDS = tuple(s.id for s in STAGES)
+
+
+def get_stage(stage_id: str) -> Stage:
+    for s in STAGES:
+        if s.id == stage_id:
+            return s
+    raise KeyError(stage_id)
