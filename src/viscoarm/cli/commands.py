@@ -1,6 +1,7 @@
 """Registers every subcommand module on the ``cli`` group (one import line each)."""
 from .main import cli  # noqa: F401
 from . import bench  # noqa: F401
+from . import device  # noqa: F401
 from . import montecarlo  # noqa: F401
 from . import reproduce  # noqa: F401
 from . import run  # noqa: F401

@@ -1,0 +1,90 @@
+"""``viscoarm device-sim``: the simulated arm served over the UDP bridge protocol (loopback).
+
+Prints one line ``viscoarm device-sim: serving ... on udp://127.0.0.1:PORT`` on stdout when it is
+ready (with ``--port 0`` the chosen port is in it), serves until SIGTERM, SIGINT or
+``--duration``, then zeroes the outputs and prints a summary on stderr; exit code 0.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+
+import click
+
+from ..errors import ParameterError
+from .main import cli
+
+
+@cli.command("device-sim")
+@click.option("--port", type=click.IntRange(0, 65535), required=True,
+              help="UDP port on the loopback interface (0: any free port, printed).")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Loopback address to bind (127.0.0.1 or ::1; nothing else is accepted).")
+@click.option("--preset", default="paper", show_default=True,
+              help="Parameter preset name or .toml file of the simulated arm.")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
+              help="Seed of the encoder noise and of random transport faults.")
+@click.option("--fault", "faults", multiple=True, metavar="KIND[:VALUE][,key=value...]",
+              help="Inject a fault (repeatable): loss, delay, duplicate, reorder, glitch, freeze, "
+                   "saturate; e.g. 'loss:0.3,at=1', 'glitch:800,joint=2' (docs/PROTOCOL.md).")
+@click.option("--clock", type=click.Choice(["wall", "lockstep"]), default="wall",
+              show_default=True,
+              help="wall: device time is wall time, like hardware; lockstep: time advances only "
+                   "on ADVANCE requests (simulated time).")
+@click.option("--watchdog", "watchdog_ms", type=float, default=50.0, show_default=True,
+              help="Device watchdog [ms]: outputs zeroed after this long without a command "
+                   "(0 disables).")
+@click.option("--duration", type=float, default=None,
+              help="Stop after this many seconds (default: until killed).")
+@click.option("--rt-priority", type=int, default=None,
+              help="Serve under SCHED_FIFO at this priority, 1-99 (Linux, root or CAP_SYS_NICE).")
+def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, rt_priority) -> int:
+    """Serve the simulated arm as a device on udp://HOST:PORT (docs/PROTOCOL.md)."""
+    import math
+
+    from ..equipment.device_server import DeviceServer
+    from ..equipment.faults import parse_fault
+    from ..equipment.simulated import SimulatedArm
+    from ..experiments.realtime import set_rt_priority
+    from ..params import load_params
+
+    from ..equipment.udp import is_loopback
+    if not is_loopback(host):
+        raise ParameterError(f"--host: expected a loopback address (127.0.0.1, ::1), got {host!r}")
+    if not math.isfinite(watchdog_ms) or watchdog_ms < 0:
+        raise ParameterError(f"--watchdog: expected a number of milliseconds >= 0, "
+                             f"got {watchdog_ms!r}")
+    if duration is not None and (not math.isfinite(duration) or duration <= 0):
+        raise ParameterError(f"--duration: expected a positive number of seconds, got {duration!r}")
+    specs = [parse_fault(f) for f in faults]
+    params = load_params(preset)
+    arm = SimulatedArm(params, seed=seed)
+    arm.reset(seed=seed)
+    arm.wait_until(1e-3)     # compile/load the integrator before the first client arrives
+    arm.reset(seed=seed)
+    server = DeviceServer(arm, host=host, port=port, clock=clock, watchdog=watchdog_ms * 1e-3,
+                          faults=specs, seed=seed)
+    try:
+        set_rt_priority(rt_priority)
+    except ParameterError:
+        server.close()
+        raise
+
+    def _stop(signum, frame):   # noqa: ARG001
+        server.stop()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        fault_txt = f", faults {', '.join(faults)}" if faults else ""
+        click.echo(f"viscoarm device-sim: serving SimulatedArm (preset {params.name}, clock "
+                   f"{clock}, watchdog {watchdog_ms:g} ms{fault_txt}) on {server.url}")
+        sys.stdout.flush()
+        server.serve(duration)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        server.close()
+    st = dict(server.stats, **{f"fault_{k}": v for k, v in server.transport.counts.items() if v})
+    click.echo("viscoarm device-sim: stopped; " + ", ".join(f"{k} {v}" for k, v in st.items()),
+               err=True)
+    return 0

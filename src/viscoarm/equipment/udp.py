@@ -1,0 +1,580 @@
+"""Binary UDP protocol of the hardware bridge (codec) and its client, :class:`UdpEquipment`.
+
+The wire format is specified in ``docs/PROTOCOL.md`` (version 1); this module is its reference
+implementation. Every packet, in both directions, is 36 bytes, little-endian, with a CRC-32 at the
+end::
+
+    offset size  request (host -> device)        reply (device -> host)
+     0     4     magic b"VARM"                    magic b"VARM"
+     4     1     version = 1                      version = 1
+     5     1     type (REQ_*, < 0x80)             type (REP_*, >= 0x80)
+     6     2     flags u16                        status u16 (STATUS_* bits)
+     8     4     seq u32                          seq u32 (echo of the request's)
+    12     4     arg u32                          arg u32
+    16     8     x0 f64                           t f64, device time [s]
+    24     8     x1 f64                           counts1 i32, counts2 i32
+    32     4     crc32 of bytes 0..31             crc32 of bytes 0..31
+
+Voltages, angles and times are IEEE-754 float64 so that the bridge is lossless (a simulated run
+through it is bit-identical to the same run in process); a device with a single-precision FPU
+converts once per packet.
+
+Semantics of the clock (see ``docs/PROTOCOL.md`` "Clocks"): a device either runs its own clock
+(hardware; ``viscoarm device-sim --clock wall``) or advances only on ``ADVANCE`` requests
+(``--clock lockstep``, simulated time). :meth:`UdpEquipment.wait_until` sends ``ADVANCE`` to a
+lockstep device and paces by the host's wall clock (sleep then spin) for a free-running one, so
+both the simulated-time runner and the real-time loop drive either kind unchanged.
+"""
+from __future__ import annotations
+
+import ipaddress
+import math
+import os
+import select
+import socket
+import struct
+import time
+import zlib
+from dataclasses import dataclass
+from urllib.parse import urlsplit
+
+import numpy as np
+
+from ..errors import ParameterError, ViscoarmError
+from .protocol import Reading
+
+MAGIC = b"VARM"
+VERSION = 1
+PACKET_SIZE = 36
+
+# request types (host -> device)
+REQ_HELLO = 0x01     # ask for counts per revolution, capabilities, watchdog
+REQ_RESET = 0x02     # home at q0 = (x0, x1) [rad], reseed with arg; clears device faults
+REQ_READ = 0x03      # sample the encoders now
+REQ_WRITE = 0x04     # apply voltages (x0, x1) [V] now; held until the next WRITE
+REQ_ADVANCE = 0x05   # lockstep devices: run device time to x0 [s]
+REQUEST_TYPES = (REQ_HELLO, REQ_RESET, REQ_READ, REQ_WRITE, REQ_ADVANCE)
+
+# reply types (device -> host)
+REP_HELLO = 0x81     # arg = capability bits, t = watchdog timeout [s], counts = counts per rev
+REP_STATE = 0x82     # t, counts sampled at t, status
+REP_ACK = 0x83       # t, status; counts fields are 0 and carry nothing
+REP_ERROR = 0x8F     # arg = ERR_* code; the request was not carried out
+REPLY_TYPES = (REP_HELLO, REP_STATE, REP_ACK, REP_ERROR)
+
+# request flags
+FLAG_Q0 = 1 << 0     # RESET: x0, x1 hold q0 (else the device's home posture)
+FLAG_SEED = 1 << 1   # RESET: arg holds a seed (simulated devices)
+
+# capability bits (HELLO reply arg)
+CAP_LOCKSTEP = 1 << 0   # device time advances only on ADVANCE (simulated time)
+
+# extra status bits on top of protocol.STATUS_* (bits 0-2)
+STATUS_WATCHDOG = 1 << 3     # device watchdog zeroed the outputs (latched until RESET)
+STATUS_NOT_HOMED = 1 << 4    # no RESET yet: outputs disabled, counts meaningless
+
+# error codes (ERROR reply arg)
+ERR_UNKNOWN_TYPE = 1
+ERR_NOT_RESET = 2
+ERR_BAD_VALUE = 3       # non-finite or out-of-range value in the request
+ERR_NOT_OWNER = 4       # another host owns the device (sent the last RESET)
+ERR_UNSUPPORTED = 5     # e.g. ADVANCE to a free-running device
+ERR_DEVICE = 6          # the device failed to carry out the request
+ERROR_NAMES = {ERR_UNKNOWN_TYPE: "unknown request type", ERR_NOT_RESET: "device not reset",
+               ERR_BAD_VALUE: "bad value in request", ERR_NOT_OWNER: "device owned by another host",
+               ERR_UNSUPPORTED: "request not supported by this device",
+               ERR_DEVICE: "device failed to carry out the request"}
+
+_REQ = struct.Struct("<4sBBHIIdd")      # 32 bytes before the CRC
+_REP = struct.Struct("<4sBBHIIdii")     # 32 bytes before the CRC
+_CRC = struct.Struct("<I")
+U32_MAX = 2**32 - 1
+I32_MIN, I32_MAX = -2**31, 2**31 - 1
+
+
+class PacketError(ViscoarmError):
+    """A packet is malformed (size, magic, version, CRC, type or field value)."""
+
+
+class LinkError(RuntimeError):
+    """The device did not answer, or answered with an error (a transport fault, not bad input).
+
+    The safety supervisor turns it into a latched :class:`~viscoarm.errors.SafetyFault`.
+    """
+
+
+class LinkTimeout(LinkError):
+    """No valid reply within the timeout (after the allowed retransmissions)."""
+
+
+class DeviceError(LinkError):
+    """The device answered a request with an ERROR reply."""
+
+    def __init__(self, message: str, code: int):
+        super().__init__(message)
+        self.code = code
+
+
+@dataclass(frozen=True)
+class Request:
+    """A decoded request (host -> device).
+
+    Attributes
+    ----------
+    type : int
+        One of ``REQ_*``.
+    seq : int
+        Sequence number (u32), echoed by the reply.
+    flags : int
+        ``FLAG_*`` bits (u16).
+    arg : int
+        u32 argument (RESET: seed).
+    x0, x1 : float
+        WRITE: voltages [V]; RESET: q0 [rad]; ADVANCE: x0 = device time [s].
+    """
+
+    type: int
+    seq: int
+    flags: int = 0
+    arg: int = 0
+    x0: float = 0.0
+    x1: float = 0.0
+
+
+@dataclass(frozen=True)
+class Reply:
+    """A decoded reply (device -> host).
+
+    Attributes
+    ----------
+    type : int
+        One of ``REP_*``.
+    seq : int
+        Sequence number of the request answered.
+    status : int
+        ``STATUS_*`` bits (u16).
+    arg : int
+        u32 (HELLO: capability bits; ERROR: ``ERR_*`` code).
+    t : float
+        Device time [s] (HELLO: watchdog timeout [s], 0 = none).
+    counts : tuple of int
+        Encoder counts of (joint 1, joint 2) (HELLO: counts per revolution).
+    """
+
+    type: int
+    seq: int
+    status: int = 0
+    arg: int = 0
+    t: float = 0.0
+    counts: tuple = (0, 0)
+
+
+def _check_uint(name: str, value, bits: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not 0 <= value < 2**bits:
+        raise PacketError(f"packet field {name}: expected an integer in [0, 2^{bits}), "
+                          f"got {value!r}")
+    return int(value)
+
+
+def _seal(body: bytes) -> bytes:
+    return body + _CRC.pack(zlib.crc32(body))
+
+
+def encode_request(req: Request) -> bytes:
+    """Pack a :class:`Request` into its 36-byte wire form.
+
+    Raises
+    ------
+    PacketError
+        If a field does not fit its wire type (e.g. seq >= 2^32, unknown type).
+    """
+    if req.type not in REQUEST_TYPES:
+        raise PacketError(f"request type: expected one of {REQUEST_TYPES}, got {req.type!r}")
+    body = _REQ.pack(MAGIC, VERSION, req.type, _check_uint("flags", req.flags, 16),
+                     _check_uint("seq", req.seq, 32), _check_uint("arg", req.arg, 32),
+                     float(req.x0), float(req.x1))
+    return _seal(body)
+
+
+def encode_reply(rep: Reply) -> bytes:
+    """Pack a :class:`Reply` into its 36-byte wire form.
+
+    Raises
+    ------
+    PacketError
+        If a field does not fit its wire type (e.g. counts outside the i32 range).
+    """
+    if rep.type not in REPLY_TYPES:
+        raise PacketError(f"reply type: expected one of {REPLY_TYPES}, got {rep.type!r}")
+    c1, c2 = (int(c) for c in rep.counts)
+    for name, c in (("counts1", c1), ("counts2", c2)):
+        if not I32_MIN <= c <= I32_MAX:
+            raise PacketError(f"packet field {name}: expected a signed 32-bit integer, got {c}")
+    body = _REP.pack(MAGIC, VERSION, rep.type, _check_uint("status", rep.status, 16),
+                     _check_uint("seq", rep.seq, 32), _check_uint("arg", rep.arg, 32),
+                     float(rep.t), c1, c2)
+    return _seal(body)
+
+
+def _open(data, kinds: tuple, what: str):
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise PacketError(f"{what}: expected bytes, got {type(data).__name__}")
+    data = bytes(data)
+    if len(data) != PACKET_SIZE:
+        raise PacketError(f"{what}: expected {PACKET_SIZE} bytes, got {len(data)}")
+    if data[:4] != MAGIC:
+        raise PacketError(f"{what}: expected magic {MAGIC!r}, got {data[:4]!r}")
+    if data[4] != VERSION:
+        raise PacketError(f"{what}: expected protocol version {VERSION}, got {data[4]}")
+    (crc,) = _CRC.unpack_from(data, 32)
+    if zlib.crc32(data[:32]) != crc:
+        raise PacketError(f"{what}: expected CRC-32 {zlib.crc32(data[:32]):#010x}, got {crc:#010x}")
+    if data[5] not in kinds:
+        raise PacketError(f"{what} type: expected one of {[hex(k) for k in kinds]}, "
+                          f"got {data[5]:#04x}")
+    return data
+
+
+def decode_request(data) -> Request:
+    """Unpack and validate a request; raises :class:`PacketError` (only) if malformed."""
+    data = _open(data, REQUEST_TYPES, "request")
+    _, _, typ, flags, seq, arg, x0, x1 = _REQ.unpack_from(data)
+    return Request(typ, seq, flags, arg, x0, x1)
+
+
+def decode_reply(data) -> Reply:
+    """Unpack and validate a reply; raises :class:`PacketError` (only) if malformed."""
+    data = _open(data, REPLY_TYPES, "reply")
+    _, _, typ, status, seq, arg, t, c1, c2 = _REP.unpack_from(data)
+    return Reply(typ, seq, status, arg, t, (c1, c2))
+
+
+# ------------------------------------------------------------------------------------------------
+# addresses
+
+def parse_device_url(url: str) -> tuple[str, int]:
+    """``"udp://HOST:PORT"`` -> ``(host, port)``.
+
+    Any host is accepted (a real arm sits on a LAN); with the environment variable
+    ``VISCOARM_LOOPBACK_ONLY=1`` (set by the test suite) only loopback addresses are.
+
+    Raises
+    ------
+    ParameterError
+        If the URL is not ``udp://HOST:PORT`` with 1 <= PORT <= 65535.
+    """
+    what = "device URL"
+    if not isinstance(url, str):
+        raise ParameterError(f"{what}: expected a string udp://HOST:PORT, got {url!r}")
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError:
+        raise ParameterError(f"{what}: expected udp://HOST:PORT with PORT in 1..65535, got {url!r}")
+    if parts.scheme != "udp" or not parts.hostname or port is None or not 1 <= port <= 65535 \
+            or parts.path not in ("", "/") or parts.query or parts.fragment:
+        raise ParameterError(f"{what}: expected udp://HOST:PORT with PORT in 1..65535, got {url!r}")
+    host = parts.hostname
+    if os.environ.get("VISCOARM_LOOPBACK_ONLY") == "1" and not is_loopback(host):
+        raise ParameterError(f"{what}: expected a loopback host (VISCOARM_LOOPBACK_ONLY=1), "
+                             f"got {host!r}")
+    return host, port
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost``, 127.0.0.0/8 and ::1."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+# ------------------------------------------------------------------------------------------------
+# client
+
+def pace_until(deadline: float, *, spin: float = 1e-3, clock=time.perf_counter,
+               sleep=time.sleep) -> float:
+    """Sleep, then busy-wait, until ``clock() >= deadline``; returns ``clock()`` at exit.
+
+    Parameters
+    ----------
+    deadline : float
+        Target time on ``clock`` [s].
+    spin : float
+        Last stretch spent busy-waiting [s] (covers the OS sleep overshoot, 50-500 us).
+    clock, sleep : callable
+        Monotonic clock [s] and sleep function (replaceable for tests).
+    """
+    now = clock()
+    if deadline - now > spin:
+        sleep(deadline - now - spin)
+    now = clock()
+    while now < deadline:
+        now = clock()
+    return now
+
+
+class UdpEquipment:
+    """Equipment protocol over the UDP bridge (client side).
+
+    Parameters
+    ----------
+    url : str
+        ``"udp://HOST:PORT"`` of the device (any host; see :func:`parse_device_url`).
+    timeout : float
+        Time to wait for each reply to READ and WRITE [s]. Default 4 ms: well inside a 10 ms tick,
+        far above a loopback or direct-Ethernet round trip (~0.1 ms).
+    retries : int
+        Retransmissions after a timeout (each with a new sequence number; every request is
+        idempotent). Default 1: one lost packet costs one timeout and is logged as a link event.
+    slow_timeout : float
+        Timeout of HELLO, RESET and ADVANCE [s] (a lockstep simulation integrates on ADVANCE).
+    counts_per_rev : tuple of int, optional
+        Expected counts per revolution; checked against the device's HELLO reply.
+    spin : float
+        Busy-wait stretch of the wall-clock pacing in :meth:`wait_until` [s].
+
+    Attributes
+    ----------
+    counts_per_rev : tuple of int
+        From the device's HELLO reply [counts/rev].
+    lockstep : bool
+        The device advances only on ADVANCE (simulated time).
+    watchdog : float
+        Device watchdog timeout [s] reported by HELLO (0: none).
+    link_events : list of tuple
+        ``(kind, seq, detail)`` transport anomalies since the last :meth:`pop_link_events`:
+        ``"malformed"``, ``"duplicate"`` (a reply already consumed), ``"out_of_order"`` (a reply to
+        an abandoned request), ``"unexpected"`` (a seq never sent), ``"retransmit"``.
+    """
+
+    def __init__(self, url: str, *, timeout: float = 0.004, retries: int = 1,
+                 slow_timeout: float = 2.0, counts_per_rev=None, spin: float = 1e-3):
+        host, port = parse_device_url(url)
+        for name, v in (("timeout", timeout), ("slow_timeout", slow_timeout)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"UdpEquipment {name}: expected a positive number [s], "
+                                     f"got {v!r}")
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise ParameterError(f"UdpEquipment retries: expected an integer >= 0, got {retries!r}")
+        self.url, self.timeout, self.retries = url, timeout, retries
+        self.slow_timeout, self.spin = slow_timeout, spin
+        self.link_events: list[tuple] = []
+        self._seq = 0
+        self._consumed_upto = 0        # every seq <= this was answered or abandoned
+        self._answered: set[int] = set()   # recent answered seqs (for duplicate detection)
+        self._origin = None            # host perf_counter at the device's t = 0 (free-running)
+        try:
+            infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+        except socket.gaierror as exc:
+            raise ParameterError(f"device URL: expected a resolvable host, got {host!r} ({exc})")
+        family, _, _, _, addr = infos[0]
+        self._sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            self._sock.connect(addr)
+            self._sock.setblocking(False)
+            rep = self._transact(REQ_HELLO, timeout=slow_timeout, retries=max(retries, 2))
+        except BaseException:
+            self._sock.close()
+            raise
+        if rep.type != REP_HELLO or min(rep.counts) < 1 or not math.isfinite(rep.t) or rep.t < 0:
+            self._sock.close()
+            raise LinkError(f"device {url}: HELLO reply: expected type 0x81 with counts per "
+                            f"revolution >= 1, got type {rep.type:#04x} counts {rep.counts}")
+        self.link_events.clear()       # retransmitted HELLOs while the device starts are harmless
+        self.counts_per_rev = (int(rep.counts[0]), int(rep.counts[1]))
+        self.lockstep = bool(rep.arg & CAP_LOCKSTEP)
+        self.watchdog = float(rep.t)
+        if counts_per_rev is not None \
+                and tuple(int(c) for c in counts_per_rev) != self.counts_per_rev:
+            self._sock.close()
+            raise ParameterError(f"device {url} counts per revolution: expected "
+                                 f"{tuple(counts_per_rev)}, got {self.counts_per_rev}")
+        self.t = 0.0
+        self.status = 0
+
+    # ---- transport ----
+    def _next_seq(self) -> int:
+        self._seq = (self._seq + 1) & U32_MAX
+        if self._seq == 0:          # 0 is never used; a wrap resets the bookkeeping
+            self._seq, self._consumed_upto = 1, 0
+            self._answered.clear()
+        return self._seq
+
+    def _classify(self, data: bytes, want: int | None) -> Reply | None:
+        """Decode one received datagram; returns it if it answers ``want``, else logs it."""
+        try:
+            rep = decode_reply(data)
+        except PacketError as exc:
+            self.link_events.append(("malformed", None, str(exc)))
+            return None
+        if want is not None and rep.seq == want:
+            return rep
+        if rep.seq in self._answered:
+            self.link_events.append(("duplicate", rep.seq, "reply to an answered request"))
+        elif 0 < rep.seq <= self._consumed_upto or (want is not None and rep.seq < want):
+            self.link_events.append(("out_of_order", rep.seq, "reply to an abandoned request"))
+        else:
+            self.link_events.append(("unexpected", rep.seq, "reply to a request never sent"))
+        return None
+
+    def _recv_one(self, want: int, deadline: float) -> Reply | None:
+        while True:
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                return None
+            r, _, _ = select.select([self._sock], [], [], left)
+            if not r:
+                return None
+            try:
+                data = self._sock.recv(512)
+            except (BlockingIOError, InterruptedError):
+                continue
+            except ConnectionRefusedError:
+                raise LinkError(f"device {self.url}: connection refused (no device on that port)")
+            except OSError as exc:
+                raise LinkError(f"device {self.url}: receive failed ({exc})")
+            rep = self._classify(data, want)
+            if rep is not None:
+                return rep
+
+    def _drain(self) -> None:
+        """Classify whatever is already waiting in the socket (late or duplicated replies)."""
+        while True:
+            try:
+                data = self._sock.recv(512)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            self._classify(data, None)
+
+    def _transact(self, typ: int, *, flags=0, arg=0, x0=0.0, x1=0.0, timeout=None,
+                  retries=None) -> Reply:
+        timeout = self.timeout if timeout is None else timeout
+        retries = self.retries if retries is None else retries
+        self._drain()
+        for attempt in range(retries + 1):
+            seq = self._next_seq()
+            pkt = encode_request(Request(typ, seq, flags, arg, x0, x1))
+            t_send = time.perf_counter()
+            try:
+                self._sock.send(pkt)
+            except ConnectionRefusedError:
+                raise LinkError(f"device {self.url}: connection refused (no device on that port)")
+            except OSError as exc:
+                raise LinkError(f"device {self.url}: send failed ({exc})")
+            rep = self._recv_one(seq, t_send + timeout)
+            self._consumed_upto = seq
+            if rep is not None:
+                self.rtt = time.perf_counter() - t_send
+                self._answered.add(seq)
+                if len(self._answered) > 64:
+                    self._answered.discard(min(self._answered))
+                self._drain()
+                if rep.type == REP_ERROR:
+                    raise DeviceError(f"device {self.url}: request {typ:#04x} refused: "
+                                      f"{ERROR_NAMES.get(rep.arg, f'error {rep.arg}')}", rep.arg)
+                return rep
+            if attempt < retries:
+                self.link_events.append(("retransmit", seq,
+                                         f"no reply within {timeout * 1e3:.1f} ms"))
+        raise LinkTimeout(f"device {self.url}: no reply to request {typ:#04x} seq {seq} within "
+                          f"{timeout * 1e3:.1f} ms ({retries + 1} attempts)")
+
+    def pop_link_events(self) -> list[tuple]:
+        """Return and clear the transport anomalies seen since the last call."""
+        ev, self.link_events = self.link_events, []
+        return ev
+
+    # ---- Equipment protocol ----
+    def reset(self, *, q0=None, seed: int | None = None) -> Reading:
+        """Home the device at ``q0`` [rad] (device default if None), reseed a simulated one.
+
+        Raises
+        ------
+        ParameterError
+            If q0 is not two finite numbers or seed is not in [0, 2^32).
+        """
+        flags, x0, x1, arg = 0, 0.0, 0.0, 0
+        if q0 is not None:
+            q = np.asarray(q0, dtype=float).reshape(-1)
+            if q.shape != (2,) or not np.all(np.isfinite(q)):
+                raise ParameterError(f"reset q0: expected 2 finite angles [rad], got {q0!r}")
+            flags, x0, x1 = flags | FLAG_Q0, float(q[0]), float(q[1])
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+                    or not 0 <= seed <= U32_MAX:
+                raise ParameterError(f"reset seed: expected an integer in [0, 2^32), got {seed!r}")
+            flags, arg = flags | FLAG_SEED, int(seed)
+        rep = self._transact(REQ_RESET, flags=flags, arg=arg, x0=x0, x1=x1,
+                             timeout=self.slow_timeout)
+        self._origin = time.perf_counter() - rep.t
+        return self._reading(rep)
+
+    def _reading(self, rep: Reply) -> Reading:
+        self.t, self.status = rep.t, rep.status
+        return Reading(t=rep.t, counts=np.array(rep.counts, dtype=np.int64), status=rep.status,
+                       info={"seq": rep.seq, "rtt": self.rtt})
+
+    def read(self) -> Reading:
+        """Sample the encoders (one READ round trip)."""
+        rep = self._transact(REQ_READ)
+        if rep.type != REP_STATE:
+            raise LinkError(f"device {self.url}: READ reply: expected type 0x82, "
+                            f"got {rep.type:#04x}")
+        return self._reading(rep)
+
+    def write(self, volts) -> None:
+        """Send the DA command voltages [V], shape (2,) (one WRITE round trip).
+
+        Non-finite values are sent as they are: the device refuses them (the safety supervisor
+        stops them before they get here).
+        """
+        v = np.asarray(volts, dtype=float).reshape(-1)
+        if v.shape != (2,):
+            raise ParameterError(f"write volts: expected 2 voltages [V], got shape {v.shape}")
+        rep = self._transact(REQ_WRITE, x0=float(v[0]), x1=float(v[1]))
+        self.t, self.status = rep.t, rep.status
+
+    def wait_until(self, t: float) -> None:
+        """Let device time run to ``t`` [s].
+
+        A lockstep device is sent ADVANCE(t) and integrates; for a free-running device (hardware)
+        the host sleeps then spins until its wall clock reaches the device's t = 0 (estimated at
+        reset as the arrival of the RESET reply) plus ``t``.
+        """
+        if self.lockstep:
+            rep = self._transact(REQ_ADVANCE, x0=float(t), timeout=self.slow_timeout)
+            self.t, self.status = rep.t, rep.status
+        else:
+            if self._origin is None:
+                raise LinkError(f"device {self.url}: wait_until before reset")
+            pace_until(self._origin + float(t), spin=self.spin)
+
+    def close(self) -> None:
+        """Command zero voltage (best effort) and close the socket; safe to call twice."""
+        if self._sock.fileno() < 0:
+            return
+        try:
+            if self._origin is not None:
+                self._transact(REQ_WRITE, x0=0.0, x1=0.0, retries=2)
+        except (LinkError, OSError):
+            pass
+        finally:
+            self._sock.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    rtt = float("nan")
+
+    def __repr__(self) -> str:
+        return f"UdpEquipment({self.url!r}, lockstep={getattr(self, 'lockstep', None)})"
+
