@@ -30,3 +30,31 @@ def test_scale_inertia_scales_mass_matrix_exactly(setup):
     q = np.array([[0.3, 1.2], [-0.5, 0.1]])
     np.testing.assert_allclose(mass_matrix(q, scale_inertia(p, 1.3)), 1.3 * mass_matrix(q, p),
                                rtol=1e-12)
+
+
+#: Explicit gains unlike the default ones (about [[0.49, 0.093], [0.093, 0.117]] N m/rad and
+#: [[0.076, 0.014], [0.014, 0.017]] N m s/rad): stiffer, with a different coupling.
+R_USER = np.array([[0.9, -0.05], [-0.05, 0.25]])
+D_USER = np.array([[0.12, 0.0], [0.0, 0.03]])
+
+
+@pytest.mark.parametrize("feedback,k", [("viscoelastic", 0.3), ("pd", None)])
+def test_fast_equals_reference_with_explicit_gains(setup, feedback, k):
+    p, traj = setup
+    spec = RunSpec(params=p, traj=traj, feedforward="mechanical", feedback=feedback, k=k,
+                   seed=3, n_modes=0, R=R_USER, D=D_USER)
+    fast, ref = execute(spec, fast=True), execute(spec, fast=False)
+    np.testing.assert_allclose(fast.q, ref.q, atol=1e-9)
+    np.testing.assert_allclose(fast.volts, ref.volts, atol=1e-9)
+    default = execute(spec.replace(R=None, D=None))
+    # the gains reach the loop: a clearly different run (not a numerical wobble)
+    assert np.max(np.abs(fast.volts - default.volts)) > 1e-3
+
+
+def test_explicit_default_gains_equal_none(setup):
+    from viscoarm.human import default_gains
+    p, traj = setup
+    R, D = default_gains(p)
+    spec = RunSpec(params=p, traj=traj, feedforward="none", k=0.3, seed=5, n_modes=0)
+    a, b = execute(spec), execute(spec.replace(R=R, D=D))
+    np.testing.assert_array_equal(a.volts, b.volts)

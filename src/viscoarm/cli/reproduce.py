@@ -2,8 +2,10 @@
 
 Writes DIR (default ``./viscoarm-results``): results.json, report.html, figures/, runs/,
 datasets/, models/ and the stage cache (see :mod:`viscoarm.report.reproduce`). Run again with
-the same arguments on the same folder, it reuses every finished stage. Bad input (missing preset
-file, negative seed, --out naming a file) -> one line ``viscoarm: error: ...``, exit code 2; a
+the same arguments on the same folder, it reuses every finished stage. ``--viscoelasticity`` and
+``--trajectory`` change the feedback gains and the target (:mod:`viscoarm.report.config`). Bad
+input (missing preset file, negative seed, --out naming a file, a bad viscoelasticity entry or
+trajectory file) -> one line ``viscoarm: error: ...``, exit code 2; a
 stage that fails -> the report is still written, marked incomplete, exit code 1.
 """
 from __future__ import annotations
@@ -27,7 +29,15 @@ from .main import cli
               help="Local worker processes (default 1 with --quick, else 2; -1 = all cores).")
 @click.option("--scheduler", default=None, metavar="ADDR",
               help="Dask scheduler address (tcp://host:8786): run the sweeps on that cluster.")
-def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler) -> int:
+@click.option("--viscoelasticity", default=None, metavar="NAME|FILE",
+              help="Human viscoelasticity for the feedback gains: an entry of `viscoarm "
+                   "viscoelasticity list` or a TOML file, scaled to the robot (default "
+                   "shadmehr1994).")
+@click.option("--trajectory", default=None, metavar="FILE",
+              help="Target trajectory CSV (columns t, theta1, theta2 in s, rad) in place of "
+                   "the default reach.")
+def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
+              trajectory) -> int:
     """Run the paper's study (section 5) on the simulated arm and write the report."""
     import time
 
@@ -40,7 +50,8 @@ def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler) -> int:
     err = Console(stderr=True)
     with RichReporter(err) as rep:
         res = run(out_dir, preset=preset, seed=seed, quick=quick, n_jobs=n_jobs,
-                  scheduler=scheduler, reporter=rep)
+                  scheduler=scheduler, reporter=rep, viscoelasticity=viscoelasticity,
+                  trajectory=trajectory)
     print_summary(res, Console(), out_dir)
     click.echo(f"total {time.perf_counter() - t0:.1f} s")
     return 0 if res["complete"] else 1

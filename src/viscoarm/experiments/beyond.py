@@ -70,8 +70,12 @@ DEFAULT_LEARNER = "residual/extended/excitation"
 
 
 def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = False,
-                   n_modes=None, n_jobs=1, scheduler=None, progress=None) -> dict:
+                   n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
+                   D=None) -> dict:
     """Train each learner of :data:`LEARNERS`, test all on :func:`test_trajectories`.
+
+    ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run and
+    (their diagonals) of the PD training runs (``None``: :func:`viscoarm.human.default_gains`).
 
     Returns ``{"rows": [{"learner", "features", "training", "gamma", "trajectory", "seen",
     "rmse"}], "train_trajectories", "test_trajectories", "runs": {(learner, traj): Run}}`` with
@@ -80,8 +84,9 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
     target = default_trajectory(params)
     excite = excitation_trajectories(params, quick=quick)
     tests = test_trajectories(params, quick=quick)
-    ds_target = collect_training_data(params, target, seed=seed, n_modes=n_modes)
-    ds_excite = collect_training_data(params, excite, seed=seed + 100, n_modes=n_modes)
+    ds_target = collect_training_data(params, target, seed=seed, n_modes=n_modes, R=R, D=D)
+    ds_excite = collect_training_data(params, excite, seed=seed + 100, n_modes=n_modes, R=R,
+                                      D=D)
     members = {"none": "none", "mechanical": "mechanical"}
     info = {"none": ("-", "-", "-"), "mechanical": ("-", "-", "-")}
     for name, feats, training, gamma, resid in LEARNERS:   # fit once, test everywhere
@@ -97,7 +102,7 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
             seen = (name in ("none", "mechanical") or
                     (training == "target" and traj.name == target.name))
             specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=k, seed=3000 + seed,
-                                 n_modes=n_modes, label=name))
+                                 n_modes=n_modes, R=R, D=D, label=name))
             keys.append((name, feats, training, gamma, traj.name, seen))
     runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     rows, out_runs = [], {}
@@ -154,7 +159,8 @@ def _grid(quick: bool):
 
 
 def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAULT_K,
-             quick: bool = False, n_modes=None, n_jobs=1, scheduler=None, progress=None) -> dict:
+             quick: bool = False, n_modes=None, n_jobs=1, scheduler=None, progress=None,
+             R=None, D=None) -> dict:
     """Choose (C, epsilon, gamma) per link three ways and test each choice on fresh noise.
 
     - ``sweep``: the C-sweep's choice (``sweep_C``), epsilon 0.01 V, gamma "paper".
@@ -163,6 +169,8 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
     - ``cv-tracking``: closed-loop tracking RMSE per link on validation noise seeds (2000+),
       one run per grid point.
     Each choice is then run on test noise seeds (4000+, never used for choosing).
+    ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run
+    (``None``: :func:`viscoarm.human.default_gains`); ``datasets`` should be logged with them.
     """
     Cs, epss, gammas = _grid(quick)
     grid = [(C, e, g) for C in Cs for e in epss for g in gammas]
@@ -180,7 +188,7 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
     choices["cv-proxy"] = ([best[0][1], best[1][1]], [best[0][2], best[1][2]],
                            [best[0][3], best[1][3]], time.perf_counter() - t0)
     t0 = time.perf_counter()
-    tasks = [(RunSpec(params=params, traj=traj, k=k, seed=2000 + s, n_modes=n_modes,
+    tasks = [(RunSpec(params=params, traj=traj, k=k, seed=2000 + s, n_modes=n_modes, R=R, D=D,
                       label="cv-tracking"), ds,
               {"C": C, "epsilon": e, "gamma": g, "features": "paper"})
              for (C, e, g) in grid for s, ds in zip(seeds, datasets)]
@@ -200,7 +208,7 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
             if gam is None:   # per-link gamma rules differ: fit each link's rule separately
                 hp["gamma"] = g
             test_tasks.append((RunSpec(params=params, traj=traj, k=k, seed=4000 + s,
-                                       n_modes=n_modes, label=name), ds, hp))
+                                       n_modes=n_modes, R=R, D=D, label=name), ds, hp))
             names.append(name)
     test_runs = run_tasks(_autotune_test_task, test_tasks, n_jobs=n_jobs, scheduler=scheduler,
                           progress=progress)
@@ -246,16 +254,18 @@ class _PerLinkFeedforward:
 # --- iterative refinement --------------------------------------------------------------------
 
 def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1), k=DEFAULT_K,
-               features: str = "paper", n_modes=None, progress=None) -> dict:
+               features: str = "paper", n_modes=None, progress=None, R=None, D=None) -> dict:
     """Iteration 0 trains on PD data (the paper); iteration i retrains on the data logged in
     the closed-loop run of iteration i - 1 (learned feedforward on, the same controller), then
-    runs again on fresh sensor noise. Returns ``{"rows": [{"iteration", "rmse"}], "runs"}``."""
-    ds = collect_training_data(params, traj, seed=seed, n_modes=n_modes)
+    runs again on fresh sensor noise. Returns ``{"rows": [{"iteration", "rmse"}], "runs"}``.
+    ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run and
+    (their diagonals) of the PD training run (``None``: :func:`viscoarm.human.default_gains`)."""
+    ds = collect_training_data(params, traj, seed=seed, n_modes=n_modes, R=R, D=D)
     rows, runs = [], {}
     for it in range(iterations + 1):
         ff = train_feedforward(ds, C=tuple(C), features=features)
         spec = RunSpec(params=params, traj=traj, feedforward=ff, k=k, seed=5000 + seed + it,
-                       n_modes=n_modes, label=f"iteration {it}")
+                       n_modes=n_modes, R=R, D=D, label=f"iteration {it}")
         run = execute(spec)
         rows.append({"iteration": it, "rmse": run.rmse().tolist()})
         runs[it] = run

@@ -31,12 +31,15 @@ def run_verdict(run, da_range: float) -> dict:
 
 
 def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="mechanical",
-            seed=0, n_modes=None, lipschitz=True, n_jobs=1, scheduler=None, progress=None) -> dict:
+            seed=0, n_modes=None, lipschitz=True, n_jobs=1, scheduler=None, progress=None,
+            R=None, D=None) -> dict:
     """Tracking and robust-stability figures for every (k, mismatch).
 
     Returns ``{"rows": [{"k", "mismatch", "rmse", "saturated_fraction", "stable",
     "lipschitz", "robust"}], "k_crit": float, "runs": {(k, mismatch): Run}}``; k = 0 is the
-    loop without operator compensation.
+    loop without operator compensation. ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the
+    viscoelastic feedback gains of every run (``None``: :func:`viscoarm.human.default_gains`);
+    the Lipschitz estimate does not depend on them (it bounds the operator loop alone).
     """
     specs = []
     for m in mismatches:
@@ -44,7 +47,8 @@ def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="me
         for k in ks:
             specs.append(RunSpec(params=params, traj=traj, feedforward=feedforward,
                                  k=(None if k == 0 else float(k)), seed=1000 + seed,
-                                 plant_params=plant, n_modes=n_modes, label=f"k={k:g}, x{m:g}",
+                                 plant_params=plant, n_modes=n_modes, R=R, D=D,
+                                 label=f"k={k:g}, x{m:g}",
                                  tags={"stage": "k_sweep", "k": k, "mismatch": m}))
     runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     rows, out_runs, k_crit = [], {}, None
@@ -64,11 +68,14 @@ def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="me
 
 
 def ablation(params, traj, *, k=DEFAULT_K, mismatches=MISMATCHES, feedforwards=("none", "mechanical"),
-             seeds=(0,), n_modes=None, n_jobs=1, scheduler=None, progress=None) -> dict:
+             seeds=(0,), n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
+             D=None) -> dict:
     """With and without the operator loop, nominal plant and with inertia mismatch.
 
     Returns ``{"rows": [{"feedforward", "mismatch", "rmse_without", "rmse_with",
-    "improvement" (1 - with/without per link)}]}``; RMSE averaged over ``seeds``.
+    "improvement" (1 - with/without per link)}]}``; RMSE averaged over ``seeds``. ``R``, ``D``
+    (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run (``None``:
+    :func:`viscoarm.human.default_gains`).
     """
     specs = []
     for ff in feedforwards:
@@ -78,7 +85,7 @@ def ablation(params, traj, *, k=DEFAULT_K, mismatches=MISMATCHES, feedforwards=(
                 for s in seeds:
                     specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=kk,
                                          seed=1000 + s, plant_params=plant, n_modes=n_modes,
-                                         label=f"{ff}, k={kk}, x{m:g}",
+                                         R=R, D=D, label=f"{ff}, k={kk}, x{m:g}",
                                          tags={"ff": ff, "m": m, "k": kk}))
     rmses = run_tasks(_rmse_task, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     rows = []

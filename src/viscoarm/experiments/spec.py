@@ -53,6 +53,11 @@ class RunSpec:
     label : str
     tags : dict
         Free JSON-able labels carried into ``run.meta["tags"]``.
+    R : array_like, shape (2, 2), optional
+        Viscoelastic feedback stiffness [N m/rad] (paper eq. 51); ``None``: the default gains
+        (:func:`viscoarm.human.default_gains`). The PD feedback uses its diagonal.
+    D : array_like, shape (2, 2), optional
+        Viscoelastic feedback viscosity [N m s/rad]; ``None``: the default gains.
     """
 
     params: Params
@@ -65,6 +70,8 @@ class RunSpec:
     n_modes: int | None = None
     label: str = "run"
     tags: dict = field(default_factory=dict)
+    R: object = None
+    D: object = None
 
     def replace(self, **kw) -> "RunSpec":
         return dataclasses.replace(self, **kw)
@@ -76,14 +83,19 @@ def execute(spec: RunSpec, *, fast: bool = True):
     ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`,
     RK4, the same numbers as the reference path to 1e-9, tested); ``fast=False`` the reference
     path: :func:`run_closed_loop` driving :class:`SimulatedArm` through the I/O protocol.
+    ``run.meta["feedback"]`` records the feedback gains used ([N m/rad], [N m s/rad]) and
+    ``run.meta["gains_source"]`` where they came from (default gains or ``"user"``).
     """
     from ..control.system import make_controller
 
     ctrl = make_controller(spec.params, spec.traj, feedforward=spec.feedforward,
-                           feedback=spec.feedback, k=spec.k)
+                           feedback=spec.feedback, k=spec.k, R=spec.R, D=spec.D)
     plant = spec.plant_params or spec.params
+    fb_desc = getattr(ctrl.feedback, "describe", None)
     meta = {"tags": dict(spec.tags), "k": spec.k, "plant": plant.name,
-            "path": "fast" if fast else "reference"}
+            "path": "fast" if fast else "reference",
+            "feedback": fb_desc() if callable(fb_desc) else type(ctrl.feedback).__name__,
+            "gains_source": ctrl.meta.get("gains_source")}
     if fast:
         from .fastloop import fast_run
         run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,

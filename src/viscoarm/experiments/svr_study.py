@@ -54,7 +54,7 @@ def _summary(rmses) -> dict:
 
 def c_sweep(params, traj, datasets, *, Cs=PAPER_CS, k=DEFAULT_K, seeds=(0,), features="paper",
             epsilon=DEFAULT_EPSILON, gamma="paper", n_modes=None, n_jobs=1, scheduler=None,
-            progress=None) -> dict:
+            progress=None, R=None, D=None) -> dict:
     """Table 3: for each C, train on each dataset and run the proposed controller.
 
     Parameters
@@ -67,12 +67,16 @@ def c_sweep(params, traj, datasets, *, Cs=PAPER_CS, k=DEFAULT_K, seeds=(0,), fea
     dict
         ``{"rows": [{"C", "rmse" (mean, rad), "rmse_std", "rmse_seeds"}...], "runs": {C: Run of
         the first seed}, "chosen_C": [C_link1, C_link2]}``.
+
+    ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]) are the viscoelastic feedback gains of every run
+    (``None``: :func:`viscoarm.human.default_gains`).
     """
     tasks = []
     for C in Cs:
         for s, ds in zip(seeds, datasets):
             spec = RunSpec(params=params, traj=traj, k=k, seed=1000 + s, n_modes=n_modes,
-                           label=f"SVR C={C:g}", tags={"stage": "c_sweep", "C": C, "seed": s})
+                           R=R, D=D, label=f"SVR C={C:g}",
+                           tags={"stage": "c_sweep", "C": C, "seed": s})
             tasks.append((spec, ds, {"C": C, "features": features, "epsilon": epsilon,
                                      "gamma": gamma}))
     runs = run_tasks(_svr_task, tasks, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
@@ -96,8 +100,12 @@ def choose_C(rows) -> list:
 
 def feedforward_comparison(params, traj, datasets, *, C=(0.1, 0.1), k=DEFAULT_K, seeds=(0,),
                            features="paper", epsilon=DEFAULT_EPSILON, gamma="paper",
-                           n_modes=None, n_jobs=1, scheduler=None, progress=None) -> dict:
+                           n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
+                           D=None) -> dict:
     """Table 4: none / mechanical model / SVR (at ``C`` per link), same controller otherwise.
+
+    ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run
+    (``None``: :func:`viscoarm.human.default_gains`).
 
     Returns ``{"rows": [{"feedforward", "rmse", "rmse_std", "rmse_seeds"}], "runs": {name: Run}}``.
     """
@@ -105,7 +113,7 @@ def feedforward_comparison(params, traj, datasets, *, C=(0.1, 0.1), k=DEFAULT_K,
     for kind in kinds:
         for s, ds in zip(seeds, datasets):
             spec = RunSpec(params=params, traj=traj, k=k, seed=1000 + s, n_modes=n_modes,
-                           feedforward=kind if kind != "svr" else "none",
+                           R=R, D=D, feedforward=kind if kind != "svr" else "none",
                            label={"none": "no FF", "mechanical": "mechanical-model FF",
                                   "svr": "SVR FF"}[kind],
                            tags={"stage": "table4", "feedforward": kind, "seed": s})

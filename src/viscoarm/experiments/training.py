@@ -26,7 +26,7 @@ def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | N
 
 def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | None = DEFAULT_FC,
                           feedforward="none", n_modes: int | None = None,
-                          return_runs: bool = False):
+                          return_runs: bool = False, R=None, D=None):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -43,6 +43,9 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         iterative refinement).
     return_runs : bool
         Also return the list of runs.
+    R, D : array_like, shape (2, 2), optional
+        Viscoelastic gains [N m/rad], [N m s/rad] whose diagonals are the PD gains (default
+        :func:`viscoarm.human.default_gains`, through ``make_controller``).
     """
     from ..control.system import make_controller
 
@@ -50,7 +53,8 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         trajs = [trajs]
     datasets, runs = [], []
     for i, traj in enumerate(trajs):
-        ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None)
+        ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
+                               R=R, D=D)
         dev = SimulatedArm(params, seed=seed + i, n_modes=n_modes)
         run = run_closed_loop(dev, ctrl, traj, params=params, seed=seed + i, label="PD (training)")
         runs.append(run)

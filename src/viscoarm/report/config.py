@@ -22,6 +22,17 @@ need many runs and fits (the automatic hyperparameter choice alone fits 360 SVRs
 as the paper's experiments (``beyond_n_modes`` = the preset's ``n_modes``; a field of its own so
 that a study can move them to the rigid arm, about twenty times cheaper per run with one mode).
 
+The controller's viscoelasticity and the target trajectory can be changed
+(``--viscoelasticity NAME|FILE``, ``--trajectory FILE``): the entry (a shipped one or a user
+TOML file, :func:`viscoarm.human.load_viscoelasticity`) is scaled to the robot with
+:func:`viscoarm.human.scale_to_robot` exactly as :func:`viscoarm.human.default_gains` scales the
+default entry, and its R, D are the feedback gains of every run (the PD baseline uses their
+diagonals); the CSV trajectory (:func:`viscoarm.experiments.trajectories.load_trajectory_csv`)
+replaces the default reach as the target of stages 1-6 and of the autotune and refinement
+studies (7b, 7c); the generalisation study (7a) keeps its own training and test reaches. Both
+go into :meth:`StudyConfig.design` with the SHA-256 of the file content, so they change the
+cache keys.
+
 Seeds: the study seed ``s`` gives the sensor-noise seeds ``100 s + i`` of the training runs;
 the studies of :mod:`viscoarm.experiments.svr_study` then test on seed ``1000 + 100 s + i`` so a
 test run never sees its training run's noise. Every random number of the study comes from these.
@@ -33,7 +44,7 @@ import functools
 import hashlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
@@ -85,6 +96,23 @@ class StudyConfig:
         Local worker processes (not part of the results: the numbers do not depend on it).
     scheduler : str or None
         Dask scheduler address (not part of the results either).
+    viscoelasticity : str or None
+        Viscoelasticity entry name or TOML file as given by the user (None: the default entry,
+        :data:`viscoarm.human.DEFAULT_ENTRY`, through ``default_gains``).
+    viscoelasticity_sha256 : str
+        SHA-256 of the entry's TOML text (shipped or user file).
+    human : Viscoelasticity or None
+        The loaded entry (None only for a config built by hand; :func:`make_config` sets it).
+    R : tuple or None
+        Robot feedback stiffness [N m/rad], 2x2 as nested tuples: the entry scaled to the robot.
+    D : tuple or None
+        Robot feedback viscosity [N m s/rad], 2x2 as nested tuples.
+    trajectory_file : str or None
+        Target trajectory CSV as given by the user (None: the default reach).
+    trajectory_sha256 : str or None
+        SHA-256 of that file's bytes.
+    traj : Trajectory or None
+        The loaded target trajectory (None: the default reach, built on demand).
     """
 
     preset: str
@@ -101,6 +129,45 @@ class StudyConfig:
     beyond_seeds: tuple = (0,)
     n_jobs: int = 1
     scheduler: str | None = None
+    viscoelasticity: str | None = None
+    viscoelasticity_sha256: str = ""
+    human: object = field(default=None, compare=False, repr=False)
+    R: tuple | None = None
+    D: tuple | None = None
+    trajectory_file: str | None = None
+    trajectory_sha256: str | None = None
+    traj: object = field(default=None, compare=False, repr=False)
+
+    def gains(self):
+        """``(R, D)`` for the experiments: 2x2 arrays [N m/rad], [N m s/rad] when the user chose
+        a viscoelasticity, else ``(None, None)`` (the building blocks then use
+        :func:`viscoarm.human.default_gains`, the same numbers for the default entry)."""
+        if self.viscoelasticity is None or self.R is None:
+            return None, None
+        import numpy as np
+        return np.array(self.R, dtype=float), np.array(self.D, dtype=float)
+
+    def target_trajectory(self):
+        """The target trajectory of stages 1-6, 7b, 7c: the user's file or the default reach."""
+        if self.traj is not None:
+            return self.traj
+        from ..experiments.trajectories import default_trajectory
+        return default_trajectory(self.params)
+
+    def inputs(self) -> dict:
+        """The user-changeable inputs that decide the numbers: the viscoelasticity (entry,
+        source, SHA-256 of its file, the scaled R, D) and the target trajectory file (path,
+        SHA-256, or None for the default reach)."""
+        human = self.human
+        ve = {"entry": getattr(human, "name", None), "source": self.viscoelasticity,
+              "default": self.viscoelasticity is None, "sha256": self.viscoelasticity_sha256,
+              "R": None if self.R is None else [list(r) for r in self.R],
+              "D": None if self.D is None else [list(r) for r in self.D]}
+        tf = None
+        if self.trajectory_file is not None:
+            tf = {"path": self.trajectory_file, "sha256": self.trajectory_sha256,
+                  "name": getattr(self.traj, "name", None)}
+        return {"viscoelasticity": ve, "trajectory_file": tf}
 
     @property
     def n_modes(self) -> int:
@@ -114,7 +181,7 @@ class StudyConfig:
                 "mismatches": list(self.mismatches),
                 "refinement_iterations": self.refinement_iterations, "n_modes": self.n_modes,
                 "beyond_quick": self.beyond_quick, "beyond_n_modes": self.beyond_n_modes,
-                "beyond_seeds": list(self.beyond_seeds)}
+                "beyond_seeds": list(self.beyond_seeds), **self.inputs()}
 
     def to_dict(self) -> dict:
         """:meth:`design` plus the execution settings."""
@@ -129,8 +196,84 @@ def default_jobs(quick: bool) -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+def _sha256_file(path: Path, what: str) -> str:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise ParameterError(f"{what}: expected a readable file, got {str(path)!r} "
+                             f"({exc.__class__.__name__})") from None
+
+
+def load_gains(viscoelasticity, params: Params):
+    """Load and scale a viscoelasticity entry for the study.
+
+    Parameters
+    ----------
+    viscoelasticity : str or path or None
+        Entry name (``viscoarm viscoelasticity list``) or user TOML file; None: the default.
+    params : Params
+        Robot parameters (the scaling's robot inertia).
+
+    Returns
+    -------
+    human : Viscoelasticity
+    R, D : tuple
+        The entry scaled to the robot (:func:`viscoarm.human.scale_to_robot` at its default
+        posture, as :func:`viscoarm.human.default_gains`), 2x2 nested tuples [N m/rad],
+        [N m s/rad].
+    sha256 : str
+        SHA-256 of the entry's TOML text.
+
+    Raises
+    ------
+    ParameterError
+        Unknown entry, unreadable or malformed file, a matrix that is not symmetric positive
+        definite, or an entry without the posture / segment data the scaling needs.
+    """
+    from importlib import resources
+
+    from ..human import DEFAULT_ENTRY, load_viscoelasticity, scale_to_robot
+
+    given = DEFAULT_ENTRY if viscoelasticity is None else str(viscoelasticity)
+    expect(given.strip() != "", "--viscoelasticity",
+           "an entry name (viscoarm viscoelasticity list) or a .toml file", given,
+           ParameterError)
+    human = load_viscoelasticity(given)          # validates (one-line ParameterError)
+    path = Path(given)
+    if path.is_file():
+        digest = _sha256_file(path, "--viscoelasticity")
+    else:
+        res = resources.files("viscoarm.human").joinpath("data", f"{given}.toml")
+        digest = hashlib.sha256(res.read_bytes()).hexdigest()
+    sc = scale_to_robot(human, params)
+    return human, tuple(map(tuple, sc.R.tolist())), tuple(map(tuple, sc.D.tolist())), digest
+
+
+def load_target(trajectory, params: Params):
+    """``(Trajectory, sha256)`` of a user trajectory CSV (``t, theta1, theta2`` in s, rad;
+    :func:`viscoarm.experiments.trajectories.load_trajectory_csv`), or ``(None, None)``.
+
+    Raises
+    ------
+    InputFileError, ParameterError
+        Missing or unreadable file, bad header or cell, non-increasing time, angles or speeds
+        outside the arm's limits (one line naming the row and column).
+    """
+    from ..errors import InputFileError
+    from ..experiments.trajectories import load_trajectory_csv
+
+    if trajectory is None:
+        return None, None
+    path = Path(trajectory)
+    expect(path.is_file(), "--trajectory", "an existing CSV file with columns t, theta1, "
+           "theta2 (s, rad)", str(trajectory), InputFileError)
+    digest = _sha256_file(path, "--trajectory")
+    return load_trajectory_csv(path, params), digest
+
+
 def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
-                n_jobs: int | None = None, scheduler: str | None = None) -> StudyConfig:
+                n_jobs: int | None = None, scheduler: str | None = None,
+                viscoelasticity=None, trajectory=None) -> StudyConfig:
     """Validate the user's choices and build the study configuration.
 
     Parameters
@@ -145,11 +288,17 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         Local worker processes (>= 1, or -1 for all cores); default :func:`default_jobs`.
     scheduler : str, optional
         Dask scheduler address; overrides ``n_jobs``.
+    viscoelasticity : str or path, optional
+        Viscoelasticity entry or user TOML file (default :data:`viscoarm.human.DEFAULT_ENTRY`;
+        :func:`load_gains`).
+    trajectory : str or path, optional
+        Target trajectory CSV (default: the default reach; :func:`load_target`).
 
     Raises
     ------
-    ParameterError
-        One-line message for a bad seed, job count or preset (from ``load_params``).
+    ParameterError, InputFileError
+        One-line message for a bad seed, job count, preset (from ``load_params``),
+        viscoelasticity entry or file, or trajectory file.
     """
     from ..experiments.operator_study import K_VALUES, MISMATCHES
     from ..experiments.svr_study import PAPER_CS
@@ -169,6 +318,8 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
     if quick:
         params = params.replace(**{"arm.n_modes": 0})
     default_trajectory(params)          # fail now, not in stage 2, if the arm cannot do the reach
+    human, R, D, ve_digest = load_gains(viscoelasticity, params)
+    traj, traj_digest = load_target(trajectory, params)
     n_seeds = 1 if quick else 3
     seeds = tuple(SEED_STRIDE * seed + i for i in range(n_seeds))
     return StudyConfig(
@@ -179,7 +330,11 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         mismatches=QUICK_MISMATCHES if quick else tuple(MISMATCHES),
         refinement_iterations=2 if quick else 3, beyond_quick=bool(quick),
         beyond_n_modes=int(params.arm.n_modes), beyond_seeds=seeds[:1], n_jobs=n_jobs,
-        scheduler=scheduler)
+        scheduler=scheduler,
+        viscoelasticity=None if viscoelasticity is None else str(viscoelasticity),
+        viscoelasticity_sha256=ve_digest, human=human, R=R, D=D,
+        trajectory_file=None if trajectory is None else str(trajectory),
+        trajectory_sha256=traj_digest, traj=traj)
 
 
 def canonical_json(obj) -> str:

@@ -123,8 +123,11 @@ def _section_visco(res, out_dir) -> str:
                 for b in range(2):
                     rows.append([f"{nm}{a + 1}{b + 1} [{unit}]", f"{H[a][b]:.4g}",
                                  f"{S[a][b]:.4g}"])
-        parts.append(f"<p>Human values: {e(h['name'])} ({e(h['citation'])}). Scaling: "
-                     f"{e(s['method'])}.</p>")
+        how = (f"chosen with <code>--viscoelasticity {e(v.get('source', ''))}</code>"
+               if v.get("chosen") else "the default entry")
+        parts.append(f"<p>Human values: {e(h['name'])} ({e(h['citation'])}), {how}. Scaling: "
+                     f"{e(s['method'])}. The robot values are the feedback gains R, D of every "
+                     f"run of the study (the PD baseline uses their diagonals).</p>")
         parts.append(_table("table-viscoelasticity", ["entry", "human", "robot (scaled)"], rows))
         af, bf = s["after"], s["before"]
         parts.append(f"<p>Per-joint natural frequency [rad/s]: human "
@@ -353,6 +356,27 @@ def _section_timings(res) -> str:
             + f"<p>Total wall time of this run: {res['wall_time_s']:.1f} s.</p>")
 
 
+def _study_inputs(st: dict) -> str:
+    """One line: the viscoelasticity and the target trajectory of the study (HTML)."""
+    ve = st.get("viscoelasticity") or {}
+    tf = st.get("trajectory_file")
+    tr = st.get("trajectory", {})
+    if ve.get("default", True):
+        v = f"viscoelasticity {e(str(ve.get('entry', 'default')))} (default)"
+    else:
+        v = (f"viscoelasticity {e(str(ve.get('entry')))} (<code>--viscoelasticity "
+             f"{e(str(ve.get('source')))}</code>, sha256 {e(str(ve.get('sha256', ''))[:12])})")
+    n, dt = tr.get("n_steps"), tr.get("dt")
+    span = f", {(n - 1) * dt:.2f} s" if n and dt else ""
+    if tf is None:
+        t = f"target trajectory: the default reach ({e(str(tr.get('name', 'default')))}{span})"
+    else:
+        t = (f"target trajectory: {e(str(tf.get('name')))} (<code>--trajectory "
+             f"{e(str(tf.get('path')))}</code>, sha256 {e(str(tf.get('sha256', ''))[:12])}"
+             f"{span})")
+    return f"{v} &middot; {t}"
+
+
 def render(res: dict, out_dir) -> str:
     """The report page for results ``res`` whose figures are under ``out_dir``."""
     out_dir = Path(out_dir)
@@ -363,7 +387,8 @@ def render(res: dict, out_dir) -> str:
             f'&middot; seed {st["seed"]} (noise seeds {e(", ".join(map(str, st["noise_seeds"])))})'
             f' &middot; {"quick (reduced) study" if st["quick"] else "full study"} &middot; '
             f'{st["n_modes"]} assumed mode(s) of link 2 &middot; {e(res["created"])} &middot; '
-            f'wall time {res["wall_time_s"]:.1f} s</p>')
+            f'wall time {res["wall_time_s"]:.1f} s</p>'
+            f'<p class="meta">{_study_inputs(st)}</p>')
     failed = [s for s in res["stages"] if s["status"] in ("failed", "skipped")]
     summary = ['<div class="box">']
     summary.append("<p>The paper's experiments (section 5) rerun on the simulated arm, our "

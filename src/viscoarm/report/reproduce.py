@@ -107,11 +107,9 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
     only : sequence of str, optional
         Run these stages and the stages they need, no others.
     """
-    from ..experiments.trajectories import default_trajectory
-
     reporter = reporter or NullReporter()
     cache = StageCache(out / "cache")
-    traj = default_trajectory(cfg.params)
+    traj = cfg.target_trajectory()
     wanted = None
     if only is not None:
         wanted = set()
@@ -205,7 +203,7 @@ def _publish(out: Path, entries: dict) -> None:
 
 def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
               quick: bool = False, n_jobs: int | None = None, scheduler: str | None = None,
-              reporter=None, only=None) -> dict:
+              reporter=None, only=None, viscoelasticity=None, trajectory=None) -> dict:
     """Run the study and write the output folder (module docstring); returns results.json's
     content.
 
@@ -228,12 +226,17 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
         shows rich progress bars.
     only : sequence of str, optional
         Stage ids to run (with what they need); the report then covers those only.
+    viscoelasticity : str or path, optional
+        Viscoelasticity entry (``viscoarm viscoelasticity list``) or user TOML file, scaled to
+        the robot for the feedback gains (default: the default entry).
+    trajectory : str or path, optional
+        Target trajectory CSV (``t, theta1, theta2`` in s, rad) replacing the default reach.
 
     Raises
     ------
-    ParameterError
-        Bad preset, seed, job count, output folder or unreachable scheduler (before any stage
-        runs).
+    ParameterError, InputFileError
+        Bad preset, seed, job count, viscoelasticity, trajectory file, output folder or
+        unreachable scheduler (before any stage runs).
     """
     from .html import render
     from .results import build_results
@@ -241,7 +244,8 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
 
     t_start = time.perf_counter()
     out = check_out_dir(out)
-    cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler)
+    cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler,
+                      viscoelasticity=viscoelasticity, trajectory=trajectory)
     if cfg.scheduler is not None:
         check_scheduler(cfg.scheduler)
     try:
@@ -255,8 +259,7 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
         if p.exists():
             p.unlink()
     _publish(out, entries)
-    from ..experiments.trajectories import default_trajectory
-    traj = default_trajectory(cfg.params)
+    traj = cfg.target_trajectory()
     public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
     results = build_results(cfg, traj, entries, public_records, time.perf_counter() - t_start)
     errors = validate(results, SCHEMA)

@@ -39,6 +39,29 @@ def finite(obj):
     return obj
 
 
+def study_assumptions(cfg) -> list[dict]:
+    """:func:`collect_assumptions` of the study, with the rows a user choice replaced: the
+    viscoelasticity entry (``--viscoelasticity``) and the trajectory rows (``--trajectory``)
+    are then the user's, not assumptions of ours, and say so."""
+    rows = collect_assumptions(cfg.params)
+    if getattr(cfg, "viscoelasticity", None) is not None:
+        for r in rows:
+            if r["name"] == "viscoelasticity.entry":
+                r.update(value=str(cfg.viscoelasticity), source="--viscoelasticity",
+                         why=f"Chosen by the user ({getattr(cfg.human, 'name', '?')}: "
+                             f"{getattr(cfg.human, 'citation', '')}), scaled to the robot by "
+                             f"the same method as the default entry.")
+    if getattr(cfg, "trajectory_file", None) is not None:
+        rows = [r for r in rows if not r["name"].startswith("trajectory.")]
+        rows.append({"name": "trajectory.file", "value": str(cfg.trajectory_file), "unit": "-",
+                     "source": "--trajectory",
+                     "why": "Target trajectory chosen by the user (CSV t, theta1, theta2 "
+                            "through a cross-validated smoothing spline onto the controller "
+                            "grid); it replaces the default reach in stages 1-6, 7b, 7c. The "
+                            "generalisation study (7a) keeps its own reaches."})
+    return rows
+
+
 def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: float) -> dict:
     """The results.json document.
 
@@ -67,7 +90,7 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
         "study": {**cfg.to_dict(), "trajectory": {"name": traj.name, "n_steps": traj.n_steps,
                                                   "dt": traj.dt, **traj.meta}},
         "params": cfg.params.to_dict(),
-        "assumptions": collect_assumptions(cfg.params),
+        "assumptions": study_assumptions(cfg),
         "paper": paper.as_json(),
         "table3": [], "table4": [], "chosen_C": None,
     }

@@ -44,7 +44,18 @@ SCHEMA = _obj({
                    "noise_seeds": {"type": "array", "items": {"type": "integer"},
                                    "minItems": 1},
                    "n_modes": {"type": "integer", "minimum": 0},
-                   "n_jobs": {"type": "integer"}, "trajectory": {"type": "object"}}),
+                   "n_jobs": {"type": "integer"}, "trajectory": {"type": "object"}}, {
+                   "viscoelasticity": _obj({"entry": {"type": "string"},
+                                            "source": {"type": ["string", "null"]},
+                                            "default": {"type": "boolean"},
+                                            "sha256": {"type": "string"},
+                                            "R": {"type": "array", "minItems": 2,
+                                                  "maxItems": 2},
+                                            "D": {"type": "array", "minItems": 2,
+                                                  "maxItems": 2}}),
+                   "trajectory_file": {"anyOf": [{"type": "null"}, _obj({
+                       "path": {"type": "string"}, "sha256": {"type": "string"},
+                       "name": {"type": "string"}})]}}),
     "params": _obj({"name": {"type": "string"}, "sample_time": {"type": "number"},
                     "arm": {"type": "object"}, "equipment": {"type": "object"}}),
     "assumptions": {"type": "array", "minItems": 1, "items": _obj({

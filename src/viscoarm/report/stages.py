@@ -21,6 +21,11 @@ returns the stage's JSON data and writes its runs, datasets, models and figures 
 :class:`StageContext`. Runs go through :meth:`Run.save`, datasets through ``Dataset.save``,
 models through :func:`viscoarm.learning.save_model`; a later stage reloads them from the
 cache (:func:`load_runs`, :func:`load_datasets`).
+
+Every closed-loop run of every stage uses the study's feedback gains (``cfg.gains()``: the
+``--viscoelasticity`` entry scaled to the robot, or the default gains), and stages 1-6, 7b, 7c
+use the study's target trajectory (``--trajectory`` or the default reach); both are in the
+stages' settings (:meth:`StudyConfig.inputs`), 7a's without the trajectory file.
 """
 from __future__ import annotations
 
@@ -179,7 +184,16 @@ class Stage:
 
 
 def _base(cfg: StudyConfig) -> dict:
-    return {"params": cfg.params.to_dict()}
+    """Settings every stage on the target trajectory shares: the parameters, the feedback
+    gains (entry, SHA-256 of its file, scaled R, D) and the target trajectory file (path,
+    SHA-256; None for the default reach)."""
+    return {"params": cfg.params.to_dict(), **cfg.inputs()}
+
+
+def _gains(ctx: "StageContext") -> dict:
+    """``{"R": ..., "D": ...}`` keyword arguments for the building blocks (None: default)."""
+    R, D = ctx.cfg.gains()
+    return {"R": R, "D": D}
 
 
 # 1 -------------------------------------------------------------------------------------
@@ -187,8 +201,11 @@ def _viscoelasticity(ctx: StageContext) -> dict:
     from ..human import ellipse, hand_stiffness, hand_viscosity, load_viscoelasticity
     from ..human import DEFAULT_ENTRY, scale_to_robot
 
-    human = load_viscoelasticity(DEFAULT_ENTRY)
+    human = ctx.cfg.human if ctx.cfg.human is not None else load_viscoelasticity(DEFAULT_ENTRY)
     sc = scale_to_robot(human, ctx.params)
+    chosen = ctx.cfg.viscoelasticity is not None
+    why = (f"chosen with --viscoelasticity {ctx.cfg.viscoelasticity}" if chosen else
+           "our stand-in for the paper's Figure 6, whose numbers are not in the text")
     q, hand = ctx.traj.q, ctx.traj.hand
     # seven postures evenly spaced in arc length along the hand path (as Figure 7 draws them)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(hand, axis=0), axis=1))])
@@ -206,8 +223,7 @@ def _viscoelasticity(ctx: StageContext) -> dict:
                     caption=f"Figure 6: joint stiffness R [N m/rad] and viscosity D [N m s/rad] "
                             f"of the human arm ({human.name}, {human.citation}) and the values "
                             f"scaled to the robot at the start posture, used by the feedback "
-                            f"controller (log scale). Our stand-in for the paper's Figure 6, "
-                            f"whose numbers are not in the text.")
+                            f"controller (log scale); {why}.")
     ctx.save_figure("fig07_ellipses", F.fig7_ellipses(q, sc.R, ctx.params), paper_figure=7,
                     title="Multi-joint viscoelasticity along the path",
                     caption="Figure 7: hand stiffness ellipses K = J^-T R J^-1 [N/m] of the "
@@ -215,7 +231,12 @@ def _viscoelasticity(ctx: StageContext) -> dict:
                             "(hand x, y in m); left: the arm at the start and the end of the "
                             "reach, right: the path enlarged.")
     ctx.progress(2)
-    return {"entry": human.to_dict(), "scaled": sc.to_dict(), "ellipses": ell}
+    return {"entry": human.to_dict(), "scaled": sc.to_dict(), "ellipses": ell,
+            "chosen": chosen, "source": ctx.cfg.viscoelasticity or DEFAULT_ENTRY,
+            "sha256": ctx.cfg.viscoelasticity_sha256,
+            "gains_used": {"R": sc.R.tolist(), "D": sc.D.tolist(),
+                           "from": ("--viscoelasticity" if chosen
+                                    else "viscoarm.human.default_gains")}}
 
 
 # 2 -------------------------------------------------------------------------------------
@@ -226,7 +247,8 @@ def _training(ctx: StageContext) -> dict:
     rows = []
     first = None
     for i, s in enumerate(ctx.cfg.noise_seeds):
-        ds, runs = collect_training_data(ctx.params, ctx.traj, seed=s, return_runs=True)
+        ds, runs = collect_training_data(ctx.params, ctx.traj, seed=s, return_runs=True,
+                                         **_gains(ctx))
         name = ctx.save_dataset(f"training_seed{s}", ds, seed=s)
         ctx.save_run(f"pd_training_seed{s}", runs[0], seed=s)
         first = ds if first is None else first
@@ -259,7 +281,8 @@ def _c_sweep(ctx: StageContext) -> dict:
 
     datasets = load_datasets(ctx.inputs["training"])
     res = c_sweep(ctx.params, ctx.traj, datasets, Cs=ctx.cfg.Cs, seeds=ctx.cfg.noise_seeds,
-                  n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress)
+                  n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress,
+                  **_gains(ctx))
     for C, run in res["runs"].items():
         ctx.save_run(f"svr_C{C:g}", run, C=float(C))
     rows = [{"C": float(r["C"]), "rmse": _flist(r["rmse"]), "rmse_std": _flist(r["rmse_std"]),
@@ -294,7 +317,8 @@ def _feedforward(ctx: StageContext) -> dict:
     C = ctx.inputs["c_sweep"].data["chosen_C"]
     res = feedforward_comparison(ctx.params, ctx.traj, datasets, C=tuple(C),
                                  seeds=ctx.cfg.noise_seeds, n_jobs=ctx.n_jobs,
-                                 scheduler=ctx.scheduler, progress=ctx.progress)
+                                 scheduler=ctx.scheduler, progress=ctx.progress,
+                                 **_gains(ctx))
     for kind, run in res["runs"].items():
         ctx.save_run(f"ff_{kind}", run, feedforward=kind)
     ff = train_feedforward(datasets[0], C=tuple(C))
@@ -380,7 +404,7 @@ def _operator(ctx: StageContext) -> dict:
     # them one after the other in this process; the same call, spread over the workers)
     ks = k_sweep(ctx.params, ctx.traj, ks=cfg.ks, mismatches=cfg.mismatches,
                  feedforward="mechanical", seed=s0, lipschitz=False, n_jobs=ctx.n_jobs,
-                 scheduler=ctx.scheduler, progress=ctx.progress)
+                 scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
     done = len(ks["rows"])
     pairs = [(r["k"], r["mismatch"]) for r in ks["rows"] if r["k"] > 0]
     lips = run_tasks(_lipschitz_task, [(ctx.params, k, m, s0) for k, m in pairs],
@@ -403,7 +427,7 @@ def _operator(ctx: StageContext) -> dict:
         ctx.save_run(f"k{k:g}_x{m:g}", run, k=float(k), mismatch=float(m))
     ab = ablation(ctx.params, ctx.traj, k=DEFAULT_K, mismatches=cfg.mismatches,
                   feedforwards=("none", "mechanical"), seeds=(s0,), n_jobs=ctx.n_jobs,
-                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done))
+                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done), **_gains(ctx))
     ab_rows = [{"feedforward": r["feedforward"], "mismatch": float(r["mismatch"]),
                 "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
                 "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}
@@ -434,9 +458,17 @@ def _beyond_params(cfg):
 
 
 def _beyond_settings(cfg):
+    """Settings of 7b and 7c (on the target trajectory, with the study's gains)."""
     from ..experiments.spec import DEFAULT_K
     return {"params": _beyond_params(cfg).to_dict(), "seed": cfg.beyond_seeds[0],
-            "quick": cfg.beyond_quick, "k": DEFAULT_K}
+            "quick": cfg.beyond_quick, "k": DEFAULT_K, **cfg.inputs()}
+
+
+def _generalisation_settings(cfg):
+    """7a keeps its own trajectories: the gains only, not the target trajectory file."""
+    s = _beyond_settings(cfg)
+    s.pop("trajectory_file")
+    return s
 
 
 def _generalisation_units(cfg):
@@ -452,7 +484,7 @@ def _generalisation(ctx: StageContext) -> dict:
     fn = _beyond("generalisation")
     p = _beyond_params(ctx.cfg)
     res = _call(fn, p, seed=ctx.cfg.beyond_seeds[0], quick=ctx.cfg.beyond_quick,
-                n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress)
+                n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
     rows = [{"learner": str(r["learner"]), "features": str(r.get("features", "")),
              "training": str(r.get("training", "")), "gamma": str(r.get("gamma", "")),
              "trajectory": str(r["trajectory"]), "seen": bool(r["seen"]),
@@ -493,10 +525,10 @@ def _autotune(ctx: StageContext) -> dict:
         datasets = load_datasets(ctx.inputs["training"])[:len(seeds)]
     else:                                     # train on data of the arm it is tested on
         from ..experiments.training import collect_training_data
-        datasets = [collect_training_data(p, ctx.traj, seed=s) for s in seeds]
+        datasets = [collect_training_data(p, ctx.traj, seed=s, **_gains(ctx)) for s in seeds]
     res = _call(fn, p, ctx.traj, datasets, sweep_C=tuple(ctx.inputs["c_sweep"].data["chosen_C"]),
                 seeds=seeds, quick=ctx.cfg.beyond_quick, n_jobs=ctx.n_jobs,
-                scheduler=ctx.scheduler, progress=ctx.progress)
+                scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
     rows = [{"method": str(r["method"]), "C": _flist(r["C"]),
              "epsilon": _flist(r.get("epsilon", [np.nan, np.nan])),
              "gamma": [str(g) for g in np.atleast_1d(r.get("gamma", ["paper", "paper"]))],
@@ -523,7 +555,7 @@ def _refinement(ctx: StageContext) -> dict:
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
     res = _call(fn, p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
                 seed=ctx.cfg.beyond_seeds[0], C=C, n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
-                progress=ctx.progress)
+                progress=ctx.progress, **_gains(ctx))
     rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
     for it, run in res.get("runs", {}).items():
         ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
@@ -537,7 +569,7 @@ def _refinement(ctx: StageContext) -> dict:
 
 STAGES = (
     Stage("viscoelasticity", "1", "Viscoelasticity, human and scaled (Figures 6, 7)", (),
-          lambda c: {**_base(c), "entry": "default"}, _viscoelasticity, lambda c: 2),
+          _base, _viscoelasticity, lambda c: 2),
     Stage("training", "2", "Training data under PD control (Figure 8)", (),
           lambda c: {**_base(c), "seeds": list(c.noise_seeds)}, _training,
           lambda c: len(c.noise_seeds)),
@@ -551,7 +583,7 @@ STAGES = (
     Stage("operator", "6", "Operator design: k sweep and ablation", (), _operator_settings,
           _operator, _operator_units),
     Stage("generalisation", "7a", "Beyond the paper: generalisation to unseen trajectories", (),
-          _beyond_settings, _generalisation, _generalisation_units),
+          _generalisation_settings, _generalisation, _generalisation_units),
     Stage("autotune", "7b", "Beyond the paper: automatic hyperparameter choice",
           ("training", "c_sweep"), _autotune_settings, _autotune,
           lambda c: 3 * len(c.beyond_seeds)),

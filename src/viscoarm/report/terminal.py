@@ -61,8 +61,15 @@ def summary_table(res: dict):
     from rich.table import Table
     from rich.text import Text
 
-    t = Table(title=Text(f"RMSE [rad], paper vs ours (preset {res['study']['preset']}, seed "
-                         f"{res['study']['seed']}{', quick' if res['study']['quick'] else ''})"))
+    st = res["study"]
+    extra = ""
+    ve = st.get("viscoelasticity") or {}
+    if not ve.get("default", True):
+        extra += f", viscoelasticity {ve.get('entry')}"
+    if st.get("trajectory_file"):
+        extra += f", trajectory {st['trajectory_file'].get('name')}"
+    t = Table(title=Text(f"RMSE [rad], paper vs ours (preset {st['preset']}, seed "
+                         f"{st['seed']}{', quick' if st['quick'] else ''}{extra})"))
     for c, j in (("row", "left"), ("paper L1", "right"), ("ours L1", "right"),
                  ("paper L2", "right"), ("ours L2", "right")):
         t.add_column(c, justify=j, no_wrap=True)

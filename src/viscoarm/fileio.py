@@ -1,0 +1,67 @@
+"""Atomic file writing shared by every output of viscoarm (no half-written files).
+
+A file is written to a temporary file in the destination folder, flushed and fsynced, then moved
+over the destination with :func:`os.replace`: a reader never sees a half-written file, and an
+interrupted write leaves the old file (or none) in place.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+def atomic_write_bytes(path, data: bytes, *, make_parents: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination file.
+    data : bytes
+        The complete file content.
+    make_parents : bool
+        Create missing parent folders (otherwise the folder must exist).
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if make_parents:
+        folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str, *, make_parents: bool = True) -> Path:
+    """UTF-8 text twin of :func:`atomic_write_bytes`."""
+    return atomic_write_bytes(path, text.encode("utf-8"), make_parents=make_parents)
+
+
+def atomic_write_json(path, obj) -> Path:
+    """JSON (indent 2) written atomically; numpy arrays and scalars become lists and numbers."""
+    return atomic_write_text(path, json.dumps(obj, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(o):
+    import numpy as np
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
