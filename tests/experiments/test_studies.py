@@ -1,0 +1,80 @@
+"""The studies' claims, checked on numbers (rigid arm, fast path; dead zone and noise present).
+
+- Table 4 (issue 5): the SVR feedforward at its chosen C beats no feedforward and the
+  mechanical-model feedforward on both links.
+- Table 3 shape: the largest C (100) and the smallest (0.01) are both worse than the chosen C.
+- Operator design (issue 4): with +-30 % inertia mismatch the loop with k = 0.3 lowers the RMSE
+  against the same loop without it; the k sweep finds k = 0.8 unstable and k = 0.3 stable.
+- Generalisation (issue 5): ``viscoarm train``'s default learner, trained without the test
+  trajectories, beats no feedforward on both links on every unseen trajectory.
+"""
+import numpy as np
+import pytest
+
+from viscoarm.experiments.beyond import DEFAULT_LEARNER, generalisation, summarise_generalisation
+from viscoarm.experiments.operator_study import ablation, k_sweep
+from viscoarm.experiments.svr_study import PAPER_CS, c_sweep, feedforward_comparison
+from viscoarm.experiments.training import collect_training_data
+from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.params import load_params
+
+SEEDS = (0, 1, 2)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    p = load_params("paper")
+    traj = default_trajectory(p)
+    datasets = [collect_training_data(p, traj, seed=s, n_modes=0) for s in SEEDS]
+    return p, traj, datasets
+
+
+@pytest.fixture(scope="module")
+def sweep(setup):
+    p, traj, datasets = setup
+    return c_sweep(p, traj, datasets, Cs=PAPER_CS, seeds=SEEDS, n_modes=0)
+
+
+def test_c_sweep_has_the_papers_shape(sweep):
+    rows = {r["C"]: np.asarray(r["rmse"]) for r in sweep["rows"]}
+    best = np.array([rows[c][j] for j, c in enumerate(sweep["chosen_C"])])
+    assert all(0.01 <= c <= 1.0 for c in sweep["chosen_C"])     # a middle C wins
+    assert np.all(rows[100.0] > 1.3 * best)                       # large C overfits the noise
+    assert np.all(rows[0.01] > 1.3 * best)                        # very small C lags
+
+
+def test_svr_beats_none_and_mechanical_on_both_links(setup, sweep):
+    p, traj, datasets = setup
+    res = feedforward_comparison(p, traj, datasets, C=sweep["chosen_C"], seeds=SEEDS, n_modes=0)
+    r = {row["feedforward"]: np.asarray(row["rmse"]) for row in res["rows"]}
+    assert np.all(r["svr"] < r["mechanical"])
+    assert np.all(r["mechanical"] < r["none"])
+
+
+def test_operator_reduces_rmse_under_mismatch_with_dead_zone(setup):
+    p, traj, _ = setup
+    assert p.equipment.deadzone_right[0] > 0          # the dead zone is present
+    res = ablation(p, traj, k=0.3, mismatches=(0.7, 1.3), feedforwards=("none", "mechanical"),
+                   n_modes=0)
+    for row in res["rows"]:
+        assert np.all(np.asarray(row["improvement"]) > 0.1), row
+
+
+def test_k_sweep_finds_where_the_loop_is_stable(setup):
+    p, traj, _ = setup
+    res = k_sweep(p, traj, ks=(0.0, 0.3, 0.8), mismatches=(1.0,), n_modes=0, lipschitz=False)
+    stable = {row["k"]: row["stable"] for row in res["rows"]}
+    assert stable[0.0] and stable[0.3]
+    assert not stable[0.8]
+
+
+def test_default_learner_generalises_to_unseen_trajectories(setup):
+    p, _, _ = setup
+    res = generalisation(p, n_modes=0, quick=True)
+    summary = {s["learner"]: s for s in summarise_generalisation(res)}
+    assert summary[DEFAULT_LEARNER]["beats_none_on_all_unseen"]
+    base = {r["trajectory"]: np.asarray(r["rmse"]) for r in res["rows"] if r["learner"] == "none"}
+    unseen = [r for r in res["rows"] if r["learner"] == DEFAULT_LEARNER and not r["seen"]]
+    assert len(unseen) >= 3
+    for r in unseen:
+        assert np.all(np.asarray(r["rmse"]) < base[r["trajectory"]]), r
