@@ -32,7 +32,14 @@ def bench(as_json, quick, repeats, only, out_path) -> int:
     from ..bench import format_report, run_benchmarks
     from ..experiments.io import atomic_write_json
 
+    from ..errors import ParameterError
+    from .common import check_out_file
+
     sel = None if only is None else [s.strip() for s in only.split(",") if s.strip()]
+    if sel == []:          # "--only ''" selects nothing: say so instead of running nothing
+        from ..bench.suite import BENCHMARKS
+        raise ParameterError(f"--only: expected names from {', '.join(BENCHMARKS)}, got {only!r}")
+    check_out_file(out_path)      # before benchmarking for minutes, not after
     err = Console(stderr=True)
     status = err.status("benchmarking", spinner="dots") if err.is_terminal else None
     if status:

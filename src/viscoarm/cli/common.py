@@ -38,10 +38,19 @@ def check_out_file(path: str | None, what: str = "--out") -> Path | None:
     if path is None:
         return None
     p = Path(path)
-    if p.is_dir():
-        raise ParameterError(f"{what}: expected a file path, got the folder {str(p)!r}")
-    if p.parent.exists() and not p.parent.is_dir():
-        raise ParameterError(f"{what}: expected a path in a folder, got {str(p)!r}")
+    try:
+        if p.is_dir():
+            raise ParameterError(f"{what}: expected a file path, got the folder {str(p)!r}")
+        # the nearest existing ancestor must be a folder (a file there makes mkdir fail later)
+        anc = p.parent
+        while not anc.exists() and anc != anc.parent:
+            anc = anc.parent
+        if anc.exists() and not anc.is_dir():
+            raise ParameterError(f"{what}: expected a path in a folder, got {str(p)!r} "
+                                 f"({str(anc)!r} is a file)")
+    except OSError as exc:     # e.g. a name too long for the file system
+        raise ParameterError(f"{what}: expected a usable file path, got {str(p)[:200]!r} "
+                             f"({exc.strerror or exc.__class__.__name__})") from None
     return p
 
 

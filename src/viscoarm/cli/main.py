@@ -34,6 +34,11 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("viscoarm: error: aborted", err=True)
         code = 130
+    except click.exceptions.NoArgsIsHelpError as exc:   # `viscoarm` alone: help, one error line
+        click.echo(exc.ctx.get_help() if exc.ctx is not None else "")
+        click.echo("viscoarm: error: expected a command, got none (commands listed above)",
+                   err=True)
+        code = 2
     except click.ClickException as exc:   # usage errors: bad option, missing argument, ...
         click.echo(f"viscoarm: error: {exc.format_message()}", err=True)
         code = exc.exit_code if exc.exit_code else 2

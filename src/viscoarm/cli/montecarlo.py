@@ -8,9 +8,11 @@ every run. Bad input (unknown controller, malformed config, missing model) -> ex
 from __future__ import annotations
 
 import json
+import os
 
 import click
 
+from .common import check_out_file
 from .main import cli
 
 
@@ -47,6 +49,11 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
 
     if out_path is not None and not out_path.endswith((".json", ".csv")):
         raise ParameterError(f"--out: expected a .json or .csv file name, got {out_path!r}")
+    check_out_file(out_path)                            # before the study, not after it
+    max_workers = 4 * max(1, os.cpu_count() or 1)
+    if workers > max_workers:
+        raise ParameterError(f"--workers: expected at most {max_workers} local processes (4 per "
+                             f"core of this machine), got {workers}")
     spec = parse_controller(controller)                 # fail fast on a bad name
     if spec["feedforward"] == "svr" and model_path is None:
         raise ParameterError(f"--model: expected an SVR model file for controller {controller!r}, "

@@ -54,7 +54,7 @@ def _k(text: str):
               help="Operator design parameter k in [0, 1), or 'none' (default 0.3, assumed).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Sensor-noise seed.")
-@click.option("--modes", type=click.IntRange(min=0), default=None,
+@click.option("--modes", type=click.IntRange(0, 8), default=None,
               help="Assumed modes of link 2 (default: the preset's).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
@@ -79,7 +79,16 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)
     ff = _feedforward(feedforward, model, params)
-    ctrl = make_controller(params, traj, feedforward=ff, feedback=feedback, k=k)
+    try:
+        with np.errstate(over="raise", invalid="raise"):     # an overflow is an error, not noise
+            ctrl = make_controller(params, traj, feedforward=ff, feedback=feedback, k=k)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        # every option is validated by now: extreme (if individually valid) preset values remain
+        raise ParameterError(f"--preset {params.name}: expected an arm the controller can be "
+                             f"designed for, got a numerical failure ({exc.__class__.__name__}: "
+                             f"{exc})") from None
     if realtime or device:
         if not (realtime and device):
             raise ParameterError("--device: expected --realtime --device udp://HOST:PORT together, "

@@ -37,10 +37,16 @@ import click
 import numpy as np
 
 from ..errors import InputFileError, ParameterError, expect
+from .common import check_out_file
 from .main import cli
 
 #: Voltage profile columns (s, V, V).
 VOLTAGE_COLUMNS = ("t", "v1", "v2")
+#: Longest voltage profile accepted [s] (assumed, as trajectories.MAX_DURATION: a time column in
+#: ms or a stray huge time is an error, not a grid of billions of ticks).
+MAX_DURATION = 3600.0
+#: Most ticks of an open-loop run (assumed: a million ticks already make a ~0.5 GB run file).
+MAX_TICKS = 1_000_000
 #: Default PD design (assumed): closed-loop natural frequency [Hz] and damping ratio [-] of each
 #: joint on the nominal inertias (paper eq. 57). 3 Hz leaves the 10 Hz velocity filter and the
 #: one-sample delay of a 100 Hz loop a comfortable phase margin.
@@ -109,7 +115,11 @@ def load_voltage_profile(path) -> tuple[np.ndarray, np.ndarray, float]:
     if bad.size:
         i = int(bad[0]) + 2
         raise InputFileError(f"voltage file {path.name} row {i} column t: expected a time "
-                             f"greater than the previous row ({t[i - 2]!r} s), got {t[i - 1]!r}")
+                             f"greater than the previous row ({float(t[i - 2])!r} s), got {float(t[i - 1])!r}")
+    span = float(t[-1] - t[0])
+    if not span <= MAX_DURATION:
+        raise InputFileError(f"voltage file {path.name} column t: expected a duration of at most "
+                             f"{MAX_DURATION:g} s (times in s), got {span!r} s")
     return t - t[0], data[:, 1:], float(t[0])
 
 
@@ -266,9 +276,18 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
     if use_pd and dt is not None:
         raise ParameterError(f"--dt: expected to be used with --voltages only (the PD runs on the "
                              f"trajectory grid), got {dt!r}")
-    if out.is_dir():
+    try:
+        out_is_dir = out.is_dir()
+    except OSError:               # e.g. a name too long: check_out_file below says so
+        out_is_dir = False
+    if out_is_dir:
         raise ParameterError(f"--out: expected a file stem (OUT -> OUT.csv, OUT.json), got the "
                              f"folder {str(out)!r}")
+    try:                          # a folder that can be made: fail before simulating, not after
+        check_out_file(str(out))
+    except ParameterError as exc:
+        raise ParameterError(f"--out: expected a writable file stem, got {str(out)[:200]!r} "
+                             f"({str(exc).rsplit('(', 1)[-1]}") from None
     params = load_params(preset)
     if modes is not None:
         # re-validate: e.g. clamped-mass shapes need a tip mass as soon as modes are retained
@@ -280,6 +299,8 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
         expect(math.isfinite(dt) and 1e-5 <= dt <= 1.0, "--dt", "a period in [1e-5, 1] s", dt,
                ParameterError)
         t_file, v_file, t_offset = load_voltage_profile(voltages)
+        expect(t_file[-1] / dt < MAX_TICKS, f"voltage file {voltages.name}",
+               f"at most {MAX_TICKS} ticks of --dt {dt:g} s", f"{t_file[-1]:g} s", InputFileError)
         grid, volts = hold_on_grid(t_file, v_file, dt)
         expect(len(grid) >= 2, f"voltage file {voltages.name}",
                f"a duration of at least one period ({dt} s)", float(t_file[-1]), InputFileError)

@@ -1,11 +1,22 @@
 """``viscoarm train``: learn the SVR feedforward from data logged under PD control."""
 from __future__ import annotations
 
+import math
+
 import click
 
 from ..errors import ParameterError
 from .common import check_out_file, echo_json, load_trajectory, parse_pair
 from .main import cli
+
+
+def _make_folder(path, what: str) -> None:
+    """Create the folder of an output file (the writers need it to exist)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"{what}: expected a path in a folder that can be created, got "
+                             f"{str(path)!r} ({exc.strerror or exc.__class__.__name__})") from None
 
 
 @cli.command("train")
@@ -45,6 +56,9 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, prese
 
     params = load_params(preset)
     out_path = check_out_file(out)
+    ds_path = check_out_file(dataset_out, "--dataset-out") if dataset_out else None
+    if not math.isfinite(fc):
+        raise ParameterError(f"--fc: expected a positive cut-off frequency [Hz], got {fc!r}")
     C = parse_pair(C_text, "--C", positive=True)
     eps = parse_pair(eps_text, "--epsilon")
     if min(eps) < 0:
@@ -54,7 +68,7 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, prese
             g = float(gamma)
         except ValueError:
             g = float("nan")
-        if not g > 0:
+        if not (g > 0 and math.isfinite(g)):
             raise ParameterError(f"--gamma: expected paper, scale or a positive number, got "
                                  f"{gamma!r}")
         gamma = g
@@ -62,14 +76,16 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, prese
     trajs = {"excitation": excitation_trajectories(params),
              "target": [traj], "both": excitation_trajectories(params) + [traj]}[data]
     ds = collect_training_data(params, trajs, seed=seed, fc_link2=fc)
-    if dataset_out:
-        ds.save(check_out_file(dataset_out, "--dataset-out"))
+    if ds_path is not None:
+        _make_folder(ds_path, "--dataset-out")
+        ds.save(ds_path)
     X, y = from_dataset(ds)
     if target == "residual":
         y = residual_targets(ds, params)
     model = SVRFeedforward(features=features, C=C, epsilon=eps, gamma=gamma).fit(X, y)
     meta = {"target": target, "data": data, "trajectories": [t.name for t in trajs],
             "preset": params.name, "seed": seed, "fc_link2": fc, "n_samples": len(ds)}
+    _make_folder(out_path, "--out")
     path = save_model(model, out_path, meta=meta)
     summary = {"model": str(path), **meta, "features": features, "C": list(C),
                "epsilon": list(eps), "gamma": gamma, "n_support": model.n_support_.tolist()}

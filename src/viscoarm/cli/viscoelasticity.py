@@ -7,8 +7,14 @@ import json
 import click
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import InputFileError, ParameterError
+from .common import check_out_file
 from .main import cli
+
+
+#: Longest demo perturbation experiment [s] (assumed: published ones last seconds to minutes; at
+#: 500 Hz longer runs take minutes and gigabytes).
+MAX_PERTURBATION_S = 600.0
 
 
 def _fmt_matrix(A, unit: str, indent: str = "  ") -> str:
@@ -123,6 +129,8 @@ def scale_cmd(name: str, preset: str, q_robot: str, err: float, as_json: bool) -
     damping ratio; prints both sets, the modes before/after and the drive effort."""
     from ..human import feedback_effort, load_viscoelasticity, scale_to_robot
     from ..params import load_params
+    if not (np.isfinite(err) and err > 0):
+        raise ParameterError(f"--error: expected a positive joint error bound [rad], got {err!r}")
     params = load_params(preset)
     ve = load_viscoelasticity(name)
     sc = scale_to_robot(ve, params, _parse_pair_deg(q_robot, "--q-robot"))
@@ -183,10 +191,20 @@ def estimate_cmd(data: str, method: str, inertia: str | None, estimate_inertia: 
     """
     from ..human import estimate, read_log
     from ..human.logfile import parse_inertia
+    M = parse_inertia(inertia) if inertia is not None else None    # options before files
     log = read_log(data)
-    M = parse_inertia(inertia) if inertia is not None else None
-    est = estimate(log, method=method, inertia=M, estimate_inertia=estimate_inertia,
-                   intercept=intercept)
+    # finite but extreme values (e.g. 1e300) overflow inside the estimator: refuse them as bad
+    # data before LAPACK sees an inf, instead of a traceback
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            est = estimate(log, method=method, inertia=M, estimate_inertia=estimate_inertia,
+                           intercept=intercept)
+    except (FloatingPointError, np.linalg.LinAlgError) as exc:
+        raise InputFileError(f"{data}: expected values the {method} estimator can handle, got a "
+                             f"numerical failure ({exc})") from None
+    if not np.all(np.isfinite(est.x)):
+        raise InputFileError(f"{data}: expected data giving a finite estimate, got "
+                             f"{est.x.tolist()!r}")
     truth = log.meta.get("truth") if isinstance(log.meta, dict) else None
     if as_json:
         out = est.to_dict()
@@ -214,16 +232,24 @@ def estimate_cmd(data: str, method: str, inertia: str | None, estimate_inertia: 
 @viscoelasticity.command("simulate-perturbation")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="CSV file to write (a .json sidecar is written beside it).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Random seed.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+              help="Random seed.")
 @click.option("--entry", default="shadmehr1994", show_default=True,
               help="Entry (name or .toml) giving the true R, D, posture and arm.")
 @click.option("--duration", default=8.0, show_default=True, type=float, help="Length [s].")
 def simulate_cmd(out: str, seed: int, entry: str, duration: float) -> None:
     """Write a demo perturbation log: a human-arm-sized two-link model with the entry's R and D,
     random torque pulses, noisy sensors (see viscoarm.human.perturbation)."""
-    from ..human import PerturbationDesign, simulate_perturbation
-    if not (np.isfinite(duration) and duration > 0.1):
-        raise ParameterError(f"--duration: expected a time > 0.1 [s], got {duration!r}")
-    log = simulate_perturbation(entry, seed=seed, design=PerturbationDesign(duration=duration))
-    path = log.save(out)
+    from ..human import PerturbationDesign, load_viscoelasticity, simulate_perturbation
+    if not (np.isfinite(duration) and 0.1 < duration <= MAX_PERTURBATION_S):
+        raise ParameterError(f"--duration: expected a time in (0.1, {MAX_PERTURBATION_S:g}] s, "
+                             f"got {duration!r}")
+    out_path = check_out_file(out)
+    ve = load_viscoelasticity(entry)          # a bad entry fails before the simulation
+    log = simulate_perturbation(ve, seed=seed, design=PerturbationDesign(duration=duration))
+    try:
+        path = log.save(out_path)
+    except OSError as exc:
+        raise ParameterError(f"--out: expected a writable file, got {out!r} "
+                             f"({type(exc).__name__}: {exc.strerror or exc})") from None
     click.echo(f"wrote {path} ({log.n_samples} samples) and {path.with_suffix('.json')}")

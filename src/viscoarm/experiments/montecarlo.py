@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputFileError, ParameterError
 from ..params import ArmParams, EquipmentParams, Params, load_params
-from ..params.loader import params_from_dict
+from ..params.loader import MAX_MODES, params_from_dict
 from .fastloop import INTEGRATORS, OUTCOMES, ControllerPack, fast_run_many, pack_controller
 from .io import atomic_write_json, atomic_write_text
 
@@ -210,8 +210,9 @@ def config_from_dict(data: dict, source: str = "<dict>") -> StudyConfig:
         raise InputFileError(f"{source}: study.preset: expected a preset name or path, got {preset!r}")
     n_modes = st.get("n_modes", 0)
     if n_modes is not None and (isinstance(n_modes, bool) or not isinstance(n_modes, int)
-                                or n_modes < 0):
-        raise InputFileError(f"{source}: study.n_modes: expected an integer >= 0, got {n_modes!r}")
+                                or not 0 <= n_modes <= MAX_MODES):
+        raise InputFileError(f"{source}: study.n_modes: expected an integer in [0, {MAX_MODES}], "
+                             f"got {n_modes!r}")
     integrator = st.get("integrator", "rk4")
     if integrator not in INTEGRATORS:
         raise InputFileError(f"{source}: study.integrator: expected one of "
@@ -227,6 +228,18 @@ def config_from_dict(data: dict, source: str = "<dict>") -> StudyConfig:
         raise InputFileError(f"{source}: [controller] expected keys k, structure, fc_diff, got "
                              f"{ctl!r}")
     ctl = {"k": 0.5, "structure": "coprime", **ctl}
+    from ..control.operators import STRUCTURES
+    k = ctl["k"]
+    if isinstance(k, bool) or not isinstance(k, (int, float)) or not 0.0 <= k < 1.0:
+        raise InputFileError(f"{source}: controller.k: expected a number in [0, 1), got {k!r}")
+    if ctl["structure"] not in STRUCTURES:
+        raise InputFileError(f"{source}: controller.structure: expected one of "
+                             f"{', '.join(STRUCTURES)}, got {ctl['structure']!r}")
+    fc = ctl.get("fc_diff")
+    if "fc_diff" in ctl and (isinstance(fc, bool) or not isinstance(fc, (int, float))
+                             or not (math.isfinite(fc) and fc > 0)):
+        raise InputFileError(f"{source}: controller.fc_diff: expected a positive frequency [Hz], "
+                             f"got {fc!r}")
     unc = []
     for sec in ("arm", "equipment"):
         tables = data.get(sec, {})
@@ -254,7 +267,7 @@ def load_config(path=None) -> StudyConfig:
         source = p.name
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
         raise InputFileError(f"config {source}: expected valid TOML, got a syntax error ({exc})") from None
     return config_from_dict(data, source)
 

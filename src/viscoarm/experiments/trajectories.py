@@ -40,6 +40,12 @@ from ..params import Params
 Q_START = (math.radians(30.0), math.radians(90.0))
 
 CSV_COLUMNS = ("t", "theta1", "theta2")
+#: Longest trajectory file accepted [s] (assumed: the paper's reaches last seconds; the limit
+#: turns a time column in ms, or a stray huge time, into an error instead of a grid of billions).
+MAX_DURATION = 3600.0
+#: Most controller ticks a trajectory file may give (assumed: 1 h at 100 Hz is 3.6e5; a million
+#: ticks already make a run file of about 0.5 GB).
+MAX_TICKS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -350,7 +356,13 @@ def _read_rows(path: Path) -> tuple[np.ndarray, int]:
         raise InputFileError(f"trajectory file {path}: expected a readable CSV file, got "
                              f"{type(exc).__name__}: {exc.strerror}") from None
     with fh:
-        rows = list(csv.reader(fh))
+        try:
+            rows = list(csv.reader(fh))
+        except UnicodeDecodeError as exc:
+            raise InputFileError(f"trajectory file {path}: expected a UTF-8 text CSV file, got "
+                                 f"undecodable bytes at byte {exc.start}") from None
+        except csv.Error as exc:
+            raise InputFileError(f"trajectory file {path}: expected CSV, got {exc}") from None
     rows = [r for r in rows if any(c.strip() for c in r)]
     expect(len(rows) >= 1, f"trajectory file {path}", "a header line 't,theta1,theta2'",
            "an empty file", InputFileError)
@@ -416,8 +428,15 @@ def load_trajectory_csv(path, params: Params, *, dt: float | None = None,
     if bad.size:
         i = int(bad[0]) + 2
         raise InputFileError(f"trajectory file {path.name} row {i} column t: expected a time "
-                             f"greater than the previous row ({t_raw[i - 2]!r} s), got "
-                             f"{t_raw[i - 1]!r}")
+                             f"greater than the previous row ({float(t_raw[i - 2])!r} s), got "
+                             f"{float(t_raw[i - 1])!r}")
+    span = float(t_raw[-1] - t_raw[0])
+    if not span <= MAX_DURATION:
+        raise InputFileError(f"trajectory file {path.name} column t: expected a duration of at "
+                             f"most {MAX_DURATION:g} s (times in s), got {span!r} s")
+    if span / dt >= MAX_TICKS:
+        raise InputFileError(f"trajectory file {path.name}: expected at most {MAX_TICKS} ticks of "
+                             f"{dt:g} s, got a duration of {span:g} s ({span / dt:.3g} ticks)")
     a = params.arm
     lo, hi, vmax = np.asarray(a.q_min), np.asarray(a.q_max), np.asarray(a.qd_max)
     for j, col in ((1, "theta1"), (2, "theta2")):

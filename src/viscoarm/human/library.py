@@ -145,7 +145,7 @@ def check_matrix(A, what: str, unit: str) -> np.ndarray:
     """
     try:
         a = np.array(A, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{what}: expected a 2x2 matrix of numbers [{unit}], got {A!r}")
     if a.shape != (2, 2):
         raise ParameterError(f"{what}: expected a 2x2 matrix [{unit}], got shape {a.shape}: "
@@ -168,7 +168,7 @@ def check_matrix(A, what: str, unit: str) -> np.ndarray:
 def _check_posture(q, what: str) -> np.ndarray:
     try:
         p = np.array(q, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ParameterError(f"{what}: expected 2 numbers (shoulder, elbow), got {q!r}")
     if p.shape != (2,) or not np.all(np.isfinite(p)):
         raise ParameterError(f"{what}: expected 2 finite numbers (shoulder, elbow) [rad], got {q!r}")
@@ -258,7 +258,11 @@ def viscoelasticity_from_dict(data: dict, origin: str = "entry") -> Viscoelastic
         q = _check_posture(pt["q"], f"{origin}: posture.q")
         posture = np.radians(q) if unit == "deg" else q
     seg = data.get("segments")
-    segments = None if seg is None else ArmSegments.from_mapping(seg, f"{origin}: segments")
+    try:
+        segments = None if seg is None else ArmSegments.from_mapping(seg, f"{origin}: segments")
+    except OverflowError:       # an integer too large for a float
+        raise ParameterError(f"{origin}: segments: expected positive finite numbers, got an "
+                             f"integer too large for a float") from None
     kind = data.get("kind", "user")
     if kind not in _KINDS:
         raise ParameterError(f"{origin}: kind: expected one of {', '.join(_KINDS)}, got {kind!r}")
@@ -285,8 +289,14 @@ def load_viscoelasticity(name_or_path: str | Path = DEFAULT_ENTRY) -> Viscoelast
     """
     text_name = str(name_or_path)
     path = Path(text_name)
-    if text_name.endswith(".toml") or path.exists():
-        if not path.is_file():
+    try:
+        is_file_arg, found = text_name.endswith(".toml") or path.exists(), path.is_file()
+    except (OSError, ValueError) as exc:     # e.g. a name too long for the file system
+        raise ParameterError(f"viscoelasticity entry: expected one of {', '.join(list_entries())} "
+                             f"or a .toml file path, got {text_name[:80]!r} "
+                             f"({exc.__class__.__name__})")
+    if is_file_arg:
+        if not found:
             raise ParameterError(f"viscoelasticity file: expected an existing .toml file, got "
                                  f"{text_name!r}")
         try:
@@ -297,14 +307,18 @@ def load_viscoelasticity(name_or_path: str | Path = DEFAULT_ENTRY) -> Viscoelast
         origin = path.name
     else:
         res = resources.files(__package__).joinpath("data", f"{text_name}.toml")
-        if not res.is_file():
+        try:
+            shipped = res.is_file()
+        except (OSError, ValueError):
+            shipped = False
+        if not shipped:
             raise ParameterError(f"viscoelasticity entry: expected one of "
                                  f"{', '.join(list_entries())} or a .toml file path, got {text_name!r}")
         text = res.read_text()
         origin = f"{text_name}.toml"
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
         raise ParameterError(f"{origin}: expected a valid TOML file, got a syntax error ({exc})")
     ve = viscoelasticity_from_dict(data, origin)
     if "name" not in data:

@@ -143,7 +143,7 @@ def _atomic_write(path: Path, text: str) -> None:
 def _matrix2(value, what: str) -> np.ndarray:
     try:
         a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputFileError(f"{what}: expected [[M11, M12], [M21, M22]] [kg m^2], got {value!r}")
     if a.shape != (2, 2) or not np.all(np.isfinite(a)):
         raise InputFileError(f"{what}: expected a finite 2x2 matrix [kg m^2], got {value!r}")
@@ -176,8 +176,13 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
     """
     path = Path(path)
     name = path.name
-    if not path.is_file():
-        raise InputFileError(f"perturbation log: expected an existing CSV file, got {str(path)!r}")
+    try:
+        found = path.is_file()
+    except (OSError, ValueError):     # e.g. a name too long for the file system
+        found = False
+    if not found:
+        raise InputFileError(f"perturbation log: expected an existing CSV file, got "
+                             f"{str(path)[:200]!r}")
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
@@ -212,6 +217,10 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
                 rownums.append(r)
     except UnicodeDecodeError:
         raise InputFileError(f"{name}: expected a UTF-8 text CSV file, got undecodable bytes")
+    except csv.Error as exc:
+        raise InputFileError(f"{name}: expected CSV, got {exc}")
+    except OSError as exc:
+        raise InputFileError(f"{name}: expected a readable CSV file, got {exc.__class__.__name__}")
     if len(rows) < 10:
         raise InputFileError(f"{name}: expected at least 10 data rows, got {len(rows)}")
     data = np.array(rows)
@@ -227,7 +236,7 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
     if side.is_file():
         try:
             meta = json.loads(side.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        except (ValueError, OSError) as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits
             raise InputFileError(f"{side.name}: expected a JSON object, got invalid JSON ({exc})")
         if not isinstance(meta, dict):
             raise InputFileError(f"{side.name}: expected a JSON object, got {type(meta).__name__}")
@@ -237,7 +246,7 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
             p = meta.pop("posture")
             try:
                 posture = np.array(p, dtype=float)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 posture = None
             if posture is None or posture.shape != (2,) or not np.all(np.isfinite(posture)):
                 raise InputFileError(f"{side.name}: posture: expected 2 finite angles [rad], got {p!r}")

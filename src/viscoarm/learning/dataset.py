@@ -412,7 +412,7 @@ def _read_sidecar(path: Path) -> dict | None:
         return None
     try:
         info = json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits
         raise InputFileError(
             f"{side}: expected a JSON dataset sidecar, got unreadable JSON ({exc})")
     if not isinstance(info, dict) or info.get("format") != DATASET_FORMAT:
@@ -449,14 +449,21 @@ def load_dataset(path) -> Dataset:
         Naming the file, the row (1-based data row and file line) and the column at fault.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(f"dataset file: expected an existing CSV file, got {str(path)!r}")
+    try:
+        found = path.is_file()
+    except (OSError, ValueError):     # e.g. a name too long for the file system
+        found = False
+    if not found:
+        raise InputFileError(f"dataset file: expected an existing CSV file, got {str(path)[:200]!r}")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(f"{path}: expected a readable UTF-8 CSV file, got {exc}")
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text)))
-            if any(c.strip() for c in r)]
+    try:
+        rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text)))
+                if any(c.strip() for c in r)]
+    except csv.Error as exc:
+        raise InputFileError(f"{path}: expected CSV, got {exc}") from None
     if not rows:
         raise InputFileError(
             f"{path}: expected a header line {','.join(CSV_COLUMNS)}, got an empty file")

@@ -175,9 +175,13 @@ def model_to_bytes(model: SVRFeedforward, meta: dict | None = None) -> bytes:
 
 def _read_file(path) -> bytes:
     path = Path(path)
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except (OSError, ValueError):     # e.g. a name too long for the file system
+        found = False
+    if not found:
         raise InputFileError(
-            f"model file: expected an existing {MODEL_FORMAT} file, got {str(path)!r}")
+            f"model file: expected an existing {MODEL_FORMAT} file, got {str(path)[:200]!r}")
     try:
         return path.read_bytes()
     except OSError as exc:
@@ -196,7 +200,7 @@ def _read(data: bytes, where: str) -> tuple[dict, dict]:
         raise InputFileError(f"{where}: expected a JSON 'meta' member, got none")
     try:
         info = json.loads(str(arrays.pop("meta")))
-    except json.JSONDecodeError as exc:
+    except ValueError as exc:       # JSONDecodeError, or an integer of > 4300 digits
         raise InputFileError(f"{where} meta: expected JSON, got {exc}")
     if not isinstance(info, dict) or info.get("format") != MODEL_FORMAT:
         got = info.get("format") if isinstance(info, dict) else type(info).__name__
@@ -211,6 +215,25 @@ def _read(data: bytes, where: str) -> tuple[dict, dict]:
 def read_model_meta(path) -> dict:
     """The verified metadata of a model file (the JSON described in the module docstring)."""
     return _read(_read_file(path), str(path))[1]
+
+
+#: JSON type of each metadata entry that ``model_from_bytes`` reads.
+_INFO_TYPES = {"hyperparameters": dict, "feature_codes": list, "resolved": dict,
+               "svr_state": list, "y_var": list, "created_with": dict, "meta": dict}
+
+
+def _check_info_types(info: dict, where: str) -> None:
+    """Refuse metadata entries of the wrong JSON type (a signed file can still be inconsistent)."""
+    for key, typ in _INFO_TYPES.items():
+        if key in info and not isinstance(info[key], typ):
+            kind = "object" if typ is dict else "array"
+            raise InputFileError(f"{where} {key}: expected a JSON {kind}, got "
+                                 f"{type(info[key]).__name__}")
+    codes = info.get("feature_codes", [])
+    if not all(isinstance(c, list) and all(isinstance(i, int) and not isinstance(i, bool)
+                                           for i in c) for c in codes):
+        raise InputFileError(f"{where} feature_codes: expected lists of integers, got "
+                             f"{codes!r:.80}")
 
 
 def _need(cond: bool, where: str, what: str, expected: str, got) -> None:
@@ -273,6 +296,7 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise InputFileError(f"{where}: expected model-file bytes, got {type(data).__name__}")
     arrays, info = _read(bytes(data), where)
+    _check_info_types(info, where)
     hp = dict(info.get("hyperparameters") or {})
     for k, v in hp.items():
         if isinstance(v, list):
@@ -305,9 +329,13 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
         ok = (F == len(codes[k]) and arr["dual_coef"].shape == (1, S)
               and arr["intercept"].shape == (1,) and arr["support"].shape == (S,)
               and arr["x_mean"].shape == (F,) and arr["x_scale"].shape == (F,)
-              and arr["n_support"].shape == (2,))
-        _need(ok, where, f"link {k + 1} arrays", f"consistent shapes for {len(codes[k])} features",
-              {n: a.shape for n, a in arr.items()})
+              and arr["n_support"].shape == (2,)
+              and all(arr[n].dtype.kind in "iu" for n in ("support", "n_support"))
+              and all(arr[n].dtype.kind == "f" for n in _LINK_ARRAYS
+                      if n not in ("support", "n_support")))
+        _need(ok, where, f"link {k + 1} arrays",
+              f"consistent shapes and dtypes for {len(codes[k])} features",
+              {n: f"{a.dtype}{a.shape}" for n, a in arr.items()})
         try:
             solver = {"tol": model.tol, "max_iter": model.max_iter, "cache_size": model.cache_size}
             estimators.append(_rebuild_svr(solver, float(C[k]), float(eps[k]), float(gam[k]),
@@ -325,7 +353,10 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
     model.feature_names_ = tuple(feature_names(c) for c in codes)
     model.x_mean_, model.x_scale_ = means, scales
     model.gamma_, model.C_, model.epsilon_ = gam, C, eps
-    model.y_var_ = np.asarray(info.get("y_var", [np.nan, np.nan]), dtype=float)
+    try:
+        model.y_var_ = np.asarray(info.get("y_var", [np.nan, np.nan]), dtype=float)
+    except (TypeError, ValueError):
+        raise InputFileError(f"{where} y_var: expected numbers [V^2], got {info.get('y_var')!r:.80}")
     model.n_support_ = np.array([e.support_vectors_.shape[0] for e in estimators])
     model.n_features_in_ = len(STATE_COLUMNS)
     model.X_probe_, model.y_probe_ = Xp, yp

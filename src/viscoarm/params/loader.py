@@ -18,6 +18,16 @@ from ..errors import ParameterError
 from .model import ArmParams, EquipmentParams, Params
 
 PRESETS = ("paper", "flexible")
+#: Largest number of assumed modes of link 2 accepted (as ``viscoarm simulate --modes``): mode j
+#: sits near ((j - 1/2) / 0.597)^2 times the first, so 8 modes already need a ~100 kHz
+#: integration step; more would only exhaust memory or time (assumed limit).
+MAX_MODES = 8
+#: Accepted controller sample time [s] (as ``viscoarm simulate --dt``): below 1e-5 s a 6 s run
+#: needs more than 6e5 ticks per trajectory array, above 1 s no reach is resolved (assumed).
+SAMPLE_TIME_RANGE = (1e-5, 1.0)
+#: Largest DA resolution accepted [bit]: real DA boards have at most 24 bits, and 2^bits must stay
+#: a float (assumed limit).
+MAX_DA_BITS = 32
 _SECTIONS = {"arm": ArmParams, "equipment": EquipmentParams}
 
 
@@ -30,13 +40,17 @@ def list_presets() -> list[str]:
 def _read_toml(text: str, origin: str) -> dict:
     try:
         return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
         raise ParameterError(f"{origin}: expected a valid TOML file, got a syntax error ({exc})")
 
 
 def _preset_text(name: str) -> str:
     path = resources.files(__package__).joinpath("presets", f"{name}.toml")
-    if not path.is_file():
+    try:
+        shipped = path.is_file()
+    except (OSError, ValueError):
+        shipped = False
+    if not shipped:
         raise ParameterError(
             f"preset: expected one of {', '.join(list_presets())} or a .toml file path, got {name!r}")
     return path.read_text()
@@ -65,6 +79,13 @@ def _check_value(where: str, f: dataclasses.Field, value):
             raise ParameterError(f"{where}: expected {kind} [{md.get('unit', '')}], got {v!r}")
         if want_int and not (isinstance(v, int) or float(v).is_integer()):
             raise ParameterError(f"{where}: expected an integer, got {v!r}")
+        if want_int and abs(v) >= 2**31:     # counts and bits are 32-bit on the wire and in numpy
+            raise ParameterError(f"{where}: expected an integer below 2^31, got {v!r}")
+        try:
+            float(v)
+        except OverflowError:                 # a TOML integer of more than ~308 digits
+            raise ParameterError(f"{where}: expected a finite number, got an integer of "
+                                 f"{len(str(abs(v)))} digits") from None
         if not math.isfinite(v):
             raise ParameterError(f"{where}: expected a finite number, got {v!r}")
         if check == "positive" and not v > 0:
@@ -139,6 +160,16 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
     name = data.get("name", origin)
     if not isinstance(name, str):
         raise ParameterError(f"{origin}: name: expected a string, got {name!r}")
+    lo, hi = SAMPLE_TIME_RANGE
+    if not lo <= sample_time <= hi:
+        raise ParameterError(f"{origin}: sample_time: expected a time in [{lo:g}, {hi:g}] s, got "
+                             f"{sample_time!r}")
+    if sections["equipment"].da_bits > MAX_DA_BITS:
+        raise ParameterError(f"{origin}: equipment.da_bits: expected an integer in [1, "
+                             f"{MAX_DA_BITS}] [bit], got {sections['equipment'].da_bits!r}")
+    if sections["arm"].n_modes > MAX_MODES:
+        raise ParameterError(f"{origin}: arm.n_modes: expected an integer in [0, {MAX_MODES}], got "
+                             f"{sections['arm'].n_modes!r}")
     p = Params(name=name, sample_time=sample_time, **sections)
     eq = p.equipment
     for j in range(2):
@@ -150,6 +181,31 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
                              f"'clamped-mass', got {p.arm.tip_mass}")
     del eq
     return p
+
+
+def _check_models(p: Params, origin: str) -> None:
+    """Each number of a user file can be valid while together they describe an arm no model can
+    represent (a 1e10 m link, a 1e94 kg m^2 rotor): build the flexible model once and refuse the
+    file, naming it, if that fails numerically (instead of a traceback later)."""
+    import numpy as np
+
+    from ..dynamics.flexible import FlexibleModel   # lazy: the models import this package
+    from ..dynamics.rigid import mass_matrix
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            model = FlexibleModel(p)
+            model.pack()
+            w = model.highest_frequency()
+            M = mass_matrix(np.array([0.5, 1.5]), p)
+            Minv = np.linalg.solve(M, np.eye(2))
+        if not (math.isfinite(w) and np.all(np.isfinite(Minv))):
+            raise FloatingPointError(f"highest modal frequency {w!r}, inverse inertia {Minv!r}")
+    except ParameterError:
+        raise
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        raise ParameterError(f"{origin}: [arm]: expected values of a physically possible arm, got "
+                             f"values the arm models cannot be built from "
+                             f"({exc.__class__.__name__}: {exc})") from None
 
 
 def load_params(name_or_path: str | Path = "paper") -> Params:
@@ -168,10 +224,19 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
     text_name = str(name_or_path)
     path = Path(text_name)
     # a preset name wins over a same-named file or folder in the working directory
-    is_file = text_name.endswith(".toml") or (text_name not in list_presets() and path.exists())
+    try:
+        is_file = text_name.endswith(".toml") or (text_name not in list_presets() and path.exists())
+    except (OSError, ValueError) as exc:     # e.g. a name too long for the file system
+        raise ParameterError(f"preset: expected one of {', '.join(list_presets())} or a .toml "
+                             f"file path, got {text_name[:80]!r} ({exc.__class__.__name__})")
     if is_file:
-        if not path.is_file():
-            raise ParameterError(f"parameter file: expected an existing .toml file, got {text_name!r}")
+        try:
+            found = path.is_file()
+        except (OSError, ValueError):
+            found = False
+        if not found:
+            raise ParameterError(f"parameter file: expected an existing .toml file, got "
+                                 f"{text_name[:200]!r}")
         try:
             text = path.read_text()
         except (OSError, UnicodeDecodeError) as exc:
@@ -193,6 +258,8 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
                                  f"got {b!r}")
         base = load_params(b)
     params = params_from_dict(data, origin=origin, base=base)
+    if is_file:
+        _check_models(params, origin)
     if "name" not in data:
         params = dataclasses.replace(params, name=origin if base is None else text_name)
     return params

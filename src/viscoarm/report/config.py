@@ -309,8 +309,10 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
     if n_jobs is None:
         n_jobs = default_jobs(quick)
     int_jobs = isinstance(n_jobs, int) and not isinstance(n_jobs, bool)
-    expect(int_jobs and (n_jobs >= 1 or n_jobs == -1), "jobs",
-           "an integer >= 1 (or -1 for all cores)", n_jobs, ParameterError)
+    max_jobs = 4 * max(1, os.cpu_count() or 1)     # beyond that: a typo, not a speed-up
+    expect(int_jobs and (1 <= n_jobs <= max_jobs or n_jobs == -1), "jobs",
+           f"an integer in [1, {max_jobs}] (4 per core; or -1 for all cores)", n_jobs,
+           ParameterError)
     expect(scheduler is None or (isinstance(scheduler, str) and scheduler.strip() != ""),
            "scheduler", "a Dask scheduler address such as tcp://host:8786", scheduler,
            ParameterError)
