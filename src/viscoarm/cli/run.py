@@ -112,7 +112,7 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         click.echo(f"{ctrl.label}: RMSE link 1 = {r[0]:.5f} rad, link 2 = {r[1]:.5f} rad")
         if out_path is not None:
             click.echo(f"wrote {out_path.with_suffix('.csv')} and {out_path.with_suffix('.json')}")
-    if run.faults:
-        from ..errors import SafetyFault
-        raise SafetyFault(f"run: expected no safety fault, got {run.faults[0]}")
+    if run.faults:      # the run, its log and its outputs are kept; the exit code says why
+        from ..experiments.realtime import raise_if_faulted
+        raise_if_faulted(run)
     return 0

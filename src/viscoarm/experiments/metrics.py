@@ -50,7 +50,9 @@ def tracking_metrics(run) -> dict:
     tm = run.meta.get("t_move")
     if tm:
         sel = (run.t >= tm[0]) & (run.t <= tm[1])
-        out["rmse_move"] = rmse(run.ref[sel], run.q[sel]).tolist()
+        # a run cut short (e.g. by a safety fault) may end before the movement starts
+        out["rmse_move"] = (rmse(run.ref[sel], run.q[sel]).tolist() if sel.any()
+                            else [float("nan")] * 2)
     last = run.t >= run.t[-1] - 0.5
     out["final_error"] = np.mean(e[last], axis=0).tolist()
     cpr = run.meta.get("counts_per_rev")

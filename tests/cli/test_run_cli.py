@@ -1,0 +1,34 @@
+"""``viscoarm run``: simulated JSON output, and the real-time path against a served device
+ending on an injected fault with exit code 3, one error line, and the tick log kept."""
+import json
+
+from viscoarm.cli.main import main
+from viscoarm.equipment.device_server import DeviceServer
+from viscoarm.equipment.faults import parse_fault
+from viscoarm.equipment.simulated import SimulatedArm
+from viscoarm.experiments.ticklog import read_ticklog
+from viscoarm.params import load_params
+
+
+def test_run_json_has_rmse(capsys):
+    assert main(["run", "--feedforward", "mechanical", "--modes", "0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["rmse"]) == 2 and all(0 < r < 0.05 for r in out["rmse"])
+
+
+def test_realtime_run_fault_exits_3_and_keeps_the_log(tmp_path, capsys):
+    p = load_params("paper")
+    srv = DeviceServer(SimulatedArm(p.replace(**{"arm.n_modes": 0}), seed=1),
+                       faults=[parse_fault("glitch:2000,at=0.3")]).start()
+    try:
+        log = tmp_path / "rt.ticks.jsonl"
+        code = main(["run", "--realtime", "--device", srv.url, "--log", str(log),
+                     "--out", str(tmp_path / "rt")])
+    finally:
+        srv.stop()
+        srv.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 3
+    assert len(err) == 1 and err[0].startswith("viscoarm: error: safety fault")
+    data = read_ticklog(log)
+    assert data.faults and len(data.ticks) >= 25        # every tick up to the fault at 0.3 s
