@@ -32,3 +32,9 @@ def test_realtime_run_fault_exits_3_and_keeps_the_log(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("viscoarm: error: safety fault")
     data = read_ticklog(log)
     assert data.faults and len(data.ticks) >= 25        # every tick up to the fault at 0.3 s
+
+
+def test_json_output_is_strict(capsys):
+    from viscoarm.cli.common import echo_json
+    echo_json({"a": float("nan"), "b": [1.0, float("inf")], "c": (2, 3)})
+    assert json.loads(capsys.readouterr().out) == {"a": None, "b": [1.0, None], "c": [2, 3]}
