@@ -7,6 +7,7 @@ interrupted write leaves the old file (or none) in place.
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -52,6 +53,23 @@ def atomic_write_text(path, text: str, *, make_parents: bool = True) -> Path:
 def atomic_write_json(path, obj) -> Path:
     """JSON (indent 2) written atomically; numpy arrays and scalars become lists and numbers."""
     return atomic_write_text(path, json.dumps(obj, indent=2, default=_jsonable) + "\n")
+
+
+def finite(obj):
+    """``obj`` with every non-finite float replaced by None (strict JSON); tuples and numpy
+    arrays become lists, numpy scalars Python numbers, dict keys strings."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    import numpy as np
+    if isinstance(obj, np.generic):
+        return finite(obj.item())
+    if isinstance(obj, np.ndarray):
+        return finite(obj.tolist())
+    return obj
 
 
 def _jsonable(o):

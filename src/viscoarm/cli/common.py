@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import ParameterError
+from ..fileio import finite
 
 
 def parse_pair(text: str, what: str, *, positive: bool = False) -> tuple[float, float]:
@@ -54,19 +55,6 @@ def check_out_file(path: str | None, what: str = "--out") -> Path | None:
     return p
 
 
-def _strict(o):
-    """Replace non-finite floats by None so the output is strict JSON."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _strict(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_strict(v) for v in o]
-    if hasattr(o, "tolist"):
-        return _strict(o.tolist())
-    return o
-
-
 def echo_json(obj) -> None:
     """Print ``obj`` as strict JSON (NaN and inf become null) on stdout."""
-    click.echo(json.dumps(_strict(obj), indent=2, allow_nan=False, default=str))
+    click.echo(json.dumps(finite(obj), indent=2, allow_nan=False, default=str))

@@ -36,6 +36,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from ..csvinput import numeric_columns
 from ..errors import InputFileError, ParameterError, expect
 from .common import check_out_file
 from .main import cli
@@ -89,25 +90,11 @@ def load_voltage_profile(path) -> tuple[np.ndarray, np.ndarray, float]:
                              ) from None
     except csv.Error as exc:
         raise InputFileError(f"voltage file {path}: expected CSV, got {exc}") from None
-    expect(len(rows) >= 1, f"voltage file {path.name}", "a header line 't,v1,v2'",
-           "an empty file", InputFileError)
-    header = [c.strip().lower() for c in rows[0]]
-    expect(all(c in header for c in VOLTAGE_COLUMNS), f"voltage file {path.name} header",
-           "columns t, v1, v2 (s, V)", ",".join(rows[0]), InputFileError)
-    idx = [header.index(c) for c in VOLTAGE_COLUMNS]
-    data = np.empty((len(rows) - 1, 3))
-    for i, row in enumerate(rows[1:], start=1):
-        for j, (col, ci) in enumerate(zip(VOLTAGE_COLUMNS, idx)):
-            where = f"voltage file {path.name} row {i} column {col}"
-            cell = row[ci].strip() if ci < len(row) else ""
-            try:
-                x = float(cell)
-            except ValueError:
-                unit = "s" if col == "t" else "V"
-                raise InputFileError(f"{where}: expected a number [{unit}], got {cell!r}") from None
-            expect(math.isfinite(x), where, "a finite number (no NaN or inf)", cell,
-                   InputFileError)
-            data[i - 1, j] = x
+    data = numeric_columns(rows, VOLTAGE_COLUMNS, what=f"voltage file {path.name}",
+                           cell_prefix=f"voltage file {path.name}",
+                           header_hint="a header line 't,v1,v2'",
+                           columns_hint="columns t, v1, v2 (s, V)",
+                           units={"t": "s", "v1": "V", "v2": "V"})
     m = len(data)
     expect(m >= 2, f"voltage file {path.name}", "at least 2 data rows", m, InputFileError)
     t = data[:, 0]

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline
 
 from ..dynamics.rigid import forward_kinematics, inverse_kinematics, jacobian
+from ..csvinput import numeric_columns
 from ..errors import InputFileError, ParameterError, expect
 from ..params import Params
 
@@ -364,25 +365,10 @@ def _read_rows(path: Path) -> tuple[np.ndarray, int]:
         except csv.Error as exc:
             raise InputFileError(f"trajectory file {path}: expected CSV, got {exc}") from None
     rows = [r for r in rows if any(c.strip() for c in r)]
-    expect(len(rows) >= 1, f"trajectory file {path}", "a header line 't,theta1,theta2'",
-           "an empty file", InputFileError)
-    header = [c.strip().lower() for c in rows[0]]
-    missing = [c for c in CSV_COLUMNS if c not in header]
-    expect(not missing, f"trajectory file {path} header",
-           "columns t, theta1, theta2 (s, rad)", ",".join(rows[0]), InputFileError)
-    idx = [header.index(c) for c in CSV_COLUMNS]
-    data = np.empty((len(rows) - 1, 3))
-    for i, r in enumerate(rows[1:], start=1):
-        for j, (col, ci) in enumerate(zip(CSV_COLUMNS, idx)):
-            where = f"trajectory file {path.name} row {i} column {col}"
-            cell = r[ci].strip() if ci < len(r) else ""
-            try:
-                v = float(cell)
-            except ValueError:
-                raise InputFileError(f"{where}: expected a number, got {cell!r}") from None
-            expect(math.isfinite(v), where, "a finite number (no NaN or inf)", cell,
-                   InputFileError)
-            data[i - 1, j] = v
+    data = numeric_columns(rows, CSV_COLUMNS, what=f"trajectory file {path}",
+                           cell_prefix=f"trajectory file {path.name}",
+                           header_hint="a header line 't,theta1,theta2'",
+                           columns_hint="columns t, theta1, theta2 (s, rad)")
     return data, len(rows) - 1
 
 

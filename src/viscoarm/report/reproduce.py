@@ -175,7 +175,7 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
 
 
 def _finite(obj):
-    from .results import finite
+    from ..fileio import finite
     return finite(obj)
 
 

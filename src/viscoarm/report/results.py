@@ -8,35 +8,16 @@ finite (an unbounded Lipschitz estimate, a diverged run) are written as ``null``
 """
 from __future__ import annotations
 
-import math
 import time
 
 from .. import __version__
 from . import compare, paper
+from ..fileio import finite
 from .assumptions import collect_assumptions
 from .stages import STAGE_IDS
 
 FORMAT = "viscoarm-results"
 FORMAT_VERSION = 1
-
-
-def finite(obj):
-    """``obj`` with every non-finite float replaced by None (strict JSON), tuples as lists."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite(v) for v in obj]
-    try:
-        import numpy as np
-        if isinstance(obj, np.generic):
-            return finite(obj.item())
-        if isinstance(obj, np.ndarray):
-            return finite(obj.tolist())
-    except ImportError:  # pragma: no cover
-        pass
-    return obj
 
 
 def study_assumptions(cfg) -> list[dict]:
