@@ -101,10 +101,25 @@ EXPENSIVE = [("viscoarm.experiments.closedloop", "run_closed_loop"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 
+def _import_every_module():
+    """Import all of viscoarm first, so that no module binds a wire through ``from X import f``
+    while the tripwire is armed (monkeypatch restores X.f, not the importer's copy)."""
+    import importlib
+    import pkgutil
+
+    import viscoarm
+    for info in pkgutil.walk_packages(viscoarm.__path__, "viscoarm."):
+        try:
+            importlib.import_module(info.name)
+        except ImportError:       # optional backends (mujoco) may be missing
+            pass
+
+
 @pytest.fixture
 def tripwire(monkeypatch):
     """Replace the expensive steps by a function that raises :class:`Reached`."""
     import importlib
+    _import_every_module()
     for mod, attr in EXPENSIVE:
         try:
             m = importlib.import_module(mod)

@@ -130,6 +130,16 @@ class StudyConfig:
         return [c for u in self.uncertainties for c in u.columns()]
 
 
+
+def _finite_number(x) -> bool:
+    """A real number (not bool) that converts to a finite float (huge TOML integers do not)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
 def _field_info(section: str, name: str, where: str):
     cls = _SECTIONS.get(section)
     if cls is None:
@@ -172,8 +182,7 @@ def _parse_uncertainty(section: str, name: str, table, where: str) -> Uncertaint
     for k, v in args.items():
         vals = v if isinstance(v, list) else [v]
         if (len(vals) not in ((1, 2) if per_joint else (1,))
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                           and math.isfinite(x) for x in vals)):
+                or not all(_finite_number(x) for x in vals)):
             kind = "a number or [joint 1, joint 2]" if per_joint else "a number"
             raise InputFileError(f"{where}: {full}.{k}: expected {kind}, got {v!r}")
         arr = np.asarray(vals, float)
@@ -236,8 +245,7 @@ def config_from_dict(data: dict, source: str = "<dict>") -> StudyConfig:
         raise InputFileError(f"{source}: controller.structure: expected one of "
                              f"{', '.join(STRUCTURES)}, got {ctl['structure']!r}")
     fc = ctl.get("fc_diff")
-    if "fc_diff" in ctl and (isinstance(fc, bool) or not isinstance(fc, (int, float))
-                             or not (math.isfinite(fc) and fc > 0)):
+    if "fc_diff" in ctl and not (_finite_number(fc) and fc > 0):
         raise InputFileError(f"{source}: controller.fc_diff: expected a positive frequency [Hz], "
                              f"got {fc!r}")
     unc = []
