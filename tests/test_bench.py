@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from viscoarm.bench import BENCHMARKS, aims, format_report, run_benchmarks
-from viscoarm.bench.reference import tight_reference
+from viscoarm.bench.reference import refined_replay, tight_reference
 from viscoarm.bench.reproduce import bench_reproduce
 from viscoarm.cli.main import main
 from viscoarm.control.system import make_controller
@@ -49,6 +49,36 @@ def test_all_benchmarks_run(results):
     rep = results["results"]["reproduce"]
     assert rep["returncode"] == 0 and rep["wall_s"] > 0
     json.dumps(results)                       # JSON-serialisable as --json prints it
+
+
+def test_full_controller_accuracy_block(results):
+    acc = results["results"]["full"]["accuracy"]
+    assert set(acc["variants"]) == {"fastloop rk4 (flexible)", "fastloop ros2 1 ms (flexible)",
+                                    "fastloop rk4 (rigid)"}
+    err = {k: max(v["max_error_rad"]) for k, v in acc["variants"].items()}
+    assert all(np.isfinite(e) and e > 0 for e in err.values())
+    # the reference is much tighter than what it measures
+    assert max(acc["reference_self_error_rad"]) < 0.1 * err["fastloop rk4 (flexible)"]
+    assert "integration error" in format_report(results)
+
+
+def test_refined_replay_is_the_simulated_arm_and_converges(params, short):
+    """refine = 1 replays exactly what the RK4 fast loop integrated; finer substeps converge
+    (fourth order shrinks the change ~16x per halving; on this short run the second change is
+    already near the rounding floor of ~1e-11, so only a 4x shrink is required)."""
+    cs = make_controller(params, short, feedforward="mechanical")
+    run = fast_run(params, cs, short, seed=0, n_modes=1, describe=False)
+    r1, r2, r4 = (refined_replay(params, short.q[0], run.tau, 0.01, n_modes=1, refine=f)
+                  for f in (1, 2, 4))
+    np.testing.assert_allclose(r1, run.q_true, rtol=0, atol=1e-12)
+    d12, d24 = np.max(np.abs(r1 - r2)), np.max(np.abs(r2 - r4))
+    assert 0 < d24 < d12 / 4 and d12 < 1e-7, (d12, d24)
+    rigid = fast_run(params, cs, short, seed=0, n_modes=0, describe=False)
+    np.testing.assert_allclose(refined_replay(params, short.q[0], rigid.tau, 0.01, n_modes=0,
+                                              refine=1),
+                               rigid.q_true, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="refine"):
+        refined_replay(params, short.q[0], run.tau, 0.01, refine=0)
 
 
 def test_mujoco_benchmark_runs_the_same_loop(results):

@@ -210,6 +210,28 @@ def test_ros2_is_second_order(params):
     assert np.all((ratios > 3.5) & (ratios < 4.5)), ratios
 
 
+@pytest.mark.parametrize("coulomb_in_jacobian", [False, True])
+def test_scalar_ros2_kernel_equals_the_array_kernel(params, coulomb_in_jacobian):
+    """The one-mode ROS2 kernel (3x3 reduced solve, scalar code) against the generic one
+    (6x6 LU of W with every column of J by finite differences): the same method, so the same
+    state up to rounding, over states from rest to fast motion and mode deflection."""
+    pl = pack_plant(params, n_modes=1)
+    fj = pl.fric if coulomb_in_jacobian else pl.fric_j
+    rng = np.random.default_rng(3)
+    worst = {}
+    for _ in range(20):
+        x = np.array([0.5, 1.5, 2e-4, 0.3, -0.8, 0.05]) * rng.uniform(-1.5, 1.5, 6)
+        tau = rng.normal(0.0, 0.02, 2)
+        for h, n in ((1e-3, 10), (2.5e-4, 4), (1e-2, 1)):
+            a = K.ros2_advance(x, tau, pl.fric, fj, pl.consts, h, n)
+            b = K.ros2_flex1_advance(x, tau, pl.fric, fj, pl.consts, h, n)
+            worst[h] = max(worst.get(h, 0.0), np.max(np.abs(a - b) / (1.0 + np.abs(a))))
+    # the generic kernel's finite-difference kinematic rows (1 +- ~1e-9) are the difference; it
+    # grows with h: 1e-12 at the loop's 1 ms step, ~1e-9 for one 10 ms step at 8 rad/s
+    assert worst[1e-3] < 1e-10 and worst[2.5e-4] < 1e-10, worst
+    assert worst[1e-2] < 1e-8, worst
+
+
 def test_ros2_close_to_rk4_on_the_flexible_arm(params, short):
     cs = make_controller(params, short, feedforward="mechanical")
     ref = fast_run(params, cs, short, seed=1, n_modes=1, describe=False)

@@ -22,7 +22,7 @@ from ..experiments.closedloop import run_closed_loop
 from ..experiments.fastloop import fast_run, pack_controller, pack_plant
 from ..experiments.trajectories import default_trajectory
 from ..params import load_params
-from .reference import tight_reference
+from .reference import refined_replay, tight_reference
 from .timing import interleaved
 
 
@@ -37,8 +37,38 @@ def train_svr_feedforward(params, traj, *, C: float = 0.1, seed: int = 0):
     return SVRFeedforwardController(SVRFeedforward(C=C).fit(ds.X, ds.y))
 
 
+def integration_errors(params, runs: dict, *, dt: float, q0) -> dict:
+    """Integration error of each run of benchmark 1 on its own held torques [rad].
+
+    Flexible runs: max |q_true - refined_replay(tau, refine=4)| per link (RK4 at a quarter of
+    SimulatedArm's substep); rigid runs: against :func:`tight_reference` (DOP853, rtol 1e-10).
+    ``reference_self_error_rad``: refine 4 against refine 8 on the first flexible run (how tight
+    the flexible reference itself is).
+    """
+    out = {"variants": {}}
+    self_err = None
+    for name, r in runs.items():
+        if not name.startswith("fastloop"):   # the reference path equals fastloop rk4 (max_dq)
+            continue
+        if "flexible" in name:
+            ref = refined_replay(params, q0, r.tau, dt, n_modes=1, refine=4)
+            if self_err is None:
+                fine = refined_replay(params, q0, r.tau, dt, n_modes=1, refine=8)
+                self_err = np.max(np.abs(ref - fine), axis=0).tolist()
+            how = "RK4 at 1/4 of the reference substep"
+        else:
+            ref = tight_reference(params, q0, r.tau, dt)
+            how = "solve_ivp DOP853 rtol 1e-10"
+        out["variants"][name] = {"max_error_rad": np.max(np.abs(r.q_true - ref), axis=0).tolist(),
+                                 "reference": how}
+    out["reference_self_error_rad"] = self_err
+    out["encoder_count_rad"] = (2.0 * np.pi / np.asarray(params.equipment.encoder_counts,
+                                                          float)).tolist()
+    return out
+
+
 def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: bool = True,
-                          k: float = 0.5, seeds: int = 0) -> dict:
+                          k: float = 0.5, seeds: int = 0, accuracy: bool = True) -> dict:
     """Benchmark 1: one closed-loop run of the full controller on the paper preset.
 
     Parameters
@@ -55,13 +85,17 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
         If > 0, also the RMSE statistics over that many noise seeds of the flexible arm with
         RK4, ROS2 and the rigid arm (the quantised loop makes single runs diverge at the count
         level, so integrators are compared on distributions).
+    accuracy : bool
+        Also the integration error of every variant against a tight reference on its own held
+        torques (:func:`integration_errors`, about 2 s).
 
     Returns
     -------
     dict
         Per variant: ``median_s`` (whole call), ``kernel_s`` (compiled loop only, from
         ``Run.meta``), ``realtime_factor`` (simulated / wall time), ``max_dq_true_rad`` and
-        ``rmse_rad`` against the RK4 reference run; plus ``duration_s`` and ``n_support``.
+        ``rmse_rad`` against the RK4 reference run; plus ``duration_s``, ``n_support`` and, with
+        ``accuracy``, ``accuracy`` (:func:`integration_errors`).
     """
     params = load_params("paper")
     traj = default_trajectory(params) if traj is None else traj
@@ -105,6 +139,9 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
             ks.append(runs[name].meta["wall_time_s"])
         out["variants"][name]["kernel_s"] = float(np.median(ks))
         out["variants"][name]["kernel_realtime_factor"] = duration / float(np.median(ks))
+    if accuracy:
+        out["accuracy"] = integration_errors(params, runs, dt=float(traj.t[1] - traj.t[0]),
+                                             q0=traj.q[0])
     if seeds > 0:
         kinds = {"rk4 (flexible)": dict(n_modes=1),
                  "ros2 1 ms (flexible)": dict(n_modes=1, integrator="ros2"),

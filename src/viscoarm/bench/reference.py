@@ -5,6 +5,12 @@ motor torque of every tick (zero-order held over the tick, as the drive chain ho
 replayed from the run's initial state through ``M(q) qdd + c(q, qd) = tau - B qd - Fc tanh(qd/vc)``
 (:mod:`viscoarm.dynamics.rigid`, :func:`viscoarm.equipment.chain.friction`), restarting the
 integrator at every tick boundary (the torque jumps there).
+
+:func:`refined_replay` is the tight reference of the flexible arm (benchmark 1): an explicit
+solver on the 3.3 kHz free-joint mode of the paper arm needs ~4e5 steps per 6 s run (too slow in
+Python with ``solve_ivp``), so it replays the held torques through the compiled RK4 kernel at a
+fraction of SimulatedArm's own substep; its error, estimated by halving the substep again, is
+reported beside it.
 """
 from __future__ import annotations
 
@@ -13,6 +19,9 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..equipment.kernels import rk4_advance
+from ..experiments import _fastkernel as K
+from ..experiments.fastloop import pack_plant
 from ..params import Params
 
 
@@ -57,4 +66,34 @@ def tight_reference(params: Params, q0, tau, dt: float, *, rtol: float = 1e-10,
         sol = solve_ivp(_rhs_factory(params, tau[k]), (k * dt, (k + 1) * dt), x, method="DOP853",
                         rtol=rtol, atol=atol)
         x = sol.y[:, -1]
+    return out
+
+
+def refined_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = None,
+                   refine: int = 4) -> np.ndarray:
+    """Angles [rad] (n, 2) at the start of every tick for the held torques ``tau`` [N m] (n, 2),
+    by classical RK4 at ``1 / refine`` of SimulatedArm's substep (rigid or flexible arm, friction
+    included; the same model as the simulated arm, the drive chain left out).
+
+    Row k is the state at t = k dt, the sampling of ``Run.q_true``. With ``refine = 1`` this is
+    the arm the reference path integrates (equal to ``Run.q_true`` of an RK4 run to rounding).
+    """
+    if not (isinstance(refine, int) and refine >= 1):
+        raise ValueError(f"refine: expected an integer >= 1, got {refine!r}")
+    pl = pack_plant(params, n_modes=n_modes, dt=dt)
+    tau = np.ascontiguousarray(tau, float)
+    n = tau.shape[0]
+    ns = int(pl.nsub(1, dt)[0]) * refine
+    h = dt / ns
+    y = np.zeros(2 * pl.dof)
+    y[:2] = q0
+    out = np.empty((n, 2))
+    for k in range(n):
+        out[k] = y[:2]
+        if k == n - 1:
+            break
+        if pl.dof == 3:      # scalar kernel: the numbers of rk4_advance bit for bit, faster
+            K._rk4_flex1_inplace(y, tau[k].copy(), pl.fric, pl.consts, h, ns)
+        else:
+            y = rk4_advance(y, tau[k].copy(), pl.fric, pl.consts, h, ns)
     return out

@@ -155,6 +155,17 @@ def format_report(res: dict) -> str:
                      f"{v['max_dq_true_rad']:>15.2e}")
         L.append("   (max|dq|: true angles against the RK4 reference run; 'x real time' uses the "
                  "compiled loop time where there is one)")
+        acc = f.get("accuracy")
+        if acc:
+            L.append("   integration error on the run's own held torques, max |q_true - tight| "
+                     "[rad] (link 1, link 2):")
+            for name, v in acc["variants"].items():
+                e = v["max_error_rad"]
+                L.append(f"   {name:<52}{e[0]:>10.2e}{e[1]:>10.2e}  ({v['reference']})")
+            if acc.get("reference_self_error_rad"):
+                e, q = acc["reference_self_error_rad"], acc["encoder_count_rad"]
+                L.append(f"   (flexible reference against half its substep: {e[0]:.1e}, {e[1]:.1e}; "
+                         f"an encoder count is {q[0]:.1e}, {q[1]:.1e})")
         st = f.get("seed_statistics")
         if st:
             L.append(f"   RMSE over {st['n_seeds']} noise seeds [mrad] (mean +- std; mean difference "

@@ -347,6 +347,128 @@ def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, pi
     return True
 
 
+@njit(cache=True, inline="always")
+def _flex1_accel_f(th2, dl, w1, w2, wd, T0, T1, fr, c):
+    """:func:`_flex1_accel` with the joint friction ``fr`` (B1, B2, Fc1, Fc2, v_c) applied to
+    the motor torques (T0, T1) [N m] (the same operations as :func:`_deriv_fast`)."""
+    return _flex1_accel(th2, dl, w1, w2, wd, T0 - fr[0] * w1 - fr[2] * math.tanh(w1 / fr[4]),
+                        T1 - fr[1] * w2 - fr[3] * math.tanh(w2 / fr[4]), c)
+
+
+@njit(cache=True)
+def _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, nsub):
+    """:func:`_ros2_inplace` for the one-mode arm (dof 3), scalar code with the structure of the
+    Jacobian used: ``J = [[0, I], [Aq, Av]]`` (the kinematic rows are exact, and the dynamics do
+    not depend on theta1, so ``Aq[:, 0] = 0``), so that ``W k = f`` reduces to the 3x3 system
+    ``(I - g h Av - (g h)^2 Aq) k_v = f_v + g h Aq f_q``, ``k_q = f_q + g h k_v``.
+
+    Acceleration columns of J by the same finite differences as :func:`_ros2_inplace` (5 instead
+    of 6 evaluations); equal to it up to the finite-difference rounding of the kinematic rows
+    (tests: 1e-9). Returns False (stopped) when a state component leaves |x| < 1e6.
+    """
+    gh = _ROS2_GAMMA * h
+    T0, T1 = tau_m[0], tau_m[1]
+    x0, x1, x2, x3, x4, x5 = y[0], y[1], y[2], y[3], y[4], y[5]
+    # ---- Jacobian of the accelerations (viscous friction only) at the start of the call ----
+    b0, b1, b2 = _flex1_accel_f(x1, x2, x3, x4, x5, T0, T1, fric_j, c)
+    d = 1e-7 * (1.0 + abs(x1))
+    a0, a1, a2 = _flex1_accel_f(x1 + d, x2, x3, x4, x5, T0, T1, fric_j, c)
+    q01, q11, q21 = (a0 - b0) / d, (a1 - b1) / d, (a2 - b2) / d
+    d = 1e-7 * (1.0 + abs(x2))
+    a0, a1, a2 = _flex1_accel_f(x1, x2 + d, x3, x4, x5, T0, T1, fric_j, c)
+    q02, q12, q22 = (a0 - b0) / d, (a1 - b1) / d, (a2 - b2) / d
+    d = 1e-7 * (1.0 + abs(x3))
+    a0, a1, a2 = _flex1_accel_f(x1, x2, x3 + d, x4, x5, T0, T1, fric_j, c)
+    v00, v10, v20 = (a0 - b0) / d, (a1 - b1) / d, (a2 - b2) / d
+    d = 1e-7 * (1.0 + abs(x4))
+    a0, a1, a2 = _flex1_accel_f(x1, x2, x3, x4 + d, x5, T0, T1, fric_j, c)
+    v01, v11, v21 = (a0 - b0) / d, (a1 - b1) / d, (a2 - b2) / d
+    d = 1e-7 * (1.0 + abs(x5))
+    a0, a1, a2 = _flex1_accel_f(x1, x2, x3, x4, x5 + d, T0, T1, fric_j, c)
+    v02, v12, v22 = (a0 - b0) / d, (a1 - b1) / d, (a2 - b2) / d
+    # ---- the 3x3 matrix I - g h Av - (g h)^2 Aq and its inverse (adjugate / determinant) ----
+    g2 = gh * gh
+    m00 = 1.0 - gh * v00
+    m01 = -gh * v01 - g2 * q01
+    m02 = -gh * v02 - g2 * q02
+    m10 = -gh * v10
+    m11 = 1.0 - gh * v11 - g2 * q11
+    m12 = -gh * v12 - g2 * q12
+    m20 = -gh * v20
+    m21 = -gh * v21 - g2 * q21
+    m22 = 1.0 - gh * v22 - g2 * q22
+    c00 = m11 * m22 - m12 * m21
+    c01 = m02 * m21 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    det = m00 * c00 + m10 * c01 + m20 * c02
+    i00 = c00 / det
+    i01 = c01 / det
+    i02 = c02 / det
+    i10 = (m12 * m20 - m10 * m22) / det
+    i11 = (m00 * m22 - m02 * m20) / det
+    i12 = (m02 * m10 - m00 * m12) / det
+    i20 = (m10 * m21 - m11 * m20) / det
+    i21 = (m01 * m20 - m00 * m21) / det
+    i22 = (m00 * m11 - m01 * m10) / det
+    ok = True
+    for _ in range(nsub):
+        # stage 1: W k1 = f(y)
+        f3, f4, f5 = _flex1_accel_f(x1, x2, x3, x4, x5, T0, T1, fric, c)
+        r0 = f3 + gh * (q01 * x4 + q02 * x5)
+        r1 = f4 + gh * (q11 * x4 + q12 * x5)
+        r2 = f5 + gh * (q21 * x4 + q22 * x5)
+        k13 = i00 * r0 + i01 * r1 + i02 * r2
+        k14 = i10 * r0 + i11 * r1 + i12 * r2
+        k15 = i20 * r0 + i21 * r1 + i22 * r2
+        k10 = x3 + gh * k13
+        k11 = x4 + gh * k14
+        k12 = x5 + gh * k15
+        # stage 2: W k2 = f(y + h k1) - 2 k1
+        p1 = x1 + h * k11
+        p2 = x2 + h * k12
+        p3 = x3 + h * k13
+        p4 = x4 + h * k14
+        p5 = x5 + h * k15
+        f3, f4, f5 = _flex1_accel_f(p1, p2, p3, p4, p5, T0, T1, fric, c)
+        e0 = p3 - 2.0 * k10
+        e1 = p4 - 2.0 * k11
+        e2 = p5 - 2.0 * k12
+        r0 = (f3 - 2.0 * k13) + gh * (q01 * e1 + q02 * e2)
+        r1 = (f4 - 2.0 * k14) + gh * (q11 * e1 + q12 * e2)
+        r2 = (f5 - 2.0 * k15) + gh * (q21 * e1 + q22 * e2)
+        k23 = i00 * r0 + i01 * r1 + i02 * r2
+        k24 = i10 * r0 + i11 * r1 + i12 * r2
+        k25 = i20 * r0 + i21 * r1 + i22 * r2
+        k20 = e0 + gh * k23
+        k21 = e1 + gh * k24
+        k22 = e2 + gh * k25
+        x0 = x0 + 1.5 * h * k10 + 0.5 * h * k20
+        x1 = x1 + 1.5 * h * k11 + 0.5 * h * k21
+        x2 = x2 + 1.5 * h * k12 + 0.5 * h * k22
+        x3 = x3 + 1.5 * h * k13 + 0.5 * h * k23
+        x4 = x4 + 1.5 * h * k14 + 0.5 * h * k24
+        x5 = x5 + 1.5 * h * k15 + 0.5 * h * k25
+        if not (abs(x0) < _BLOWUP and abs(x1) < _BLOWUP and abs(x2) < _BLOWUP
+                and abs(x3) < _BLOWUP and abs(x4) < _BLOWUP and abs(x5) < _BLOWUP):
+            ok = False
+            break
+    y[0] = x0
+    y[1] = x1
+    y[2] = x2
+    y[3] = x3
+    y[4] = x4
+    y[5] = x5
+    return ok
+
+
+@njit(cache=True)
+def ros2_flex1_advance(x, tau_m, fric, fric_j, c, h, nsub):
+    """Allocating wrapper of :func:`_ros2_flex1_inplace` (tests): new state after ``nsub`` steps."""
+    y = x.copy()
+    _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, nsub)
+    return y
+
+
 @njit(cache=True)
 def ros2_advance(x, tau_m, fric, fric_j, c, h, nsub):
     """Allocating wrapper of :func:`_ros2_inplace` (tests): new state after ``nsub`` steps."""
@@ -555,6 +677,8 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
                 _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
             elif integ == 0:
                 _rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk)
+            elif dof == 3:
+                _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, ns)
             else:
                 _ros2_inplace(y, tau_m, fric, fric_j, c, h, ns, tmp, k1, k2, k3, k4, W, piv,
                               B, rhs, L, wk)

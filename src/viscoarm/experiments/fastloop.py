@@ -29,18 +29,25 @@ Integrators (``integrator=``):
   Hundsdorfer 1999, SIAM J Sci Comput 20:1456) with a step of ``implicit_step`` (default
   ``params.equipment.max_step`` = 1 ms), its Jacobian by finite differences once per tick
   (viscous friction in it, the stiff smooth-Coulomb term left explicit: a Jacobian frozen over
-  the tick would damp a stick-slip transition wrongly). It does not resolve the modal transient
-  that each torque step excites (free-joint mode 3.3 kHz, damping ratio 0.19, decay time
-  0.25 ms): it damps it within a step and keeps the quasi-static deflection. Measured on the
-  default reach (tests; ``viscoarm bench`` benchmark 1 repeats the seed statistics for the full
-  controller): per run, the true angles differ from the RK4 reference by 1e-6 to 1e-5 rad until
-  an encoder count flips, and then by a few counts, since the quantised loop amplifies any
-  difference; over 12 noise seeds the mean RMSE differed from RK4's by < 1e-5 rad (PD, and
-  viscoelastic + mechanical feedforward; seed-to-seed spread 3e-5 to 1.3e-4 rad) and by 1-2 %
-  (1-2e-4 rad, below the seed spread of 3-4e-4 rad) under the operator loop (k = 0.5), about as
-  much as the rigid model differs from the flexible one there. About 25x faster than the scalar
-  RK4 kernel on the paper arm (3 ms against 80 ms per 6 s run on a 2-core EPYC). An option for
-  sweeps, not the reference.
+  the tick would damp a stick-slip transition wrongly). The one-mode arm has a scalar kernel
+  that uses the structure of the Jacobian (3x3 solve instead of 6x6; equal to the generic
+  kernel to 1e-12 at 1 ms, tested). It does not resolve the modal transient that each torque
+  step excites (free-joint mode 3.3 kHz, damping ratio 0.19, decay time 0.25 ms): it damps it
+  within a step and keeps the quasi-static deflection.
+
+  Its accuracy (``viscoarm bench`` benchmark 1, full controller on the 6 s default reach,
+  integration error of each run on its own held torques against RK4 at a quarter of the
+  reference substep): ROS2 at 1 ms 6e-5 / 3e-4 rad (links 1 / 2; 0.2 of an encoder count), the
+  RK4 reference 2e-8 / 4e-7 rad, and the rigid arm's own RK4 path at its 1 ms step 2e-5 /
+  2e-4 rad against DOP853. What limits both 1 ms paths is the smooth Coulomb friction
+  (``coulomb_velocity`` = 1e-3 rad/s) at velocity reversals, not the mode: without Coulomb
+  friction the rigid 1 ms RK4 error is 1e-10 rad, and halving the ROS2 step to 0.5 ms lowers
+  its error by only ~15 % (measured on a mechanical-feedforward run). In the closed loop, where a flipped encoder count makes runs
+  diverge at the count level, the mean RMSE over 8 noise seeds differs from RK4's by 1-2 % (0.04
+  to 0.13 mrad, below the seed spread of 0.3-0.4 mrad), less than the rigid model differs from
+  the flexible one. About 60x faster than the scalar RK4 kernel on the paper arm (1.3 ms against
+  80 ms per 6 s run on a 2-core EPYC): the fast path for flexible sweeps; RK4 stays the
+  reference and the default.
 """
 from __future__ import annotations
 
