@@ -38,3 +38,18 @@ def test_json_output_is_strict(capsys):
     from viscoarm.cli.common import echo_json
     echo_json({"a": float("nan"), "b": [1.0, float("inf")], "c": (2, 3)})
     assert json.loads(capsys.readouterr().out) == {"a": None, "b": [1.0, None], "c": [2, 3]}
+
+
+def test_run_ros2_integrator_close_to_the_reference(capsys):
+    """--integrator ros2 runs the fused loop on the flexible arm; its RMSE is the reference
+    path's within the count-level spread of single runs (distributions: benchmark 1)."""
+    res = {}
+    for integ in ("rk4", "ros2"):
+        assert main(["run", "--feedforward", "mechanical", "--integrator", integ, "--json"]) == 0
+        res[integ] = json.loads(capsys.readouterr().out)
+    assert res["ros2"]["integrator"] == "ros2"
+    for a, b in zip(res["ros2"]["rmse"], res["rk4"]["rmse"]):
+        assert abs(a - b) < 0.1 * b
+    assert main(["run", "--integrator", "ros2", "--realtime", "--device",
+                 "udp://127.0.0.1:9"]) == 2
+    assert "--integrator" in capsys.readouterr().err

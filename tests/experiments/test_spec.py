@@ -58,3 +58,17 @@ def test_explicit_default_gains_equal_none(setup):
     spec = RunSpec(params=p, traj=traj, feedforward="none", k=0.3, seed=5, n_modes=0)
     a, b = execute(spec), execute(spec.replace(R=R, D=D))
     np.testing.assert_array_equal(a.volts, b.volts)
+
+
+def test_integrator_choice_reaches_the_fused_loop(setup):
+    from viscoarm.errors import ParameterError
+    p, traj = setup
+    spec = RunSpec(params=p, traj=traj, feedforward="mechanical", seed=2, n_modes=1,
+                   integrator="ros2")
+    run = execute(spec)
+    assert run.meta["engine"] == "fastloop (ros2)"
+    ref = execute(spec.replace(integrator="rk4"))
+    assert ref.meta["engine"] == "fastloop (rk4)"
+    np.testing.assert_allclose(run.rmse(), ref.rmse(), rtol=0.1)
+    with pytest.raises(ParameterError, match="integrator"):
+        execute(spec, fast=False)

@@ -56,14 +56,18 @@ def _k(text: str):
               help="Sensor-noise seed.")
 @click.option("--modes", type=click.IntRange(0, 8), default=None,
               help="Assumed modes of link 2 (default: the preset's).")
+@click.option("--integrator", type=click.Choice(["rk4", "ros2"]), default="rk4", show_default=True,
+              help="rk4: the reference path (runner + SimulatedArm, RK4); ros2: the fused "
+                   "compiled loop with the 1 ms ROS2 step, the fast path for the flexible arm "
+                   "(its accuracy: viscoarm.experiments.fastloop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
 @click.option("--log", "log_path", default=None,
               help="Crash-safe tick log for --realtime (default OUT.ticks.jsonl or run.ticks.jsonl).")
-def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, out, as_json,
-            realtime, device, log_path):
+def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, integrator,
+            out, as_json, realtime, device, log_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
 
     Prints {"rmse": [link1, link2], ...} in rad with --json.
@@ -93,10 +97,17 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         if not (realtime and device):
             raise ParameterError("--device: expected --realtime --device udp://HOST:PORT together, "
                                  f"got realtime={realtime} device={device!r}")
+        if integrator != "rk4":
+            raise ParameterError("--integrator: expected rk4 (the default) with --realtime: the "
+                                 f"device integrates itself, got {integrator!r}")
         from ..experiments.realtime import run_on_device
         lp = log_path or (str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
                           else "run.ticks.jsonl")
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
+    elif integrator == "ros2":
+        from ..experiments.fastloop import fast_run
+        run = fast_run(params, ctrl, traj, seed=seed, n_modes=modes, integrator="ros2",
+                       label=ctrl.label)
     else:
         dev = SimulatedArm(params, seed=seed, n_modes=modes)
         run = run_closed_loop(dev, ctrl, traj, params=params, seed=seed, label=ctrl.label)
@@ -104,6 +115,7 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         run.save(out_path)
     result = {"rmse": run.rmse().tolist(), "metrics": run.metrics(), "controller": ctrl.label,
               "feedforward": feedforward, "k": k, "preset": params.name, "seed": seed,
+              "integrator": integrator,
               "trajectory": getattr(traj, "name", "trajectory"), "faults": run.faults}
     if as_json:
         echo_json(result)

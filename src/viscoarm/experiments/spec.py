@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..equipment.simulated import SimulatedArm
+from ..errors import ParameterError
 from ..params import Params
 from .closedloop import run_closed_loop
 
@@ -58,6 +59,10 @@ class RunSpec:
         (:func:`viscoarm.human.default_gains`). The PD feedback uses its diagonal.
     D : array_like, shape (2, 2), optional
         Viscoelastic feedback viscosity [N m s/rad]; ``None``: the default gains.
+    integrator : {"rk4", "ros2"}
+        Integrator of the fused loop (:mod:`viscoarm.experiments.fastloop`): RK4, the reference,
+        or the 1 ms ROS2 step, the fast path for the flexible arm. The reference path
+        (``execute(..., fast=False)``) is RK4 only.
     """
 
     params: Params
@@ -72,6 +77,7 @@ class RunSpec:
     tags: dict = field(default_factory=dict)
     R: object = None
     D: object = None
+    integrator: str = "rk4"
 
     def replace(self, **kw) -> "RunSpec":
         return dataclasses.replace(self, **kw)
@@ -96,10 +102,13 @@ def execute(spec: RunSpec, *, fast: bool = True):
             "path": "fast" if fast else "reference",
             "feedback": fb_desc() if callable(fb_desc) else type(ctrl.feedback).__name__,
             "gains_source": ctrl.meta.get("gains_source")}
+    if not fast and spec.integrator != "rk4":
+        raise ParameterError(f"integrator: expected 'rk4' on the reference path (fast=False), "
+                             f"got {spec.integrator!r}")
     if fast:
         from .fastloop import fast_run
         run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,
-                       label=spec.label, meta=meta, describe=False)
+                       integrator=spec.integrator, label=spec.label, meta=meta, describe=False)
         run.meta["params"] = spec.params.to_dict()
         return run
     dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
