@@ -99,6 +99,17 @@ def test_user_file_wrong_unit_and_missing_table(tmp_path):
         load_viscoelasticity(p)
 
 
+@pytest.mark.parametrize("table,line", [("R", "matix = [[1.0, 0.0], [0.0, 1.0]]"),
+                                        ("D", "damping = 2.0"), ("posture", "units = \"deg\"")])
+def test_unknown_key_inside_a_table_is_an_error(tmp_path, table, line):
+    """A misspelt key inside [R], [D] or [posture] is named, not silently ignored."""
+    text = write(tmp_path).read_text().replace(f"[{table}]\n", f"[{table}]\n{line}\n")
+    p = tmp_path / "typo.toml"
+    p.write_text(text)
+    with pytest.raises(ParameterError, match=rf"\[{table}\] unknown key '{line.split()[0]}'"):
+        load_viscoelasticity(p)
+
+
 def test_unknown_entry_and_syntax_error(tmp_path):
     with pytest.raises(ParameterError, match="shadmehr1994"):
         load_viscoelasticity("no_such_entry")

@@ -217,6 +217,14 @@ def list_entries() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
+def _no_extra_keys(tab: dict, table: str, allowed: tuple, origin: str) -> None:
+    """A misspelt key inside a table (``[R] matix = ...``) is an error, not silently ignored."""
+    extra = sorted(set(tab) - set(allowed))
+    if extra:
+        raise ParameterError(f"{origin}: [{table}] unknown key {extra[0]!r}; expected only "
+                             f"{', '.join(allowed)}")
+
+
 def _matrix_table(data: dict, key: str, origin: str) -> np.ndarray:
     tab = data.get(key)
     if tab is None:
@@ -225,6 +233,7 @@ def _matrix_table(data: dict, key: str, origin: str) -> np.ndarray:
     if not isinstance(tab, dict) or "matrix" not in tab:
         raise ParameterError(f"{origin}: [{key}] expected a table with 'unit' and 'matrix', "
                              f"got {tab!r}")
+    _no_extra_keys(tab, key, ("unit", "matrix"), origin)
     unit = tab.get("unit")
     if unit not in _UNIT_ALIASES[key]:
         raise ParameterError(f"{origin}: {key}.unit: expected \"{UNITS[key]}\", got {unit!r}")
@@ -252,6 +261,7 @@ def viscoelasticity_from_dict(data: dict, origin: str = "entry") -> Viscoelastic
         pt = data["posture"]
         if not isinstance(pt, dict) or "q" not in pt:
             raise ParameterError(f"{origin}: [posture] expected a table with 'unit' and 'q', got {pt!r}")
+        _no_extra_keys(pt, "posture", ("unit", "q"), origin)
         unit = pt.get("unit")
         if unit not in ("deg", "rad"):
             raise ParameterError(f"{origin}: posture.unit: expected \"deg\" or \"rad\", got {unit!r}")
