@@ -36,7 +36,10 @@ def bench_montecarlo(sizes=(10, 100, 1000), repeats: int = 3, *, workers: int = 
     dict
         ``one_worker``: per N ``median_s``, ``runs_per_s``, ``s_per_run``; ``fit``: least
         squares ``time = overhead_s + s_per_run * N`` and its largest relative residual over the
-        sizes (with three or more sizes a test of the straight line); ``linearity``: the time per run at the
+        sizes (with three or more sizes a test of the straight line; at the smallest N, a few
+        ms, timing noise dominates the relative residual); ``marginal``: the cost per added run
+        between consecutive sizes and its spread (largest / smallest - 1; 0 = exactly linear);
+        ``linearity``: the time per run at the
         largest N over that at the next largest (1 = linear; the fixed overhead of a study,
         building the controller and its plan, makes small N look dearer);
         ``parallel``: ``n``, ``workers``, ``median_s``, ``speedup`` (one worker / workers, same
@@ -67,6 +70,11 @@ def bench_montecarlo(sizes=(10, 100, 1000), repeats: int = 3, *, workers: int = 
         resid = np.abs(t - (icpt + slope * np.array(ss, float))) / t
         out["fit"] = {"overhead_s": float(icpt), "s_per_run": float(slope),
                       "max_rel_residual": float(resid.max())}
+        # marginal cost between consecutive sizes: constant when time = overhead + c N
+        marg = np.diff(t) / np.diff(np.array(ss, float))
+        out["marginal"] = {"s_per_run": marg.tolist(),
+                           "spread": float(marg.max() / marg.min() - 1.0) if marg.min() > 0
+                           else float("inf")}
     if par is not None:
         t1, tw = tm[pn]["median_s"], tm["parallel"]["median_s"]
         out["parallel"] = {"n": pn, "workers": int(workers), "median_s": tw,

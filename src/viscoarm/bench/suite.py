@@ -123,10 +123,10 @@ def aims(results: dict) -> dict:
             t = mc["one_worker"]["1000"]["median_s"]
             a["1000 Monte Carlo runs <= 2 s on one core"] = {"value_s": t,
                                                            "met": t <= AIMS["mc_1000_s"]}
-        if "fit" in mc and len(mc["one_worker"]) >= 3:
-            r = mc["fit"]["max_rel_residual"]
-            a["Monte Carlo cost linear in N (time = overhead + c N within 10 % at every N)"] = {
-                "value": r, "met": r <= 0.10}
+        if "marginal" in mc and len(mc["one_worker"]) >= 3:
+            r = mc["marginal"]["spread"]
+            a["Monte Carlo cost linear in N (cost per added run the same within 10 % between "
+              "consecutive N)"] = {"value": r, "met": r <= 0.10}
         if "parallel" in mc:
             s = mc["parallel"]["speedup"]
             a["two workers >= 1.6x one"] = {"value": s, "met": s >= AIMS["mc_two_worker_speedup"]}
@@ -218,6 +218,10 @@ def format_report(res: dict) -> str:
             L.append(f"   fit: {1e3 * c['fit']['overhead_s']:.1f} ms per study + "
                      f"{1e3 * c['fit']['s_per_run']:.3f} ms per run (largest residual "
                      f"{100 * c['fit']['max_rel_residual']:.1f} %)")
+        if "marginal" in c:
+            L.append("   cost per added run between consecutive N: "
+                     + ", ".join(f"{1e3 * v:.3f}" for v in c["marginal"]["s_per_run"])
+                     + f" ms (spread {100 * c['marginal']['spread']:.1f} %)")
         if "parallel" in c:
             p = c["parallel"]
             L.append(f"   N = {p['n']} on {p['workers']} workers: {p['median_s']:.3f} s vs "
