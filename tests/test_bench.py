@@ -11,6 +11,7 @@ from viscoarm.bench.reference import refined_replay, tight_reference
 from viscoarm.bench.reproduce import bench_reproduce
 from viscoarm.cli.main import main
 from viscoarm.control.system import make_controller
+from viscoarm.errors import ParameterError
 from viscoarm.experiments.fastloop import fast_run
 from viscoarm.experiments.trajectories import default_trajectory
 from viscoarm.params import load_params
@@ -54,12 +55,33 @@ def test_all_benchmarks_run(results):
 def test_full_controller_accuracy_block(results):
     acc = results["results"]["full"]["accuracy"]
     assert set(acc["variants"]) == {"fastloop rk4 (flexible)", "fastloop ros2 1 ms (flexible)",
-                                    "fastloop rk4 (rigid)"}
-    err = {k: max(v["max_error_rad"]) for k, v in acc["variants"].items()}
-    assert all(np.isfinite(e) and e > 0 for e in err.values())
+                                    "fastloop ros2 0.5 ms (flexible)", "fastloop rk4 (rigid)"}
+    err = {k: np.array(v["max_error_rad"]) for k, v in acc["variants"].items()}
+    assert all(np.all(np.isfinite(e) & (e > 0)) for e in err.values())
     # the reference is much tighter than what it measures
-    assert max(acc["reference_self_error_rad"]) < 0.1 * err["fastloop rk4 (flexible)"]
+    assert max(acc["reference_self_error_rad"]) < 0.1 * err["fastloop rk4 (flexible)"].max()
+    # on this 0.5 s reach (measured: RK4 9e-9, ROS2 1 ms 1.4e-5, 0.5 ms 3.9e-6 rad): ROS2 within
+    # a tenth of an encoder count, second order (halving the step: ~4x), RK4 far below it
+    count = np.array(acc["encoder_count_rad"])
+    r1, r05 = err["fastloop ros2 1 ms (flexible)"], err["fastloop ros2 0.5 ms (flexible)"]
+    assert np.all(r1 < 0.1 * count)
+    assert np.all(r05 < r1 / 2.5)
+    assert np.all(err["fastloop rk4 (flexible)"] < r05 / 100)
     assert "integration error" in format_report(results)
+
+
+def test_monte_carlo_linearity_aim():
+    """The aim compares the cost per added run between consecutive N (synthetic numbers)."""
+    def mc(times):
+        t = np.array(times)
+        n = np.array([10.0, 100.0, 1000.0])
+        marg = np.diff(t) / np.diff(n)
+        return {"montecarlo": {"one_worker": {str(int(k)): {"median_s": v} for k, v in zip(n, t)},
+                               "marginal": {"s_per_run": marg.tolist(),
+                                            "spread": float(marg.max() / marg.min() - 1)}}}
+    key = next(k for k in aims(mc([0.02, 0.13, 1.25])) if "linear in N" in k)
+    assert aims(mc([0.02, 0.13, 1.25]))[key]["met"]             # 1.22 vs 1.24 ms per run
+    assert not aims(mc([0.02, 0.13, 2.5]))[key]["met"]          # 1.22 vs 2.6 ms per run
 
 
 def test_refined_replay_is_the_simulated_arm_and_converges(params, short):
@@ -77,7 +99,7 @@ def test_refined_replay_is_the_simulated_arm_and_converges(params, short):
     np.testing.assert_allclose(refined_replay(params, short.q[0], rigid.tau, 0.01, n_modes=0,
                                               refine=1),
                                rigid.q_true, rtol=0, atol=1e-12)
-    with pytest.raises(ValueError, match="refine"):
+    with pytest.raises(ParameterError, match="refine"):
         refined_replay(params, short.q[0], run.tau, 0.01, refine=0)
 
 

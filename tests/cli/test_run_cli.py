@@ -53,3 +53,18 @@ def test_run_ros2_integrator_close_to_the_reference(capsys):
     assert main(["run", "--integrator", "ros2", "--realtime", "--device",
                  "udp://127.0.0.1:9"]) == 2
     assert "--integrator" in capsys.readouterr().err
+
+
+def test_run_blown_up_simulation_is_one_line_exit_2(tmp_path, capsys):
+    """Extreme (individually valid) friction makes the simulated state blow up: every path
+    says so in one line naming --preset, exit 2, and writes nothing."""
+    preset = tmp_path / "stiff.toml"
+    preset.write_text('base = "paper"\n[equipment]\ncoulomb = [1e7, 1e7]\n'
+                      'coulomb_velocity = 1e-9\n')
+    for extra in (["--modes", "0"], [], ["--integrator", "ros2"]):
+        out = tmp_path / "r"
+        code = main(["run", "--preset", str(preset), "--out", str(out), *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2, extra
+        assert len(err) == 1 and "--preset" in err[0] and "blew up" in err[0], err
+        assert not list(tmp_path.glob("r.*"))

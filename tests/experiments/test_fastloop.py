@@ -227,7 +227,7 @@ def test_scalar_ros2_kernel_equals_the_array_kernel(params, coulomb_in_jacobian)
             b = K.ros2_flex1_advance(x, tau, pl.fric, fj, pl.consts, h, n)
             worst[h] = max(worst.get(h, 0.0), np.max(np.abs(a - b) / (1.0 + np.abs(a))))
     # the generic kernel's finite-difference kinematic rows (1 +- ~1e-9) are the difference; it
-    # grows with h: 1e-12 at the loop's 1 ms step, ~1e-9 for one 10 ms step at 8 rad/s
+    # grows with h: ~2e-12 at the loop's 1 ms step, ~2e-9 for one 10 ms step
     assert worst[1e-3] < 1e-10 and worst[2.5e-4] < 1e-10, worst
     assert worst[1e-2] < 1e-8, worst
 

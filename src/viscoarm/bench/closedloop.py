@@ -3,8 +3,8 @@
 1. :func:`bench_full_controller`: one 6 s run of the full controller (viscoelastic feedback, SVR
    feedforward trained here on PD data, operator design) on the ``paper`` preset with the flexible
    mode: the plain reference path, the fused loop with RK4 (the reference integrator) and with
-   ROS2, and the rigid arm for comparison; wall time, real-time factor, agreement with the
-   reference.
+   ROS2 at 1 ms and 0.5 ms, and the rigid arm for comparison; wall time, real-time factor,
+   agreement with the reference, integration error against a tight reference.
 2. :func:`bench_mujoco`: the rigid arm under the same PD loop, stepped by MuJoCo (RK4, 1 ms, a
    Python loop of ``mj_step`` with the controller in plain Python floats) and by viscoarm's fused
    compiled loop; the ratio, and the error of both against a tight reference
@@ -112,6 +112,8 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
     fns = {"fastloop rk4 (flexible)": fast("fastloop rk4 (flexible)", n_modes=1),
            "fastloop ros2 1 ms (flexible)": fast("fastloop ros2 1 ms (flexible)", n_modes=1,
                                                  integrator="ros2", implicit_step=1e-3),
+           "fastloop ros2 0.5 ms (flexible)": fast("fastloop ros2 0.5 ms (flexible)", n_modes=1,
+                                                   integrator="ros2", implicit_step=5e-4),
            "fastloop rk4 (rigid)": fast("fastloop rk4 (rigid)", n_modes=0)}
     if include_reference:
         def ref():
@@ -132,7 +134,7 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
             "max_dq_true_rad": float(np.nanmax(np.abs(r.q_true - base.q_true))),
             "rmse_rad": r.rmse().tolist()}
     # the compiled loop alone (Run.meta["wall_time_s"]), median over repetitions
-    for name in ("fastloop rk4 (flexible)", "fastloop ros2 1 ms (flexible)", "fastloop rk4 (rigid)"):
+    for name in [nm for nm in fns if nm.startswith("fastloop")]:
         ks = []
         for _ in range(max(1, int(repeats))):
             fns[name]()

@@ -15,6 +15,7 @@ reported beside it.
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -22,6 +23,7 @@ from scipy.integrate import solve_ivp
 from ..equipment.kernels import rk4_advance
 from ..experiments import _fastkernel as K
 from ..experiments.fastloop import pack_plant
+from ..errors import ParameterError
 from ..params import Params
 
 
@@ -78,8 +80,9 @@ def refined_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = 
     Row k is the state at t = k dt, the sampling of ``Run.q_true``. With ``refine = 1`` this is
     the arm the reference path integrates (equal to ``Run.q_true`` of an RK4 run to rounding).
     """
-    if not (isinstance(refine, int) and refine >= 1):
-        raise ValueError(f"refine: expected an integer >= 1, got {refine!r}")
+    if isinstance(refine, bool) or not isinstance(refine, numbers.Integral) or refine < 1:
+        raise ParameterError(f"refine: expected an integer >= 1, got {refine!r}")
+    refine = int(refine)
     pl = pack_plant(params, n_modes=n_modes, dt=dt)
     tau = np.ascontiguousarray(tau, float)
     n = tau.shape[0]

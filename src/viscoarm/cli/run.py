@@ -40,6 +40,40 @@ def _k(text: str):
     return k
 
 
+def _blow_up(params, tick: int | None, dt: float) -> ParameterError:
+    where = "during the run" if tick is None else f"at tick {tick} (t = {tick * dt:.3f} s)"
+    return ParameterError(f"--preset {params.name}: expected an arm the simulation can "
+                          f"integrate, got a state that blew up (non-finite or |x| > 1e6) "
+                          f"{where}; nothing written")
+
+
+def _simulate(params, ctrl, traj, seed, modes, integrator):
+    """The simulated run (reference path for rk4, fused loop for ros2); a blown-up simulated
+    state (extreme but individually valid preset values) is a one-line error, exit 2."""
+    from ..equipment.simulated import SimulatedArm
+    from ..experiments.closedloop import run_closed_loop
+
+    dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else params.sample_time
+    if integrator == "ros2":
+        from ..experiments.fastloop import fast_run
+        run = fast_run(params, ctrl, traj, seed=seed, n_modes=modes, integrator="ros2",
+                       label=ctrl.label)
+        for f in run.faults:
+            if f["kind"] == "state blow-up":
+                raise _blow_up(params, f["tick"], dt)
+        return run
+    try:
+        with np.errstate(all="ignore"):      # judged below from the state itself
+            run = run_closed_loop(SimulatedArm(params, seed=seed, n_modes=modes), ctrl, traj,
+                                  params=params, seed=seed, label=ctrl.label)
+    except (ZeroDivisionError, FloatingPointError, OverflowError):
+        raise _blow_up(params, None, dt) from None
+    bad = ~(np.abs(run.q_true) < 1e6).all(axis=1)
+    if bad.any():
+        raise _blow_up(params, int(np.argmax(bad)), dt)
+    return run
+
+
 @cli.command("run")
 @click.option("--feedforward", type=click.Choice(["none", "mechanical", "svr"]), default="none",
               show_default=True, help="Feedforward member (svr needs --model).")
@@ -73,8 +107,6 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     Prints {"rmse": [link1, link2], ...} in rad with --json.
     """
     from ..control.system import make_controller
-    from ..equipment.simulated import SimulatedArm
-    from ..experiments.closedloop import run_closed_loop
     from ..experiments.spec import DEFAULT_K
     from ..params import load_params
 
@@ -104,13 +136,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         lp = log_path or (str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
                           else "run.ticks.jsonl")
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
-    elif integrator == "ros2":
-        from ..experiments.fastloop import fast_run
-        run = fast_run(params, ctrl, traj, seed=seed, n_modes=modes, integrator="ros2",
-                       label=ctrl.label)
     else:
-        dev = SimulatedArm(params, seed=seed, n_modes=modes)
-        run = run_closed_loop(dev, ctrl, traj, params=params, seed=seed, label=ctrl.label)
+        run = _simulate(params, ctrl, traj, seed, modes, integrator)
     if out_path is not None:
         run.save(out_path)
     result = {"rmse": run.rmse().tolist(), "metrics": run.metrics(), "controller": ctrl.label,

@@ -363,8 +363,9 @@ def _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, nsub):
     ``(I - g h Av - (g h)^2 Aq) k_v = f_v + g h Aq f_q``, ``k_q = f_q + g h k_v``.
 
     Acceleration columns of J by the same finite differences as :func:`_ros2_inplace` (5 instead
-    of 6 evaluations); equal to it up to the finite-difference rounding of the kinematic rows
-    (tests: 1e-9). Returns False (stopped) when a state component leaves |x| < 1e6.
+    of 6 evaluations); equal to it up to the finite-difference rounding of the generic kernel's
+    kinematic rows (~2e-12 at h = 1 ms, ~2e-9 for one 10 ms step; tests). Returns False
+    (stopped) when a state component leaves |x| < 1e6.
     """
     gh = _ROS2_GAMMA * h
     T0, T1 = tau_m[0], tau_m[1]

@@ -31,23 +31,26 @@ Integrators (``integrator=``):
   (viscous friction in it, the stiff smooth-Coulomb term left explicit: a Jacobian frozen over
   the tick would damp a stick-slip transition wrongly). The one-mode arm has a scalar kernel
   that uses the structure of the Jacobian (3x3 solve instead of 6x6; equal to the generic
-  kernel to 1e-12 at 1 ms, tested). It does not resolve the modal transient that each torque
-  step excites (free-joint mode 3.3 kHz, damping ratio 0.19, decay time 0.25 ms): it damps it
-  within a step and keeps the quasi-static deflection.
+  kernel to ~2e-12 at a 1 ms step and ~2e-9 for one 10 ms step, tested with bounds 1e-10 and
+  1e-8: the generic kernel's finite-difference kinematic rows are the difference). It does not
+  resolve the modal transient that each torque step excites (free-joint mode 3.3 kHz, damping
+  ratio 0.19, decay time 0.25 ms): it damps it within a step and keeps the quasi-static
+  deflection.
 
-  Its accuracy (``viscoarm bench`` benchmark 1, full controller on the 6 s default reach,
+  Its accuracy (``viscoarm bench`` benchmark 1: full controller on the 6 s default reach,
   integration error of each run on its own held torques against RK4 at a quarter of the
-  reference substep): ROS2 at 1 ms 6e-5 / 3e-4 rad (links 1 / 2; 0.2 of an encoder count), the
-  RK4 reference 2e-8 / 4e-7 rad, and the rigid arm's own RK4 path at its 1 ms step 2e-5 /
-  2e-4 rad against DOP853. What limits both 1 ms paths is the smooth Coulomb friction
-  (``coulomb_velocity`` = 1e-3 rad/s) at velocity reversals, not the mode: without Coulomb
-  friction the rigid 1 ms RK4 error is 1e-10 rad, and halving the ROS2 step to 0.5 ms lowers
-  its error by only ~15 % (measured on a mechanical-feedforward run). In the closed loop, where a flipped encoder count makes runs
-  diverge at the count level, the mean RMSE over 8 noise seeds differs from RK4's by 1-2 % (0.04
-  to 0.13 mrad, below the seed spread of 0.3-0.4 mrad), less than the rigid model differs from
-  the flexible one. About 60x faster than the scalar RK4 kernel on the paper arm (1.3 ms against
-  80 ms per 6 s run on a 2-core EPYC): the fast path for flexible sweeps; RK4 stays the
-  reference and the default.
+  reference substep, links 1 / 2; an encoder count is 3.8e-4 / 1.5e-3 rad): ROS2 6.4e-5 /
+  3.0e-4 rad at 1 ms, 1.2e-5 / 7.4e-5 at 0.5 ms, 7.7e-7 / 4.3e-5 at 0.25 ms: its own
+  second-order step error, about 4x smaller per halving of ``implicit_step`` (the same with the
+  Coulomb friction removed). The RK4 reference: 1.6e-8 / 4.1e-7. For comparison, the rigid
+  arm's RK4 path at its 1 ms step is 1.5e-5 / 1.5e-4 against DOP853; that error is the smooth
+  Coulomb friction at velocity reversals (``coulomb_velocity`` = 1e-3 rad/s; without it,
+  1e-10). In the closed loop, where one flipped encoder count makes runs diverge at the count
+  level, the mean RMSE over 8 noise seeds with ROS2 at 1 ms differs from RK4's by 0.8-1.8 %
+  (0.04-0.13 mrad, below the seed spread of 0.3-0.4 mrad), less than the rigid model differs
+  from the flexible one. Cost on a 2-core EPYC per 6 s run: 1.3 ms (1 ms step) and 2.5 ms
+  (0.5 ms) against 80 ms for the scalar RK4 kernel. The fast path for flexible sweeps; RK4
+  stays the reference and the default.
 """
 from __future__ import annotations
 
@@ -317,8 +320,10 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
     parts = {"feedback": logs["v_fb"], "feedforward": cp.plan.copy(), "operator": logs["v_op"]}
     faults = []
     if flag:
-        faults.append({"tick": int(done - 1), "kind": "state blow-up",
-                       "detail": f"non-finite or |x| > {K._BLOWUP:g} state; run stopped"})
+        tick = int(max(done - 1, 0))
+        faults.append({"tick": tick, "t": tick * dt, "kind": "state blow-up",     # the keys of
+                       "reason": f"non-finite or |x| > {K._BLOWUP:g} state; run stopped"})  # a
+        # supervisor's FaultRecord (viscoarm.equipment.supervisor), so readers treat both alike
         for arr in (parts["feedforward"],):
             arr[done:] = np.nan
     m = {"version": __version__, "seed": seed, "dt": dt, "n_steps": n,

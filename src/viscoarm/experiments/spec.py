@@ -86,9 +86,10 @@ class RunSpec:
 def execute(spec: RunSpec, *, fast: bool = True):
     """Run ``spec`` on the simulated equipment and return the :class:`Run`.
 
-    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`,
-    RK4, the same numbers as the reference path to 1e-9, tested); ``fast=False`` the reference
-    path: :func:`run_closed_loop` driving :class:`SimulatedArm` through the I/O protocol.
+    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`
+    with ``spec.integrator``: with RK4 the same numbers as the reference path to 1e-9, tested);
+    ``fast=False`` the reference path: :func:`run_closed_loop` driving :class:`SimulatedArm`
+    through the I/O protocol (RK4 only).
     ``run.meta["feedback"]`` records the feedback gains used ([N m/rad], [N m s/rad]) and
     ``run.meta["gains_source"]`` where they came from (default gains or ``"user"``).
     """
