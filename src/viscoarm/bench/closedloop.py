@@ -147,6 +147,8 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
     if seeds > 0:
         kinds = {"rk4 (flexible)": dict(n_modes=1),
                  "ros2 1 ms (flexible)": dict(n_modes=1, integrator="ros2"),
+                 "ros2 0.5 ms (flexible)": dict(n_modes=1, integrator="ros2",
+                                                implicit_step=5e-4),
                  "rk4 (rigid)": dict(n_modes=0)}
         rm = {name: np.array([fast_run(params, cs, traj, seed=s, describe=False, **kw).rmse()
                               for s in range(int(seeds))]) for name, kw in kinds.items()}
@@ -155,7 +157,10 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
             "n_seeds": int(seeds),
             **{name: {"rmse_mean_rad": v.mean(0).tolist(),
                       "rmse_std_rad": (v.std(0, ddof=1) if len(v) > 1 else 0 * v[0]).tolist(),
-                      "mean_diff_vs_rk4_rad": (v - base).mean(0).tolist()}
+                      "mean_diff_vs_rk4_rad": (v - base).mean(0).tolist(),
+                      # standard error of that paired mean difference (seed by seed)
+                      "diff_std_err_rad": ((v - base).std(0, ddof=1) / np.sqrt(len(v))
+                                           if len(v) > 1 else 0 * v[0]).tolist()}
                for name, v in rm.items()}}
     return out
 

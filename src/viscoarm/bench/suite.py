@@ -168,15 +168,17 @@ def format_report(res: dict) -> str:
                          f"an encoder count is {q[0]:.1e}, {q[1]:.1e})")
         st = f.get("seed_statistics")
         if st:
-            L.append(f"   RMSE over {st['n_seeds']} noise seeds [mrad] (mean +- std; mean difference "
-                     f"to flexible RK4):")
+            L.append(f"   RMSE over {st['n_seeds']} noise seeds [mrad] (mean +- std; mean paired "
+                     f"difference to flexible RK4 +- its standard error):")
             for name, v in st.items():
                 if name == "n_seeds":
                     continue
                 m, sd, d = (1e3 * np.asarray(v[k]) for k in ("rmse_mean_rad", "rmse_std_rad",
                                                               "mean_diff_vs_rk4_rad"))
-                L.append(f"   {name:<22} link 1 {m[0]:.3f} +- {sd[0]:.3f} ({d[0]:+.3f}), "
-                         f"link 2 {m[1]:.3f} +- {sd[1]:.3f} ({d[1]:+.3f})")
+                se = 1e3 * np.asarray(v.get("diff_std_err_rad", [np.nan, np.nan]))
+                L.append(f"   {name:<24} link 1 {m[0]:.3f} +- {sd[0]:.3f} ({d[0]:+.3f} +- "
+                         f"{se[0]:.3f}), link 2 {m[1]:.3f} +- {sd[1]:.3f} ({d[1]:+.3f} +- "
+                         f"{se[1]:.3f})")
     if "mujoco" in r:
         j = r["mujoco"]
         L.append("")

@@ -46,9 +46,11 @@ Integrators (``integrator=``):
   arm's RK4 path at its 1 ms step is 1.5e-5 / 1.5e-4 against DOP853; that error is the smooth
   Coulomb friction at velocity reversals (``coulomb_velocity`` = 1e-3 rad/s; without it,
   1e-10). In the closed loop, where one flipped encoder count makes runs diverge at the count
-  level, the mean RMSE over 8 noise seeds with ROS2 at 1 ms differs from RK4's by 0.8-1.8 %
-  (0.04-0.13 mrad, below the seed spread of 0.3-0.4 mrad), less than the rigid model differs
-  from the flexible one. Cost on a 2-core EPYC per 6 s run: 1.3 ms (1 ms step) and 2.5 ms
+  level, integrators are compared on RMSE distributions: over 40 noise seeds the mean paired
+  RMSE difference to RK4 is -0.09 +- 0.05 / -0.05 +- 0.05 mrad with ROS2 at 1 ms (1.3 % /
+  0.9 %; +- one standard error) and within 1.5 standard errors of zero at 0.5, 0.25, 0.1 and
+  0.05 ms, against a seed-to-seed spread of 0.3 mrad (``viscoarm bench`` repeats this on 8
+  seeds and prints the standard errors). Cost on a 2-core EPYC per 6 s run: 1.3 ms (1 ms step) and 2.5 ms
   (0.5 ms) against 80 ms for the scalar RK4 kernel. The fast path for flexible sweeps; RK4
   stays the reference and the default.
 """
