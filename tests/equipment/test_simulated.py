@@ -9,6 +9,7 @@ from viscoarm.dynamics.flexible import FlexibleModel
 from viscoarm.equipment import Equipment, angle_to_counts
 from viscoarm.equipment import chain, kernels
 from viscoarm.equipment.simulated import SimulatedArm
+from viscoarm.errors import ParameterError
 from viscoarm.params import load_params
 
 P = load_params("paper")
@@ -190,6 +191,48 @@ def test_compiled_equals_reference_backend(params, n_modes, ticks):
     assert np.abs(s1 - s2).max(axis=0).max() / scale.max() < 1e-9
     assert np.all(np.abs(s1 - s2) <= 1e-9 * scale)        # per state component (rad, m, ...)
     np.testing.assert_array_equal(c1, c2)
+
+
+@pytest.mark.parametrize("params,n_modes,ticks", [(P, 0, 50), (F, 2, 30), (P, 1, 50)],
+                         ids=["rigid", "flexible-2", "paper-1"])
+def test_ros2_compiled_equals_numpy_reference(params, n_modes, ticks):
+    """equipment.integrator = "ros2": the numba kernel against the plain numpy ROS2
+    (np.linalg.solve), and the step is max_step whatever the mode frequency."""
+    p = params.replace(**{"equipment.integrator": "ros2"})
+    arm = SimulatedArm(p, n_modes=n_modes)
+    assert arm.integrator == "ros2" and arm.h_target == p.equipment.max_step
+    c1, s1 = _run(arm, ticks)
+    c2, s2 = _run(SimulatedArm(p, n_modes=n_modes, backend="reference"), ticks)
+    rel = np.abs(s1 - s2) / np.abs(s2).max(axis=0)
+    dof = arm.dof
+    joints = np.r_[0:2, dof:dof + 2]
+    # both take J by forward differences (d = 1e-7 (1 + |x|)) of their own derivative code, so
+    # J differs at ~eps / 1e-7 = 1e-9 relative: the joints agree to 1e-9 (measured 2e-11),
+    # the small mode coordinates, which that J steers, to 1e-8 (measured 1.4e-9)
+    assert rel[:, joints].max() < 1e-9, rel.max(axis=0)
+    assert rel.max() < 1e-8, rel.max(axis=0)
+    np.testing.assert_array_equal(c1, c2)
+    # the override wins over the parameters, and is checked
+    assert SimulatedArm(p, n_modes=n_modes, integrator="rk4").h_target == \
+        SimulatedArm(params, n_modes=n_modes).h_target
+    with pytest.raises(ParameterError, match="integrator"):
+        SimulatedArm(params, integrator="euler")
+
+
+def test_ros2_follows_rk4_on_the_stiff_arm():
+    """The paper arm with one mode, 0.3 s of a large open-loop command with reversals: ROS2
+    against the resolved RK4 (430 substeps per tick). Measured: 1.6e-5 rad at 1 ms, 3.8e-6 at
+    0.5 ms (second order, 4x); below that the step starts to resolve the 3.3 kHz mode and the
+    error stops falling steadily (4.7e-6 at 0.25 ms, 1.0e-5 at 0.125 ms)."""
+    _, s = _run(SimulatedArm(P, n_modes=1), 30)
+    ref = s[:, :2]
+    err = {}
+    for h in (1e-3, 5e-4):
+        arm = SimulatedArm(P.replace(**{"equipment.max_step": h}), n_modes=1, integrator="ros2")
+        _, s = _run(arm, 30)
+        err[h] = np.abs(s[:, :2] - ref).max()
+    assert 0 < err[1e-3] < 3e-5, err
+    assert err[5e-4] < err[1e-3] / 2.5, err
 
 
 def test_same_seed_same_run_bit_for_bit_and_other_seed_other_noise():

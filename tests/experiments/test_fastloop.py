@@ -11,6 +11,7 @@ from viscoarm.control.system import ControlSystem, make_controller
 from viscoarm.control.velocity import VelocityEstimator
 from viscoarm.equipment import chain
 from viscoarm.equipment.kernels import rk4_advance
+from viscoarm.equipment.ros2 import ros2_advance
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.errors import ParameterError
 from viscoarm.experiments import _fastkernel as K
@@ -137,11 +138,17 @@ def test_flexible_scalar_rk4_and_derivative_are_bitwise_the_array_kernel(params)
             tau = rng.uniform(-0.05, 0.05, 2)
             work = (np.zeros((arm.dof, arm.dof)), np.zeros(arm.dof), np.zeros((arm.dof, arm.dof)),
                     np.zeros(arm.dof))
-            a, b = np.empty(m), np.empty(m)
-            K._deriv_fast(x, tau, arm._fric, arm._consts, arm.dof, a, *work)
+            b = np.empty(m)
             _deriv_into(x, tau, arm._fric, arm._consts, arm.dof, b, *work)
-            np.testing.assert_array_equal(a, b)
+            if n_modes == 0:
+                y = x.copy()
+                K._rk4_rigid_inplace(y, tau, arm._fric, arm._consts, 1e-3, 10)
+                np.testing.assert_array_equal(
+                    y, rk4_advance(x, tau, arm._fric, arm._consts, 1e-3, 10))
             if n_modes == 1:
+                np.testing.assert_array_equal(
+                    K._flex1_accel_f(x[1], x[2], x[3], x[4], x[5], tau[0], tau[1], arm._fric,
+                                     arm._consts), b[3:])
                 y = x.copy()
                 assert K._rk4_flex1_inplace(y, tau, arm._fric, arm._consts, 2e-5, 50)
                 np.testing.assert_array_equal(
@@ -204,7 +211,7 @@ def test_ros2_is_second_order(params):
     x = np.array([0.5, 1.5, 0.3, -0.8])
     tau = np.array([0.02, -0.002])
     exact = rk4_advance(x, tau, pl.fric, pl.consts, 0.1 / 2000, 2000)
-    errs = [np.max(np.abs(K.ros2_advance(x, tau, pl.fric, pl.fric_j, pl.consts, 0.1 / n, n)
+    errs = [np.max(np.abs(ros2_advance(x, tau, pl.fric, pl.fric_j, pl.consts, 0.1 / n, n)
                           - exact)) for n in (20, 40, 80)]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 3.5) & (ratios < 4.5)), ratios
@@ -223,7 +230,7 @@ def test_scalar_ros2_kernel_equals_the_array_kernel(params, coulomb_in_jacobian)
         x = np.array([0.5, 1.5, 2e-4, 0.3, -0.8, 0.05]) * rng.uniform(-1.5, 1.5, 6)
         tau = rng.normal(0.0, 0.02, 2)
         for h, n in ((1e-3, 10), (2.5e-4, 4), (1e-2, 1)):
-            a = K.ros2_advance(x, tau, pl.fric, fj, pl.consts, h, n)
+            a = ros2_advance(x, tau, pl.fric, fj, pl.consts, h, n)
             b = K.ros2_flex1_advance(x, tau, pl.fric, fj, pl.consts, h, n)
             worst[h] = max(worst.get(h, 0.0), np.max(np.abs(a - b) / (1.0 + np.abs(a))))
     # the generic kernel's finite-difference kinematic rows (1 +- ~1e-9) are the difference; it

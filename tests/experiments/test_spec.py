@@ -60,15 +60,22 @@ def test_explicit_default_gains_equal_none(setup):
     np.testing.assert_array_equal(a.volts, b.volts)
 
 
-def test_integrator_choice_reaches_the_fused_loop(setup):
-    from viscoarm.errors import ParameterError
+def test_integrator_choice_reaches_both_paths(setup):
+    """ROS2 from the spec or from the plant's equipment.integrator: the fused loop equals the
+    reference path (runner + SimulatedArm with ROS2), and is close to RK4 in RMSE."""
     p, traj = setup
-    spec = RunSpec(params=p, traj=traj, feedforward="mechanical", seed=2, n_modes=1,
+    short = default_trajectory(p, t_hold_before=0.1, t_move=0.4, t_hold_after=0.2)
+    spec = RunSpec(params=p, traj=short, feedforward="mechanical", seed=2, n_modes=1,
                    integrator="ros2")
     run = execute(spec)
     assert run.meta["engine"] == "fastloop (ros2)"
-    ref = execute(spec.replace(integrator="rk4"))
-    assert ref.meta["engine"] == "fastloop (rk4)"
-    np.testing.assert_allclose(run.rmse(), ref.rmse(), rtol=0.1)
-    with pytest.raises(ParameterError, match="integrator"):
-        execute(spec, fast=False)
+    ref = execute(spec, fast=False)
+    np.testing.assert_allclose(run.q, ref.q, atol=1e-9)
+    np.testing.assert_allclose(run.q_true, ref.q_true, atol=1e-9)
+    np.testing.assert_allclose(run.volts, ref.volts, atol=1e-9)
+    by_params = spec.replace(integrator=None,
+                             params=p.replace(**{"equipment.integrator": "ros2"}))
+    np.testing.assert_array_equal(execute(by_params).q_true, run.q_true)
+    rk4 = execute(spec.replace(integrator="rk4"))
+    assert rk4.meta["engine"] == "fastloop (rk4)"
+    np.testing.assert_allclose(run.rmse(), rk4.rmse(), rtol=0.1)

@@ -39,11 +39,24 @@ def test_design_excludes_execution_settings():
 
 
 @pytest.mark.parametrize("kw", [{"seed": -1}, {"seed": True}, {"seed": 1.0}, {"n_jobs": 0},
-                                {"n_jobs": -3}, {"scheduler": " "}])
+                                {"n_jobs": -3}, {"scheduler": " "}, {"integrator": "euler"}])
 def test_make_config_rejects_bad_values(kw):
     from viscoarm.errors import ParameterError
     with pytest.raises(ParameterError):
         make_config("paper", **{"quick": True, **kw})
+
+
+def test_integrator_option_sets_the_arm_and_the_keys():
+    """--integrator ros2 sets equipment.integrator, shows in the design, changes the stage keys
+    (through the parameters every stage's settings carry)."""
+    from viscoarm.report.stages import STAGES
+    a = make_config("paper", quick=True)
+    b = make_config("paper", quick=True, integrator="ros2")
+    assert a.params.equipment.integrator == "rk4" and b.params.equipment.integrator == "ros2"
+    assert a.design()["integrator"] == "rk4" and b.design()["integrator"] == "ros2"
+    assert make_config("paper", quick=True, integrator="rk4").design() == a.design()
+    st = {s.id: s for s in STAGES}["c_sweep"]
+    assert st.settings(a) != st.settings(b)
 
 
 def _entry(cache, tmp):

@@ -36,8 +36,12 @@ from .main import cli
 @click.option("--trajectory", default=None, metavar="FILE",
               help="Target trajectory CSV (columns t, theta1, theta2 in s, rad) in place of "
                    "the default reach.")
+@click.option("--integrator", type=click.Choice(["rk4", "ros2"]), default=None,
+              help="Integrator of the simulated arm (default: the preset's, rk4); ros2 steps "
+                   "over the stiff flexible mode (each flexible run ~30x cheaper; the full "
+                   "paper study, mostly SVR fitting, 37 s -> 31 s).")
 def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
-              trajectory) -> int:
+              trajectory, integrator) -> int:
     """Run the paper's study (section 5) on the simulated arm and write the report."""
     import time
 
@@ -51,7 +55,7 @@ def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
     with RichReporter(err) as rep:
         res = run(out_dir, preset=preset, seed=seed, quick=quick, n_jobs=n_jobs,
                   scheduler=scheduler, reporter=rep, viscoelasticity=viscoelasticity,
-                  trajectory=trajectory)
+                  trajectory=trajectory, integrator=integrator)
     print_summary(res, Console(), out_dir)
     click.echo(f"total {time.perf_counter() - t0:.1f} s")
     return 0 if res["complete"] else 1

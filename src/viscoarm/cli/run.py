@@ -64,7 +64,8 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
         return run
     try:
         with np.errstate(all="ignore"):      # judged below from the state itself
-            run = run_closed_loop(SimulatedArm(params, seed=seed, n_modes=modes), ctrl, traj,
+            run = run_closed_loop(SimulatedArm(params, seed=seed, n_modes=modes,
+                                               integrator="rk4"), ctrl, traj,
                                   params=params, seed=seed, label=ctrl.label)
     except (ZeroDivisionError, FloatingPointError, OverflowError):
         raise _blow_up(params, None, dt) from None
@@ -90,10 +91,11 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
               help="Sensor-noise seed.")
 @click.option("--modes", type=click.IntRange(0, 8), default=None,
               help="Assumed modes of link 2 (default: the preset's).")
-@click.option("--integrator", type=click.Choice(["rk4", "ros2"]), default="rk4", show_default=True,
-              help="rk4: the reference path (runner + SimulatedArm, RK4); ros2: the fused "
-                   "compiled loop with the 1 ms ROS2 step, the fast path for the flexible arm "
-                   "(its accuracy: viscoarm.experiments.fastloop).")
+@click.option("--integrator", type=click.Choice(["rk4", "ros2"]), default=None,
+              help="Simulated arm's integrator (default: the preset's equipment.integrator, "
+                   "rk4 in the shipped ones). rk4: the reference path (runner + SimulatedArm); "
+                   "ros2: the fused compiled loop with ROS2 at max_step, the fast path for the "
+                   "flexible arm (its accuracy: viscoarm.experiments.fastloop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
@@ -129,14 +131,15 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         if not (realtime and device):
             raise ParameterError("--device: expected --realtime --device udp://HOST:PORT together, "
                                  f"got realtime={realtime} device={device!r}")
-        if integrator != "rk4":
-            raise ParameterError("--integrator: expected rk4 (the default) with --realtime: the "
-                                 f"device integrates itself, got {integrator!r}")
+        if integrator is not None:
+            raise ParameterError("--integrator: expected none with --realtime (the device "
+                                 f"integrates itself), got {integrator!r}")
         from ..experiments.realtime import run_on_device
         lp = log_path or (str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
                           else "run.ticks.jsonl")
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
     else:
+        integrator = integrator or params.equipment.integrator
         run = _simulate(params, ctrl, traj, seed, modes, integrator)
     if out_path is not None:
         run.save(out_path)

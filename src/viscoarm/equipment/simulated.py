@@ -10,11 +10,15 @@ at EI = 359 N m^2 that mode is at up to 3.4 kHz, not the clamped 591.6 Hz: the e
 is nearly free); encoders return quantised counts with optional Gaussian edge noise. Every random
 number comes from one ``numpy.random.Generator`` seeded at ``reset``.
 
+With ``equipment.integrator = "ros2"`` (or ``integrator="ros2"``) the arm is integrated instead
+by the L-stable Rosenbrock-W method ROS2 at ``max_step``, which steps over the stiff mode
+(:mod:`.ros2`; its accuracy: :mod:`viscoarm.experiments.fastloop`).
+
 ``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels` and runs
 the drive chain of ``write`` as scalar Python arithmetic (about 2 us instead of 30 us);
 ``backend="reference"`` integrates :class:`viscoarm.dynamics.flexible.FlexibleModel` in plain
 numpy and runs the chain through the numpy functions of :mod:`.chain`. Both follow the same RK4
-rule and the same chain; they agree to round-off (tests).
+(or ROS2) rule and the same chain; they agree to round-off (tests).
 """
 from __future__ import annotations
 
@@ -27,6 +31,7 @@ from ..errors import ParameterError
 from ..params import Params
 from . import chain
 from .kernels import rk4_advance
+from .ros2 import _ROS2_GAMMA, ros2_advance
 from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading
 
 
@@ -43,12 +48,18 @@ class SimulatedArm:
         Overrides ``params.arm.n_modes`` (0 = rigid arm).
     backend : {"compiled", "reference"}
         Integrator implementation (see module docstring).
+    integrator : {"rk4", "ros2"}, optional
+        Overrides ``params.equipment.integrator``.
     """
 
     def __init__(self, params: Params, *, seed: int = 0, n_modes: int | None = None,
-                 backend: str = "compiled"):
+                 backend: str = "compiled", integrator: str | None = None):
         if backend not in ("compiled", "reference"):
             raise ParameterError(f"backend: expected 'compiled' or 'reference', got {backend!r}")
+        integrator = params.equipment.integrator if integrator is None else integrator
+        if integrator not in ("rk4", "ros2"):
+            raise ParameterError(f"integrator: expected 'rk4' or 'ros2', got {integrator!r}")
+        self.integrator = integrator
         self.params = params
         self.backend = backend
         self.model = FlexibleModel(params, n_modes)
@@ -57,11 +68,13 @@ class SimulatedArm:
         eq, a = params.equipment, params.arm
         self._consts = self.model.pack()
         self._fric = np.array([a.B1, a.B2, eq.coulomb[0], eq.coulomb[1], eq.coulomb_velocity])
+        self._fric_j = self._fric.copy()        # ROS2's Jacobian: viscous friction only
+        self._fric_j[2:4] = 0.0
         w = self.model.highest_frequency()
         h = eq.max_step
         if w > 0:
             h = min(h, eq.mode_step_factor / w)
-        self.h_target = h
+        self.h_target = h if integrator == "rk4" else eq.max_step
         # per-joint constants of the drive chain as plain floats for the scalar fast path of
         # write() (the numpy functions of .chain are the reference; a test compares the two)
         self._lsb = 2.0 * eq.da_range / 2**eq.da_bits
@@ -156,7 +169,13 @@ class SimulatedArm:
             return
         nsub = max(1, math.ceil(span / self.h_target - 1e-9))
         h = span / nsub
-        if self.backend == "compiled":
+        if self.integrator == "ros2":
+            if self.backend == "compiled":
+                self.x = ros2_advance(self.x, self.tau_m, self._fric, self._fric_j,
+                                      self._consts, h, nsub)
+            else:
+                self.x = self._ros2_reference(self.x, h, nsub)
+        elif self.backend == "compiled":
             self.x = rk4_advance(self.x, self.tau_m, self._fric, self._consts, h, nsub)
         else:
             self.x = self._rk4_reference(self.x, h, nsub)
@@ -179,11 +198,33 @@ class SimulatedArm:
         """Nothing to release for the simulation."""
 
     # -- reference integrator -----------------------------------------------------------------
-    def _deriv_reference(self, x):
+    def _deriv_reference(self, x, coulomb: bool = True):
         dof = self.dof
         z, zd = x[:dof], x[dof:]
-        tau = self.tau_m - chain.friction(zd[:2], self.params)
+        if coulomb:
+            tau = self.tau_m - chain.friction(zd[:2], self.params)
+        else:
+            tau = self.tau_m - np.array([self.params.arm.B1, self.params.arm.B2]) * zd[:2]
         return np.concatenate([zd, self.model.forward(z, zd, tau)])
+
+    def _ros2_reference(self, x, h, nsub):
+        """ROS2 in plain numpy (the slow reference of :func:`.ros2.ros2_advance`): Jacobian by
+        forward differences once per call (viscous friction only), ``np.linalg.solve``."""
+        m = x.size
+        f0 = self._deriv_reference(x, coulomb=False)
+        J = np.empty((m, m))
+        for j in range(m):
+            d = 1e-7 * (1.0 + abs(x[j]))
+            xp = x.copy()
+            xp[j] += d
+            J[:, j] = (self._deriv_reference(xp, coulomb=False) - f0) / d
+        W = np.eye(m) - _ROS2_GAMMA * h * J
+        y = x.copy()
+        for _ in range(nsub):
+            k1 = np.linalg.solve(W, self._deriv_reference(y))
+            k2 = np.linalg.solve(W, self._deriv_reference(y + h * k1) - 2.0 * k1)
+            y = y + 1.5 * h * k1 + 0.5 * h * k2
+        return y
 
     def _rk4_reference(self, x, h, nsub):
         y = x.copy()

@@ -28,62 +28,12 @@ import numpy as np
 from numba import njit
 
 from ..equipment.kernels import _deriv_into
+from ..equipment.ros2 import _BLOWUP, _ROS2_GAMMA, _ros2_inplace
 
 INTEGRATOR_CODES = {"rk4": 0, "ros2": 1}
 OPERATOR_CODES = {None: 0, "coprime": 1, "observer": 2, "both": 3}
 
-# ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999, SIAM J Sci Comput 20:1456): gamma = 1 + 1/sqrt(2)
-_ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
-# a run is stopped (and flagged) when a state component exceeds this magnitude
-_BLOWUP = 1e6
-
-
-# ----------------------------------------------------------------------------------- linear algebra
-@njit(cache=True)
-def lu_factor(A, piv):
-    """In-place LU with partial pivoting of the small square ``A``; row swaps into ``piv``."""
-    n = A.shape[0]
-    for k in range(n):
-        p = k
-        m = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > m:
-                m = abs(A[i, k])
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                t = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = t
-        for i in range(k + 1, n):
-            A[i, k] /= A[k, k]
-            f = A[i, k]
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
-
-
-@njit(cache=True)
-def lu_solve(A, piv, b):
-    """Solve in place ``A x = b`` with the factors of :func:`lu_factor` (``b`` overwritten)."""
-    n = A.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            t = b[k]
-            b[k] = b[p]
-            b[p] = t
-    for i in range(n):
-        s = b[i]
-        for j in range(i):
-            s -= A[i, j] * b[j]
-        b[i] = s
-    for i in range(n - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, n):
-            s -= A[i, j] * b[j]
-        b[i] = s / A[i, i]
 
 
 # ----------------------------------------------------------------------------------- integrators
@@ -280,77 +230,10 @@ def _rk4_flex1_inplace(y, tau_m, fric, c, h, nsub):
     return ok
 
 
-@njit(cache=True)
-def _deriv_fast(x, tau_m, fric, c, dof, out, B, rhs, L, wk):
-    """``kernels._deriv_into`` with the scalar kernels for dof 2 and 3 (same numbers)."""
-    if dof == 2 or dof == 3:
-        t0 = tau_m[0] - fric[0] * x[dof] - fric[2] * math.tanh(x[dof] / fric[4])
-        t1 = tau_m[1] - fric[1] * x[dof + 1] - fric[3] * math.tanh(x[dof + 1] / fric[4])
-        for i in range(dof):
-            out[i] = x[dof + i]
-        if dof == 2:
-            a0, a1 = _rigid_accel(x[1], x[2], x[3], t0, t1, c[1] + c[2] + c[3],
-                                  2.0 * c[4] * c[5], c[2], c[4] * c[5])
-            out[2] = a0
-            out[3] = a1
-        else:
-            a0, a1, a2 = _flex1_accel(x[1], x[2], x[3], x[4], x[5], t0, t1, c)
-            out[3] = a0
-            out[4] = a1
-            out[5] = a2
-        return
-    _deriv_into(x, tau_m, fric, c, dof, out, B, rhs, L, wk)
-
-
-@njit(cache=True)
-def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, piv, B, rhs, L, wk):
-    """``nsub`` steps of ``h`` of the ROS2 Rosenbrock-W method in place.
-
-    ``W = I - gamma h J`` with ``J`` the finite-difference Jacobian at the start of the call of
-    the dynamics with friction ``fric_j`` (viscous only: the Coulomb tanh is left explicit so
-    that a Jacobian frozen over the tick does not damp it wrongly)::
-
-        W k1 = f(y),   W k2 = f(y + h k1) - 2 k1,   y+ = y + 3/2 h k1 + 1/2 h k2.
-
-    Second order for any J (W-method), L-stable for the exact J.
-    """
-    m = y.shape[0]
-    dof = m // 2
-    g = _ROS2_GAMMA
-    _deriv_fast(y, tau_m, fric_j, c, dof, f0, B, rhs, L, wk)
-    for j in range(m):
-        d = 1e-7 * (1.0 + abs(y[j]))
-        for i in range(m):
-            tmp[i] = y[i]
-        tmp[j] += d
-        _deriv_fast(tmp, tau_m, fric_j, c, dof, f1, B, rhs, L, wk)
-        for i in range(m):
-            W[i, j] = -g * h * (f1[i] - f0[i]) / d
-        W[j, j] += 1.0
-    lu_factor(W, piv)
-    for _ in range(nsub):
-        _deriv_fast(y, tau_m, fric, c, dof, k1, B, rhs, L, wk)
-        lu_solve(W, piv, k1)
-        for i in range(m):
-            tmp[i] = y[i] + h * k1[i]
-        _deriv_fast(tmp, tau_m, fric, c, dof, f1, B, rhs, L, wk)
-        for i in range(m):
-            k2[i] = f1[i] - 2.0 * k1[i]
-        lu_solve(W, piv, k2)
-        ok = True
-        for i in range(m):
-            y[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
-            if not abs(y[i]) < _BLOWUP:
-                ok = False
-        if not ok:
-            return False
-    return True
-
-
 @njit(cache=True, inline="always")
 def _flex1_accel_f(th2, dl, w1, w2, wd, T0, T1, fr, c):
     """:func:`_flex1_accel` with the joint friction ``fr`` (B1, B2, Fc1, Fc2, v_c) applied to
-    the motor torques (T0, T1) [N m] (the same operations as :func:`_deriv_fast`)."""
+    the motor torques (T0, T1) [N m] (the same operations as ``kernels._deriv_into``)."""
     return _flex1_accel(th2, dl, w1, w2, wd, T0 - fr[0] * w1 - fr[2] * math.tanh(w1 / fr[4]),
                         T1 - fr[1] * w2 - fr[3] * math.tanh(w2 / fr[4]), c)
 
@@ -470,18 +353,6 @@ def ros2_flex1_advance(x, tau_m, fric, fric_j, c, h, nsub):
     return y
 
 
-@njit(cache=True)
-def ros2_advance(x, tau_m, fric, fric_j, c, h, nsub):
-    """Allocating wrapper of :func:`_ros2_inplace` (tests): new state after ``nsub`` steps."""
-    m = x.shape[0]
-    dof = m // 2
-    y = x.copy()
-    _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, np.empty(m), np.empty(m), np.empty(m),
-                  np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m, np.int64),
-                  np.zeros((dof, dof)), np.zeros(dof), np.zeros((dof, dof)), np.zeros(dof))
-    return y
-
-
 # ----------------------------------------------------------------------------------- LTI operator
 @njit(cache=True)
 def _lti_step(b, a, z, x0, x1, out):
@@ -581,7 +452,7 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
     zSP = np.zeros((2, SPb.shape[1] - 1))
     cpr0, cpr1 = eqp[19], eqp[20]
     two_pi = 2.0 * np.pi
-    h_target, dt, h_imp, integ = eqp[21], eqp[22], eqp[23], int(eqp[24])
+    dt, integ = eqp[22], int(eqp[24])          # [21] h_target, [23] h_imp: in nsub
     R00, R01, R10, R11 = ctl[0], ctl[1], ctl[2], ctl[3]
     D00, D01, D10, D11 = ctl[4], ctl[5], ctl[6], ctl[7]
     g0, g1 = ctl[8], ctl[9]

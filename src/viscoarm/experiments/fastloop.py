@@ -17,7 +17,7 @@ any feedforward (only its ``plan(traj)`` is used: a feedforward sees only the re
 :class:`~viscoarm.control.operators.OperatorCompensator` (all structures). Anything else raises
 :class:`~viscoarm.errors.ParameterError`; use the reference path for it.
 
-Integrators (``integrator=``):
+Integrators (``integrator=``, default ``params.equipment.integrator``, the simulated arm's own):
 
 - ``"rk4"`` (default, the reference): classical RK4 with SimulatedArm's substep rule
   (``h <= max_step``, ``omega_max h <= mode_step_factor``). With one mode at EI = 359 N m^2 the
@@ -41,8 +41,10 @@ Integrators (``integrator=``):
   integration error of each run on its own held torques against RK4 at a quarter of the
   reference substep, links 1 / 2; an encoder count is 3.8e-4 / 1.5e-3 rad): ROS2 6.4e-5 /
   3.0e-4 rad at 1 ms, 1.2e-5 / 7.4e-5 at 0.5 ms, 7.7e-7 / 4.3e-5 at 0.25 ms: its own
-  second-order step error, about 4x smaller per halving of ``implicit_step`` (the same with the
-  Coulomb friction removed). The RK4 reference: 1.6e-8 / 4.1e-7. For comparison, the rigid
+  second-order step error, 4-5x smaller from 1 to 0.5 ms (the same with the Coulomb friction
+  removed); below about 0.25 ms (h omega ~ 5) the step starts to resolve the mode and the error
+  no longer falls steadily (order reduction; an open-loop case in the SimulatedArm tests). The
+  RK4 reference: 1.6e-8 / 4.1e-7. For comparison, the rigid
   arm's RK4 path at its 1 ms step is 1.5e-5 / 1.5e-4 against DOP853; that error is the smooth
   Coulomb friction at velocity reversals (``coulomb_velocity`` = 1e-3 rad/s; without it,
   1e-10). In the closed loop, where one flipped encoder count makes runs diverge at the count
@@ -125,12 +127,12 @@ class PlantPack:
 def _arm_constants(params: Params, n_modes: int | None):
     """(consts, fric, h_target, dof) of ``SimulatedArm(params, n_modes=n_modes)``, cached: the
     modal data and the free-joint frequency cost ~7 ms per flexible parameter set."""
-    arm = SimulatedArm(params, n_modes=n_modes)
+    arm = SimulatedArm(params, n_modes=n_modes, integrator="rk4")     # RK4's substep rule
     return (np.asarray(arm._consts, float).copy(), np.asarray(arm._fric, float).copy(),
             float(arm.h_target), int(arm.dof))
 
 
-def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str = "rk4",
+def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | None = None,
                implicit_step: float | None = None, dt: float | None = None) -> PlantPack:
     """Pack the simulated arm of ``params`` (model constants via :class:`SimulatedArm`, so the
     substep rule and mode data are the reference's own).
@@ -140,12 +142,15 @@ def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str = 
     params : Params
     n_modes : int, optional
         Overrides ``params.arm.n_modes`` (0 = rigid).
-    integrator : {"rk4", "ros2"}
+    integrator : {"rk4", "ros2"}, optional
+        Default ``params.equipment.integrator``.
     implicit_step : float, optional
         ROS2 step [s] (default ``params.equipment.max_step``).
     dt : float, optional
         Runner tick [s] (default ``params.sample_time``).
     """
+    if integrator is None:
+        integrator = params.equipment.integrator
     if integrator not in INTEGRATORS:
         raise ParameterError(f"integrator: expected one of {', '.join(INTEGRATORS)}, "
                              f"got {integrator!r}")
@@ -265,7 +270,7 @@ def _runner_dt(traj) -> float:
 
 # ------------------------------------------------------------------------------------ one run
 def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes: int | None = None,
-             q0=None, integrator: str = "rk4", implicit_step: float | None = None,
+             q0=None, integrator: str | None = None, implicit_step: float | None = None,
              label: str | None = None, meta: dict | None = None, describe: bool = True) -> Run:
     """One closed-loop run in the fused compiled loop; the same :class:`Run` as
     ``run_closed_loop(SimulatedArm(params, n_modes=n_modes), controller, traj, seed=seed)``.
@@ -285,8 +290,8 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
         Overrides ``params.arm.n_modes``.
     q0 : array_like (2,), optional
         Initial posture [rad] (default ``traj.q[0]``).
-    integrator : {"rk4", "ros2"}
-        See the module docstring (RK4 is the reference).
+    integrator : {"rk4", "ros2"}, optional
+        See the module docstring (RK4 is the reference); default ``params.equipment.integrator``.
     implicit_step : float, optional
         ROS2 step [s].
     label, meta : optional
@@ -331,7 +336,7 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
     m = {"version": __version__, "seed": seed, "dt": dt, "n_steps": n,
          "trajectory": getattr(traj, "name", "trajectory"), "counts_per_rev": list(plant.counts_per_rev),
          "wall_time_s": wall, "label": label or cp.label, "device": "SimulatedArm",
-         "engine": f"fastloop ({integrator})"}
+         "engine": f"fastloop ({plant.integrator})"}
     tmeta = getattr(traj, "meta", None) or {}
     if "t_move" in tmeta:
         m["t_move"] = list(tmeta["t_move"])
@@ -377,7 +382,7 @@ class ManyResult:
 
 
 def fast_run_many(param_sets, controller, traj, seeds, *, n_modes: int | None = None,
-                  q0=None, integrator: str = "rk4", implicit_step: float | None = None,
+                  q0=None, integrator: str | None = None, implicit_step: float | None = None,
                   divergence: float = 0.5) -> ManyResult:
     """Run one controller against N plants (parameter sets) in one compiled call.
 

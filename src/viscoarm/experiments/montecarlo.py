@@ -104,8 +104,8 @@ class StudyConfig:
         In file order (the order of the draws).
     n_modes : int or None
         Modes of the simulated arm (None: the preset's).
-    integrator : str
-        ``"rk4"`` or ``"ros2"``.
+    integrator : str or None
+        ``"rk4"`` or ``"ros2"`` (None: the preset's ``equipment.integrator``).
     divergence : float
         Divergence threshold on max |e| [rad].
     trajectory : str
@@ -119,7 +119,7 @@ class StudyConfig:
     preset: str = "paper"
     uncertainties: tuple = ()
     n_modes: int | None = 0
-    integrator: str = "rk4"
+    integrator: str | None = None
     divergence: float = 0.5
     trajectory: str = "default"
     controller: dict = field(default_factory=lambda: {"k": 0.5, "structure": "coprime"})
@@ -222,8 +222,8 @@ def config_from_dict(data: dict, source: str = "<dict>") -> StudyConfig:
                                 or not 0 <= n_modes <= MAX_MODES):
         raise InputFileError(f"{source}: study.n_modes: expected an integer in [0, {MAX_MODES}], "
                              f"got {n_modes!r}")
-    integrator = st.get("integrator", "rk4")
-    if integrator not in INTEGRATORS:
+    integrator = st.get("integrator")
+    if integrator is not None and integrator not in INTEGRATORS:
         raise InputFileError(f"{source}: study.integrator: expected one of "
                              f"{', '.join(INTEGRATORS)}, got {integrator!r}")
     div = st.get("divergence", 0.5)

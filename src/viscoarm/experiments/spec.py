@@ -11,7 +11,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from ..equipment.simulated import SimulatedArm
-from ..errors import ParameterError
 from ..params import Params
 from .closedloop import run_closed_loop
 
@@ -59,10 +58,10 @@ class RunSpec:
         (:func:`viscoarm.human.default_gains`). The PD feedback uses its diagonal.
     D : array_like, shape (2, 2), optional
         Viscoelastic feedback viscosity [N m s/rad]; ``None``: the default gains.
-    integrator : {"rk4", "ros2"}
-        Integrator of the fused loop (:mod:`viscoarm.experiments.fastloop`): RK4, the reference,
-        or the 1 ms ROS2 step, the fast path for the flexible arm. The reference path
-        (``execute(..., fast=False)``) is RK4 only.
+    integrator : {"rk4", "ros2"}, optional
+        Integrator of the simulated arm (default: the plant's ``equipment.integrator``): RK4,
+        the reference, or ROS2 at ``max_step``, the fast path for the flexible arm
+        (:mod:`viscoarm.experiments.fastloop`).
     """
 
     params: Params
@@ -77,7 +76,7 @@ class RunSpec:
     tags: dict = field(default_factory=dict)
     R: object = None
     D: object = None
-    integrator: str = "rk4"
+    integrator: str | None = None
 
     def replace(self, **kw) -> "RunSpec":
         return dataclasses.replace(self, **kw)
@@ -86,10 +85,10 @@ class RunSpec:
 def execute(spec: RunSpec, *, fast: bool = True):
     """Run ``spec`` on the simulated equipment and return the :class:`Run`.
 
-    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`
-    with ``spec.integrator``: with RK4 the same numbers as the reference path to 1e-9, tested);
+    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`,
+    the same numbers as the reference path to 1e-9 with either integrator, tested);
     ``fast=False`` the reference path: :func:`run_closed_loop` driving :class:`SimulatedArm`
-    through the I/O protocol (RK4 only).
+    through the I/O protocol.
     ``run.meta["feedback"]`` records the feedback gains used ([N m/rad], [N m s/rad]) and
     ``run.meta["gains_source"]`` where they came from (default gains or ``"user"``).
     """
@@ -103,16 +102,13 @@ def execute(spec: RunSpec, *, fast: bool = True):
             "path": "fast" if fast else "reference",
             "feedback": fb_desc() if callable(fb_desc) else type(ctrl.feedback).__name__,
             "gains_source": ctrl.meta.get("gains_source")}
-    if not fast and spec.integrator != "rk4":
-        raise ParameterError(f"integrator: expected 'rk4' on the reference path (fast=False), "
-                             f"got {spec.integrator!r}")
     if fast:
         from .fastloop import fast_run
         run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,
                        integrator=spec.integrator, label=spec.label, meta=meta, describe=False)
         run.meta["params"] = spec.params.to_dict()
         return run
-    dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
+    dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes, integrator=spec.integrator)
     return run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
                            label=spec.label, meta=meta)
 

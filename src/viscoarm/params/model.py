@@ -172,6 +172,15 @@ class EquipmentParams:
     mode_step_factor: float = _f(0.5, "rad", ASSUMED,
                                  "Internal step h satisfies omega_max*h <= this (RK4 is stable "
                                  "below 2.8 and accurate to ~1e-3 phase per step at 0.5).")
+    integrator: str = _f("rk4", "-", ASSUMED,
+                         "Integrator of the simulated arm (a simulation setting, not a property "
+                         "of the arm): 'rk4', classical RK4 at the step rule of max_step and "
+                         "mode_step_factor (the reference), or 'ros2', the L-stable "
+                         "Rosenbrock-W method ROS2 at max_step, which steps over the stiff "
+                         "free-joint mode (3.3 kHz with one mode at EI2 = 359 N m^2) instead of "
+                         "resolving it: about 30x faster with one mode, max joint-angle error "
+                         "~3e-4 rad over the 6 s reach (viscoarm.experiments.fastloop).",
+                         check="choice", choices=("rk4", "ros2"))
 
 
 @dataclass(frozen=True)

@@ -180,6 +180,7 @@ class StudyConfig:
                 "noise_seeds": list(self.noise_seeds), "Cs": list(self.Cs), "ks": list(self.ks),
                 "mismatches": list(self.mismatches),
                 "refinement_iterations": self.refinement_iterations, "n_modes": self.n_modes,
+                "integrator": self.params.equipment.integrator,
                 "beyond_quick": self.beyond_quick, "beyond_n_modes": self.beyond_n_modes,
                 "beyond_seeds": list(self.beyond_seeds), **self.inputs()}
 
@@ -273,7 +274,8 @@ def load_target(trajectory, params: Params):
 
 def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
                 n_jobs: int | None = None, scheduler: str | None = None,
-                viscoelasticity=None, trajectory=None) -> StudyConfig:
+                viscoelasticity=None, trajectory=None,
+                integrator: str | None = None) -> StudyConfig:
     """Validate the user's choices and build the study configuration.
 
     Parameters
@@ -293,6 +295,11 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         :func:`load_gains`).
     trajectory : str or path, optional
         Target trajectory CSV (default: the default reach; :func:`load_target`).
+    integrator : {"rk4", "ros2"}, optional
+        Sets the preset's ``equipment.integrator`` (the simulated arm's integrator; default:
+        the preset's, RK4 in the shipped ones). ``"ros2"`` makes each flexible-arm run about 30x
+        cheaper at the accuracy documented in :mod:`viscoarm.experiments.fastloop`; the full
+        study on the paper preset, mostly SVR fitting, goes from 37 s to 31 s.
 
     Raises
     ------
@@ -316,7 +323,11 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
     expect(scheduler is None or (isinstance(scheduler, str) and scheduler.strip() != ""),
            "scheduler", "a Dask scheduler address such as tcp://host:8786", scheduler,
            ParameterError)
+    expect(integrator is None or integrator in ("rk4", "ros2"), "integrator", "rk4 or ros2",
+           integrator, ParameterError)
     params = load_params(preset)
+    if integrator is not None:
+        params = params.replace(**{"equipment.integrator": integrator})
     if quick:
         params = params.replace(**{"arm.n_modes": 0})
     default_trajectory(params)          # fail now, not in stage 2, if the arm cannot do the reach

@@ -203,7 +203,8 @@ def _publish(out: Path, entries: dict) -> None:
 
 def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
               quick: bool = False, n_jobs: int | None = None, scheduler: str | None = None,
-              reporter=None, only=None, viscoelasticity=None, trajectory=None) -> dict:
+              reporter=None, only=None, viscoelasticity=None, trajectory=None,
+              integrator: str | None = None) -> dict:
     """Run the study and write the output folder (module docstring); returns results.json's
     content.
 
@@ -231,6 +232,8 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
         the robot for the feedback gains (default: the default entry).
     trajectory : str or path, optional
         Target trajectory CSV (``t, theta1, theta2`` in s, rad) replacing the default reach.
+    integrator : {"rk4", "ros2"}, optional
+        The simulated arm's integrator (default: the preset's; see :func:`make_config`).
 
     Raises
     ------
@@ -245,7 +248,8 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     t_start = time.perf_counter()
     out = check_out_dir(out)
     cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler,
-                      viscoelasticity=viscoelasticity, trajectory=trajectory)
+                      viscoelasticity=viscoelasticity, trajectory=trajectory,
+                      integrator=integrator)
     if cfg.scheduler is not None:
         check_scheduler(cfg.scheduler)
     try:

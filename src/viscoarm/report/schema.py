@@ -45,6 +45,7 @@ SCHEMA = _obj({
                                    "minItems": 1},
                    "n_modes": {"type": "integer", "minimum": 0},
                    "n_jobs": {"type": "integer"}, "trajectory": {"type": "object"}}, {
+                   "integrator": {"enum": ["rk4", "ros2"]},
                    "viscoelasticity": _obj({"entry": {"type": "string"},
                                             "source": {"type": ["string", "null"]},
                                             "default": {"type": "boolean"},
