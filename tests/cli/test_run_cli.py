@@ -47,12 +47,27 @@ def test_run_ros2_integrator_close_to_the_reference(capsys):
     for integ in ("rk4", "ros2"):
         assert main(["run", "--feedforward", "mechanical", "--integrator", integ, "--json"]) == 0
         res[integ] = json.loads(capsys.readouterr().out)
-    assert res["ros2"]["integrator"] == "ros2"
+    assert res["ros2"]["integrator"] == "ros2" and res["rk4"]["integrator"] == "rk4"
     for a, b in zip(res["ros2"]["rmse"], res["rk4"]["rmse"]):
         assert abs(a - b) < 0.1 * b
     assert main(["run", "--integrator", "ros2", "--realtime", "--device",
                  "udp://127.0.0.1:9"]) == 2
     assert "--integrator" in capsys.readouterr().err
+
+
+def test_run_follows_the_preset_integrator_and_records_it(tmp_path, capsys):
+    """A preset with equipment.integrator = "ros2" runs ROS2 without the flag; --integrator rk4
+    overrides it, and the written run's parameters name the integrator that ran."""
+    preset = tmp_path / "fast.toml"
+    preset.write_text('base = "paper"\n[equipment]\nintegrator = "ros2"\n')
+    out = {}
+    for extra, name in (([], "a"), (["--integrator", "rk4"], "b")):
+        assert main(["run", "--preset", str(preset), "--feedforward", "mechanical", "--json",
+                     "--out", str(tmp_path / name), *extra]) == 0
+        out[name] = json.loads(capsys.readouterr().out)
+        rec = json.loads((tmp_path / f"{name}.json").read_text())
+        assert rec["integrator"] == out[name]["integrator"]
+    assert out["a"]["integrator"] == "ros2" and out["b"]["integrator"] == "rk4"
 
 
 def test_run_blown_up_simulation_is_one_line_exit_2(tmp_path, capsys):

@@ -207,10 +207,11 @@ def test_ros2_compiled_equals_numpy_reference(params, n_modes, ticks):
     dof = arm.dof
     joints = np.r_[0:2, dof:dof + 2]
     # both take J by forward differences (d = 1e-7 (1 + |x|)) of their own derivative code, so
-    # J differs at ~eps / 1e-7 = 1e-9 relative: the joints agree to 1e-9 (measured 2e-11),
-    # the small mode coordinates, which that J steers, to 1e-8 (measured 1.4e-9)
+    # J differs at ~eps / 1e-7 = 1e-9 relative: the joints agree to 1e-9 (measured <= 2e-11),
+    # the small mode coordinates, which that J steers, to 1e-7 (measured 1.4e-9 flexible-2,
+    # 3.2e-9 paper-1; up to 2.2e-8 in neighbouring cases such as flexible with one mode)
     assert rel[:, joints].max() < 1e-9, rel.max(axis=0)
-    assert rel.max() < 1e-8, rel.max(axis=0)
+    assert rel.max() < 1e-7, rel.max(axis=0)
     np.testing.assert_array_equal(c1, c2)
     # the override wins over the parameters, and is checked
     assert SimulatedArm(p, n_modes=n_modes, integrator="rk4").h_target == \

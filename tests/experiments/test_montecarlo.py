@@ -38,7 +38,7 @@ def test_default_config(config):
     fields = [u.field for u in config.uncertainties]
     assert "arm.m_e" in fields and "equipment.deadzone_right" in fields
     assert "equipment.encoder_noise" in fields and "equipment.servo_gain" in fields
-    assert config.n_modes == 0 and config.integrator == "rk4" and config.preset == "paper"
+    assert config.n_modes == 0 and config.integrator is None and config.preset == "paper"
     assert len(config.columns()) == sum(u.n_values for u in config.uncertainties)
 
 
@@ -164,6 +164,11 @@ def test_summary_and_failures(config, short):
     assert s["rmse_rad"]["link2"]["mean"] == pytest.approx(np.mean(r.rmse[ok, 1]))
     assert s["failure_rate"] == pytest.approx(1 - ok.mean())
     assert len(r.runs()) == 10 and r.runs()[0]["outcome"] in ("ok", "diverged")
+    # the integrator used is named, also when the config leaves it to the preset
+    assert s["integrator"] == (config.integrator or "rk4")
+    s2 = run_study(2, "pd", config=StudyConfig(**{**config.__dict__, "integrator": None}),
+                   seed=0, traj=short).summary()
+    assert s2["integrator"] == "rk4"
 
 
 def test_parse_controller():

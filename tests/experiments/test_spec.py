@@ -78,4 +78,8 @@ def test_integrator_choice_reaches_both_paths(setup):
     np.testing.assert_array_equal(execute(by_params).q_true, run.q_true)
     rk4 = execute(spec.replace(integrator="rk4"))
     assert rk4.meta["engine"] == "fastloop (rk4)"
+    # the record names what ran, also when the spec overrides the plant's setting
+    over = execute(by_params.replace(integrator="rk4"), fast=False)
+    assert over.meta["integrator"] == "rk4" and run.meta["integrator"] == "ros2"
+    np.testing.assert_allclose(over.q_true, rk4.q_true, atol=1e-9)
     np.testing.assert_allclose(run.rmse(), rk4.rmse(), rtol=0.1)

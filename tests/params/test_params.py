@@ -112,6 +112,13 @@ def test_full_file_without_base(tmp_path):
     g.write_text("\n".join(ln for ln in lines if not ln.startswith("coulomb =")) + "\n")
     with pytest.raises(ParameterError, match=r"equipment\.coulomb: expected a value \[N m\]"):
         load_params(g)
+    # a simulation setting added after files were written may be left out: its default is used
+    old = tmp_path / "old.toml"
+    old.write_text("\n".join(ln for ln in lines if not ln.startswith("integrator =")) + "\n")
+    assert load_params(old).equipment.integrator == "rk4"
+    h = tmp_path / "ros2.toml"
+    h.write_text("\n".join(ln.replace('"rk4"', '"ros2"') for ln in lines) + "\n")
+    assert load_params(h).equipment.integrator == "ros2"
 
 
 BAD = {

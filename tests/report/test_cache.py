@@ -57,6 +57,11 @@ def test_integrator_option_sets_the_arm_and_the_keys():
     assert make_config("paper", quick=True, integrator="rk4").design() == a.design()
     st = {s.id: s for s in STAGES}["c_sweep"]
     assert st.settings(a) != st.settings(b)
+    from viscoarm.report.results import study_assumptions
+    row = {r["name"]: r for r in study_assumptions(b)}["equipment.integrator"]
+    assert row["value"] == "ros2" and row["source"] == "--integrator"
+    row = {r["name"]: r for r in study_assumptions(a)}["equipment.integrator"]
+    assert row["value"] == "rk4" and row["source"].startswith("viscoarm.params")
 
 
 def _entry(cache, tmp):

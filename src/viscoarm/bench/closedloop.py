@@ -109,16 +109,17 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
             runs[name] = fast_run(params, cs, traj, seed=0, describe=False, **kw)
         return f
 
-    fns = {"fastloop rk4 (flexible)": fast("fastloop rk4 (flexible)", n_modes=1),
+    fns = {"fastloop rk4 (flexible)": fast("fastloop rk4 (flexible)", n_modes=1,
+                                           integrator="rk4"),
            "fastloop ros2 1 ms (flexible)": fast("fastloop ros2 1 ms (flexible)", n_modes=1,
                                                  integrator="ros2", implicit_step=1e-3),
            "fastloop ros2 0.5 ms (flexible)": fast("fastloop ros2 0.5 ms (flexible)", n_modes=1,
                                                    integrator="ros2", implicit_step=5e-4),
-           "fastloop rk4 (rigid)": fast("fastloop rk4 (rigid)", n_modes=0)}
+           "fastloop rk4 (rigid)": fast("fastloop rk4 (rigid)", n_modes=0, integrator="rk4")}
     if include_reference:
         def ref():
             runs["reference (runner + SimulatedArm, rk4, flexible)"] = run_closed_loop(
-                SimulatedArm(params, n_modes=1), cs, traj, seed=0)
+                SimulatedArm(params, n_modes=1, integrator="rk4"), cs, traj, seed=0)
         fns = {"reference (runner + SimulatedArm, rk4, flexible)": ref, **fns}
     for f in fns.values():      # warm-up: compile or load the numba caches
         f()
@@ -145,11 +146,11 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
         out["accuracy"] = integration_errors(params, runs, dt=float(traj.t[1] - traj.t[0]),
                                              q0=traj.q[0])
     if seeds > 0:
-        kinds = {"rk4 (flexible)": dict(n_modes=1),
+        kinds = {"rk4 (flexible)": dict(n_modes=1, integrator="rk4"),
                  "ros2 1 ms (flexible)": dict(n_modes=1, integrator="ros2"),
                  "ros2 0.5 ms (flexible)": dict(n_modes=1, integrator="ros2",
                                                 implicit_step=5e-4),
-                 "rk4 (rigid)": dict(n_modes=0)}
+                 "rk4 (rigid)": dict(n_modes=0, integrator="rk4")}
         rm = {name: np.array([fast_run(params, cs, traj, seed=s, describe=False, **kw).rmse()
                               for s in range(int(seeds))]) for name, kw in kinds.items()}
         base = rm["rk4 (flexible)"]
@@ -184,7 +185,7 @@ def mujoco_pd_loop(params, controller, traj, *, seed: int = 0, timestep: float =
     from ..equipment.mujoco_backend import build_model
 
     model, data = build_model(params, integrator="RK4", timestep=timestep)
-    plant = pack_plant(params, n_modes=0)
+    plant = pack_plant(params, n_modes=0, integrator="rk4")
     cp = pack_controller(controller, traj, describe=False)
     if cp.ctl[14] != 0:
         raise ValueError("mujoco_pd_loop: the operator loop is not written out here")
@@ -282,7 +283,8 @@ def bench_mujoco(repeats: int = 5, *, traj=None, reference: bool = True) -> dict
         res["protocol"] = run_closed_loop(MujocoArm(params), cs, traj, seed=0)
 
     def fl():
-        res["fast"] = fast_run(params, cs, traj, seed=0, n_modes=0, describe=False)
+        res["fast"] = fast_run(params, cs, traj, seed=0, n_modes=0, integrator="rk4",
+                               describe=False)
 
     fns = {"mujoco_loop": mj_loop, "fastloop": fl, "mujoco_protocol": mj_protocol,
            "mj_step_only": steps_only}

@@ -83,7 +83,7 @@ def refined_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = 
     if isinstance(refine, bool) or not isinstance(refine, numbers.Integral) or refine < 1:
         raise ParameterError(f"refine: expected an integer >= 1, got {refine!r}")
     refine = int(refine)
-    pl = pack_plant(params, n_modes=n_modes, dt=dt)
+    pl = pack_plant(params, n_modes=n_modes, dt=dt, integrator="rk4")
     tau = np.ascontiguousarray(tau, float)
     n = tau.shape[0]
     ns = int(pl.nsub(1, dt)[0]) * refine

@@ -58,10 +58,7 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
         raise ParameterError(f"--duration: expected a positive number of seconds, got {duration!r}")
     specs = [parse_fault(f) for f in faults]
     params = load_params(preset)
-    arm = SimulatedArm(params, seed=seed)
-    arm.reset(seed=seed)
-    arm.wait_until(1e-3)     # compile/load the integrator before the first client arrives
-    arm.reset(seed=seed)
+    arm = SimulatedArm(params, seed=seed)      # DeviceServer warms its integrator up
     server = DeviceServer(arm, host=host, port=port, clock=clock, watchdog=watchdog_ms * 1e-3,
                           faults=specs, seed=seed)
     try:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import click
 
+from ..params import INTEGRATORS
 from .main import cli
 
 
@@ -36,10 +37,11 @@ from .main import cli
 @click.option("--trajectory", default=None, metavar="FILE",
               help="Target trajectory CSV (columns t, theta1, theta2 in s, rad) in place of "
                    "the default reach.")
-@click.option("--integrator", type=click.Choice(["rk4", "ros2"]), default=None,
+@click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
               help="Integrator of the simulated arm (default: the preset's, rk4); ros2 steps "
                    "over the stiff flexible mode (each flexible run ~30x cheaper; the full "
-                   "paper study, mostly SVR fitting, 37 s -> 31 s).")
+                   "paper study, mostly SVR fitting, 37 s -> 31 s). Flexible arms only: with "
+                   "--quick (rigid arm) RK4 is faster and more accurate.")
 def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
               trajectory, integrator) -> int:
     """Run the paper's study (section 5) on the simulated arm and write the report."""

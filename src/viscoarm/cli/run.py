@@ -5,6 +5,7 @@ import click
 import numpy as np
 
 from ..errors import ParameterError
+from ..params import INTEGRATORS
 from .common import check_out_file, echo_json, load_trajectory
 from .main import cli
 
@@ -64,8 +65,7 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
         return run
     try:
         with np.errstate(all="ignore"):      # judged below from the state itself
-            run = run_closed_loop(SimulatedArm(params, seed=seed, n_modes=modes,
-                                               integrator="rk4"), ctrl, traj,
+            run = run_closed_loop(SimulatedArm(params, seed=seed, n_modes=modes), ctrl, traj,
                                   params=params, seed=seed, label=ctrl.label)
     except (ZeroDivisionError, FloatingPointError, OverflowError):
         raise _blow_up(params, None, dt) from None
@@ -91,11 +91,11 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
               help="Sensor-noise seed.")
 @click.option("--modes", type=click.IntRange(0, 8), default=None,
               help="Assumed modes of link 2 (default: the preset's).")
-@click.option("--integrator", type=click.Choice(["rk4", "ros2"]), default=None,
+@click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
               help="Simulated arm's integrator (default: the preset's equipment.integrator, "
                    "rk4 in the shipped ones). rk4: the reference path (runner + SimulatedArm); "
                    "ros2: the fused compiled loop with ROS2 at max_step, the fast path for the "
-                   "flexible arm (its accuracy: viscoarm.experiments.fastloop).")
+                   "flexible arm (n_modes >= 1; its accuracy: viscoarm.experiments.fastloop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
@@ -140,7 +140,9 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
     else:
         integrator = integrator or params.equipment.integrator
-        run = _simulate(params, ctrl, traj, seed, modes, integrator)
+        # the simulated arm (and the run's record of its parameters) use that integrator
+        plant = params.replace(**{"equipment.integrator": integrator})
+        run = _simulate(plant, ctrl, traj, seed, modes, integrator)
     if out_path is not None:
         run.save(out_path)
     result = {"rmse": run.rmse().tolist(), "metrics": run.metrics(), "controller": ctrl.label,

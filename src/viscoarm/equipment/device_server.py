@@ -99,6 +99,12 @@ class DeviceServer:
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
             raise ParameterError(f"device port: expected an integer in 0..65535, got {port!r}")
         transport, device = split_faults(faults)
+        # warm up: the first integration of a process loads the compiled kernels (~0.2 s of
+        # numba cache loading), far beyond a client's 4 ms reply timeout; the client's RESET
+        # puts the equipment back to its initial state
+        equipment.reset()
+        equipment.wait_until(1e-3)
+        equipment.reset()
         self.equipment = FaultyEquipment(equipment, device) if device else equipment
         self.transport = TransportFaults(transport, seed=seed)
         self.clock, self.watchdog, self.idle_step, self.max_advance = clock, float(watchdog), \

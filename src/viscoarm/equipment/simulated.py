@@ -18,7 +18,8 @@ by the L-stable Rosenbrock-W method ROS2 at ``max_step``, which steps over the s
 the drive chain of ``write`` as scalar Python arithmetic (about 2 us instead of 30 us);
 ``backend="reference"`` integrates :class:`viscoarm.dynamics.flexible.FlexibleModel` in plain
 numpy and runs the chain through the numpy functions of :mod:`.chain`. Both follow the same RK4
-(or ROS2) rule and the same chain; they agree to round-off (tests).
+(or ROS2) rule and the same chain; they agree to round-off with RK4, and to ~1e-9 with ROS2,
+whose two finite-difference Jacobians differ at that level (tests).
 """
 from __future__ import annotations
 
@@ -28,11 +29,21 @@ import numpy as np
 
 from ..dynamics.flexible import FlexibleModel
 from ..errors import ParameterError
-from ..params import Params
+from ..params import INTEGRATORS, Params
 from . import chain
 from .kernels import rk4_advance
 from .ros2 import _ROS2_GAMMA, ros2_advance
 from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading
+
+
+def check_integrator(integrator, params: Params) -> str:
+    """The integrator to use: ``integrator`` if given, else ``params.equipment.integrator``;
+    a bad value is a one-line :class:`ParameterError` naming where it came from."""
+    where = "equipment.integrator" if integrator is None else "integrator"
+    value = params.equipment.integrator if integrator is None else integrator
+    if value not in INTEGRATORS:
+        raise ParameterError(f"{where}: expected one of {', '.join(INTEGRATORS)}, got {value!r}")
+    return value
 
 
 class SimulatedArm:
@@ -56,9 +67,7 @@ class SimulatedArm:
                  backend: str = "compiled", integrator: str | None = None):
         if backend not in ("compiled", "reference"):
             raise ParameterError(f"backend: expected 'compiled' or 'reference', got {backend!r}")
-        integrator = params.equipment.integrator if integrator is None else integrator
-        if integrator not in ("rk4", "ros2"):
-            raise ParameterError(f"integrator: expected 'rk4' or 'ros2', got {integrator!r}")
+        integrator = check_integrator(integrator, params)
         self.integrator = integrator
         self.params = params
         self.backend = backend

@@ -34,8 +34,6 @@ INTEGRATOR_CODES = {"rk4": 0, "ros2": 1}
 OPERATOR_CODES = {None: 0, "coprime": 1, "observer": 2, "both": 3}
 
 
-
-
 # ----------------------------------------------------------------------------------- integrators
 @njit(cache=True)
 def _rk4_inplace(y, tau_m, fric, c, h, nsub, tmp, k1, k2, k3, k4, B, rhs, L, wk):

@@ -95,6 +95,8 @@ def run_closed_loop(device, controller, traj, *, params=None, seed: int | None =
          "trajectory": getattr(traj, "name", "trajectory"), "counts_per_rev": list(cpr),
          "wall_time_s": wall, "label": label or getattr(controller, "label", "run"),
          "device": type(device).__name__}
+    if isinstance(getattr(device, "integrator", None), str):    # SimulatedArm: RK4 or ROS2
+        m["integrator"] = device.integrator
     tmeta = getattr(traj, "meta", None) or {}
     if "t_move" in tmeta:
         m["t_move"] = list(tmeta["t_move"])

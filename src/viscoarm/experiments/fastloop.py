@@ -19,7 +19,7 @@ any feedforward (only its ``plan(traj)`` is used: a feedforward sees only the re
 
 Integrators (``integrator=``, default ``params.equipment.integrator``, the simulated arm's own):
 
-- ``"rk4"`` (default, the reference): classical RK4 with SimulatedArm's substep rule
+- ``"rk4"`` (the reference, and the shipped presets' setting): classical RK4 with SimulatedArm's substep rule
   (``h <= max_step``, ``omega_max h <= mode_step_factor``). With one mode at EI = 359 N m^2 the
   free-joint mode is at 3.3 kHz, so that is about 430 substeps per 10 ms tick. The rigid and the
   one-mode arms use scalar kernels (:mod:`._fastkernel`) that give the numbers of
@@ -70,13 +70,13 @@ from ..control.feedback import ViscoelasticFeedback, chain_gain
 from ..control.operators import OperatorCompensator
 from ..control.velocity import VelocityEstimator
 from ..dynamics.rigid import forward_kinematics
-from ..equipment.simulated import SimulatedArm
+from ..equipment.simulated import SimulatedArm, check_integrator
 from ..errors import ParameterError
-from ..params import Params
+from ..params import INTEGRATORS, Params  # noqa: F401 (INTEGRATORS: re-exported)
 from . import _fastkernel as K
 from .run import Run
 
-INTEGRATORS = tuple(K.INTEGRATOR_CODES)
+assert set(K.INTEGRATOR_CODES) == set(INTEGRATORS)      # one kernel code per integrator
 
 
 # ------------------------------------------------------------------------------------ packing
@@ -149,11 +149,7 @@ def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | 
     dt : float, optional
         Runner tick [s] (default ``params.sample_time``).
     """
-    if integrator is None:
-        integrator = params.equipment.integrator
-    if integrator not in INTEGRATORS:
-        raise ParameterError(f"integrator: expected one of {', '.join(INTEGRATORS)}, "
-                             f"got {integrator!r}")
+    integrator = check_integrator(integrator, params)
     eq = params.equipment
     h_imp = eq.max_step if implicit_step is None else implicit_step
     if not (isinstance(h_imp, (int, float)) and math.isfinite(h_imp) and h_imp > 0):
@@ -336,7 +332,7 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
     m = {"version": __version__, "seed": seed, "dt": dt, "n_steps": n,
          "trajectory": getattr(traj, "name", "trajectory"), "counts_per_rev": list(plant.counts_per_rev),
          "wall_time_s": wall, "label": label or cp.label, "device": "SimulatedArm",
-         "engine": f"fastloop ({plant.integrator})"}
+         "engine": f"fastloop ({plant.integrator})", "integrator": plant.integrator}
     tmeta = getattr(traj, "meta", None) or {}
     if "t_move" in tmeta:
         m["t_move"] = list(tmeta["t_move"])

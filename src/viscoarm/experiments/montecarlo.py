@@ -396,6 +396,8 @@ class MonteCarloResult:
         RMSE of the same controller on the nominal plant (seed 0 noise) [rad].
     wall_time_s : float
     backend : str
+    integrator : str
+        The simulated arm's integrator actually used (the config's, else the preset's).
     """
 
     n: int
@@ -412,6 +414,7 @@ class MonteCarloResult:
     nominal_rmse: np.ndarray
     wall_time_s: float = 0.0
     backend: str = "serial"
+    integrator: str = "rk4"
 
     def summary(self) -> dict:
         """RMSE statistics per link over the ok runs [rad], failure counts and rates."""
@@ -432,7 +435,7 @@ class MonteCarloResult:
         fails = {OUTCOMES[c]: int(np.sum(self.outcome == c)) for c in OUTCOMES if c != 0}
         return {"n": int(self.n), "n_ok": int(ok.sum()), "controller": self.controller,
                 "seed": int(self.seed), "preset": self.config.preset,
-                "n_modes": self.config.n_modes, "integrator": self.config.integrator,
+                "n_modes": self.config.n_modes, "integrator": self.integrator,
                 "config": self.config.source, "rmse_rad": stats,
                 "nominal_rmse_rad": self.nominal_rmse.tolist(), "failures": fails,
                 "failure_rate": float(1.0 - ok.mean()) if self.n else 0.0,
@@ -590,4 +593,5 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: StudyConfig |
                             columns=config.columns(), values=values, noise_seeds=seeds,
                             rmse=cat("rmse"), outcome=cat("outcome"), max_error=cat("max_error"),
                             saturated=cat("saturated"), nominal_rmse=nom.rmse[0],
-                            wall_time_s=wall, backend=backend)
+                            wall_time_s=wall, backend=backend,
+                            integrator=config.integrator or nominal.equipment.integrator)

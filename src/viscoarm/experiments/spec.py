@@ -97,18 +97,21 @@ def execute(spec: RunSpec, *, fast: bool = True):
     ctrl = make_controller(spec.params, spec.traj, feedforward=spec.feedforward,
                            feedback=spec.feedback, k=spec.k, R=spec.R, D=spec.D)
     plant = spec.plant_params or spec.params
+    if spec.integrator is not None:          # the run's record then names what it ran
+        plant = plant.replace(**{"equipment.integrator": spec.integrator})
     fb_desc = getattr(ctrl.feedback, "describe", None)
     meta = {"tags": dict(spec.tags), "k": spec.k, "plant": plant.name,
+            "integrator": plant.equipment.integrator,
             "path": "fast" if fast else "reference",
             "feedback": fb_desc() if callable(fb_desc) else type(ctrl.feedback).__name__,
             "gains_source": ctrl.meta.get("gains_source")}
     if fast:
         from .fastloop import fast_run
         run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,
-                       integrator=spec.integrator, label=spec.label, meta=meta, describe=False)
+                       label=spec.label, meta=meta, describe=False)
         run.meta["params"] = spec.params.to_dict()
         return run
-    dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes, integrator=spec.integrator)
+    dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
     return run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
                            label=spec.label, meta=meta)
 

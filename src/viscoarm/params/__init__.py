@@ -1,6 +1,6 @@
 """Parameters: frozen dataclasses in SI units, shipped presets, validated TOML loading."""
 from .loader import PRESETS, list_presets, load_params, params_from_dict
-from .model import ArmParams, EquipmentParams, Params, assumptions, per_joint
+from .model import INTEGRATORS, ArmParams, EquipmentParams, Params, assumptions, per_joint
 
-__all__ = ["ArmParams", "EquipmentParams", "Params", "assumptions", "per_joint", "load_params",
-           "list_presets", "params_from_dict", "PRESETS"]
+__all__ = ["INTEGRATORS", "ArmParams", "EquipmentParams", "Params", "assumptions", "per_joint",
+           "load_params", "list_presets", "params_from_dict", "PRESETS"]

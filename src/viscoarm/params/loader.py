@@ -145,6 +145,8 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
                 kwargs[f.name] = _check_value(where, f, given[f.name])
             elif base is not None:
                 kwargs[f.name] = getattr(getattr(base, sec), f.name)
+            elif f.metadata.get("optional"):
+                kwargs[f.name] = f.default
             else:
                 raise ParameterError(f"{where}: expected a value [{f.metadata.get('unit', '')}] "
                                      f"(or a top-level base preset), got a missing field")

@@ -18,10 +18,16 @@ import numpy as np
 PAPER = "paper"
 ASSUMED = "assumed"
 
+#: integrators of the simulated arm (``EquipmentParams.integrator``)
+INTEGRATORS = ("rk4", "ros2")
 
-def _f(default, unit: str, source: str, doc: str, check: str = "positive", choices=None):
+
+def _f(default, unit: str, source: str, doc: str, check: str = "positive", choices=None,
+       optional: bool = False):
+    """A parameter field; ``optional``: a file without ``base`` may leave it out (its default is
+    used): for simulation settings added after files were written."""
     return field(default=default, metadata=dict(unit=unit, source=source, doc=doc,
-                                                check=check, choices=choices))
+                                                check=check, choices=choices, optional=optional))
 
 
 @dataclass(frozen=True)
@@ -178,9 +184,12 @@ class EquipmentParams:
                          "mode_step_factor (the reference), or 'ros2', the L-stable "
                          "Rosenbrock-W method ROS2 at max_step, which steps over the stiff "
                          "free-joint mode (3.3 kHz with one mode at EI2 = 359 N m^2) instead of "
-                         "resolving it: about 30x faster with one mode, max joint-angle error "
-                         "~3e-4 rad over the 6 s reach (viscoarm.experiments.fastloop).",
-                         check="choice", choices=("rk4", "ros2"))
+                         "resolving it. With one mode: a 6 s run ~29x cheaper in the fused loop "
+                         "(80 -> 2.8 ms per call) and ~10x through the reference runner; max "
+                         "joint-angle error 6e-5 / 3e-4 rad on the run's own held torques "
+                         "(viscoarm.experiments.fastloop). For flexible arms only: on the rigid "
+                         "arm (n_modes = 0) RK4 is both faster and more accurate.",
+                         check="choice", choices=INTEGRATORS, optional=True)
 
 
 @dataclass(frozen=True)

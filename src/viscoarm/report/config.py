@@ -49,7 +49,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ParameterError, expect
-from ..params import Params, load_params
+from ..params import INTEGRATORS, Params, load_params
 
 #: Bumped when the stage code changes what it stores (invalidates every cache entry).
 REPORT_FORMAT_VERSION = 1
@@ -111,6 +111,9 @@ class StudyConfig:
         Target trajectory CSV as given by the user (None: the default reach).
     trajectory_sha256 : str or None
         SHA-256 of that file's bytes.
+    integrator_option : str or None
+        ``--integrator`` as given (None: the preset's; the value used is
+        ``params.equipment.integrator``, which the stage keys carry).
     traj : Trajectory or None
         The loaded target trajectory (None: the default reach, built on demand).
     """
@@ -136,6 +139,7 @@ class StudyConfig:
     D: tuple | None = None
     trajectory_file: str | None = None
     trajectory_sha256: str | None = None
+    integrator_option: str | None = None
     traj: object = field(default=None, compare=False, repr=False)
 
     def gains(self):
@@ -323,8 +327,8 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
     expect(scheduler is None or (isinstance(scheduler, str) and scheduler.strip() != ""),
            "scheduler", "a Dask scheduler address such as tcp://host:8786", scheduler,
            ParameterError)
-    expect(integrator is None or integrator in ("rk4", "ros2"), "integrator", "rk4 or ros2",
-           integrator, ParameterError)
+    expect(integrator is None or integrator in INTEGRATORS, "integrator",
+           f"one of {', '.join(INTEGRATORS)}", integrator, ParameterError)
     params = load_params(preset)
     if integrator is not None:
         params = params.replace(**{"equipment.integrator": integrator})
@@ -347,7 +351,7 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         viscoelasticity=None if viscoelasticity is None else str(viscoelasticity),
         viscoelasticity_sha256=ve_digest, human=human, R=R, D=D,
         trajectory_file=None if trajectory is None else str(trajectory),
-        trajectory_sha256=traj_digest, traj=traj)
+        trajectory_sha256=traj_digest, traj=traj, integrator_option=integrator)
 
 
 def canonical_json(obj) -> str:

@@ -386,7 +386,8 @@ def render(res: dict, out_dir) -> str:
             f'<p class="meta">viscoarm {e(res["version"])} &middot; preset {e(st["preset"])} '
             f'&middot; seed {st["seed"]} (noise seeds {e(", ".join(map(str, st["noise_seeds"])))})'
             f' &middot; {"quick (reduced) study" if st["quick"] else "full study"} &middot; '
-            f'{st["n_modes"]} assumed mode(s) of link 2 &middot; {e(res["created"])} &middot; '
+            f'{st["n_modes"]} assumed mode(s) of link 2 &middot; integrator '
+            f'{e(st.get("integrator", "rk4"))} &middot; {e(res["created"])} &middot; '
             f'wall time {res["wall_time_s"]:.1f} s</p>'
             f'<p class="meta">{_study_inputs(st)}</p>')
     failed = [s for s in res["stages"] if s["status"] in ("failed", "skipped")]

@@ -22,8 +22,9 @@ FORMAT_VERSION = 1
 
 def study_assumptions(cfg) -> list[dict]:
     """:func:`collect_assumptions` of the study, with the rows a user choice replaced: the
-    viscoelasticity entry (``--viscoelasticity``) and the trajectory rows (``--trajectory``)
-    are then the user's, not assumptions of ours, and say so."""
+    viscoelasticity entry (``--viscoelasticity``), the integrator (``--integrator``) and the
+    trajectory rows (``--trajectory``) are then the user's, not assumptions of ours, and say
+    so."""
     rows = collect_assumptions(cfg.params)
     if getattr(cfg, "viscoelasticity", None) is not None:
         for r in rows:
@@ -32,6 +33,12 @@ def study_assumptions(cfg) -> list[dict]:
                          why=f"Chosen by the user ({getattr(cfg.human, 'name', '?')}: "
                              f"{getattr(cfg.human, 'citation', '')}), scaled to the robot by "
                              f"the same method as the default entry.")
+    if getattr(cfg, "integrator_option", None) is not None:
+        for r in rows:
+            if r["name"] == "equipment.integrator":
+                r.update(source="--integrator", why="Chosen by the user (--integrator); "
+                         "rk4 is the reference, ros2 the fast path of the flexible arm "
+                         "(viscoarm.experiments.fastloop).")
     if getattr(cfg, "trajectory_file", None) is not None:
         rows = [r for r in rows if not r["name"].startswith("trajectory.")]
         rows.append({"name": "trajectory.file", "value": str(cfg.trajectory_file), "unit": "-",

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from ..params import INTEGRATORS
+
 RMSE_PAIR = {"type": "array", "items": {"type": ["number", "null"], "minimum": 0},
              "minItems": 2, "maxItems": 2}
 NUM_PAIR = {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 2,
@@ -45,7 +47,7 @@ SCHEMA = _obj({
                                    "minItems": 1},
                    "n_modes": {"type": "integer", "minimum": 0},
                    "n_jobs": {"type": "integer"}, "trajectory": {"type": "object"}}, {
-                   "integrator": {"enum": ["rk4", "ros2"]},
+                   "integrator": {"enum": list(INTEGRATORS)},
                    "viscoelasticity": _obj({"entry": {"type": "string"},
                                             "source": {"type": ["string", "null"]},
                                             "default": {"type": "boolean"},
