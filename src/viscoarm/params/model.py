@@ -185,7 +185,7 @@ class EquipmentParams:
                          "Rosenbrock-W method ROS2 at max_step, which steps over the stiff "
                          "free-joint mode (3.3 kHz with one mode at EI2 = 359 N m^2) instead of "
                          "resolving it. With one mode: a 6 s run ~29x cheaper in the fused loop "
-                         "(80 -> 2.8 ms per call) and ~10x through the reference runner; max "
+                         "(80 -> 2.8 ms per call) and ~7x through the reference runner; max "
                          "joint-angle error 6e-5 / 3e-4 rad on the run's own held torques "
                          "(viscoarm.experiments.fastloop). For flexible arms only: on the rigid "
                          "arm (n_modes = 0) RK4 is both faster and more accurate.",
