@@ -74,6 +74,16 @@ def test_assumptions_lists_exactly_the_assumed_fields():
             "equipment.encoder_noise"} <= names
 
 
+def test_replace_checks_choice_fields():
+    p = load_params("paper")
+    with pytest.raises(ParameterError, match=r"equipment\.integrator: expected one of rk4, ros2, "
+                                             r"got 'euler'"):
+        p.replace(**{"equipment.integrator": "euler"})
+    with pytest.raises(ParameterError, match=r"arm\.mode_shape: expected one of"):
+        p.replace(**{"arm.mode_shape": "pinned"})
+    assert p.replace(**{"equipment.integrator": "ros2"}).equipment.integrator == "ros2"
+
+
 def test_dict_round_trip_and_replace():
     p = load_params("paper")
     assert params_from_dict(p.to_dict(), origin="x") == dataclasses.replace(p, name="paper")

@@ -58,7 +58,7 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
         if name == "full":
             from .closedloop import bench_full_controller
             r = bench_full_controller(rep, traj=traj, include_reference=not quick,
-                                      seeds=0 if quick else 8)
+                                      seeds=0 if quick else 40)
         elif name == "mujoco":
             try:
                 import mujoco  # noqa: F401

@@ -51,9 +51,11 @@ Integrators (``integrator=``, default ``params.equipment.integrator``, the simul
   level, integrators are compared on RMSE distributions: over 40 noise seeds the mean paired
   RMSE difference to RK4 is -0.09 +- 0.05 / -0.05 +- 0.05 mrad with ROS2 at 1 ms (1.3 % /
   0.9 %; +- one standard error) and within 1.5 standard errors of zero at 0.5, 0.25, 0.1 and
-  0.05 ms, against a seed-to-seed spread of 0.3 mrad (``viscoarm bench`` repeats this on 8
-  seeds and prints the standard errors). Cost on a 2-core EPYC per 6 s run: 1.3 ms (1 ms step) and 2.5 ms
-  (0.5 ms) against 80 ms for the scalar RK4 kernel. The fast path for flexible sweeps; RK4
+  0.05 ms, against a seed-to-seed spread of 0.3 mrad (``viscoarm bench`` repeats this on the
+  same 40 seeds, 1 and 0.5 ms, with the standard errors; the paired differences are heavy-tailed,
+  since a run either flips a count early or not, so subsets of 8 or 16 seeds can stray by 3
+  standard errors). Cost on a 2-core EPYC per 6 s run: 1.3 ms (1 ms step) and 2.5 ms (0.5 ms)
+  against 80 ms for the scalar RK4 kernel. The fast path for flexible sweeps; RK4
   stays the reference and the default.
 """
 from __future__ import annotations

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ParameterError
+
 PAPER = "paper"
 ASSUMED = "assumed"
 
@@ -212,6 +214,14 @@ class Params:
                 eq[k[10:]] = v
             else:
                 top[k] = v
+        for sec, ch in (("arm", arm), ("equipment", eq)):      # choice fields: checked here
+            fields = {f.name: f for f in dataclasses.fields(getattr(self, sec))}
+            for k, v in ch.items():
+                f = fields.get(k)
+                if f is not None and f.metadata.get("check") == "choice" \
+                        and v not in f.metadata["choices"]:
+                    raise ParameterError(f"{sec}.{k}: expected one of "
+                                         f"{', '.join(f.metadata['choices'])}, got {v!r}")
         p = self
         if arm:
             p = dataclasses.replace(p, arm=dataclasses.replace(p.arm, **arm))
