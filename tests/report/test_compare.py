@@ -91,6 +91,12 @@ def test_refinement_and_autotune_findings():
                             {"iteration": 2, "rmse": [0.005, 0.003]}])
     assert "best 0.004 rad at iteration 1" in f[0]["text"] and "not monotone" in f[0]["text"]
     assert f[1]["text"].endswith("; monotone.")
+    rows = [{"iteration": 0, "rmse": [0.006, 0.005]}, {"iteration": 1, "rmse": [0.004, 0.004]}]
+    plain = [{"iteration": 0, "rmse": [0.008, 0.007]}, {"iteration": 1, "rmse": [0.007, 0.006]}]
+    f = compare.refinement(rows, plain, 0.3)
+    assert len(f) == 5 and "without the operator loop" in f[2]["text"]
+    assert "best 0.007 rad at iteration 1" in f[2]["text"] and "1.43 at k = 0.3" in f[4]["text"]
+    assert len(compare.refinement(rows, plain)) == 4 and len(compare.refinement(rows)) == 2
     f = compare.autotune([{"method": "sweep", "C": [0.1, 0.1], "epsilon": [0.01, 0.01],
                            "gamma": ["paper", "paper"], "rmse_test": [0.006, 0.005]},
                           {"method": "cv-tracking", "C": [0.1, 1.0], "epsilon": [0.05, 0.05],

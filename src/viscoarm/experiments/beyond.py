@@ -259,7 +259,14 @@ def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1)
     the closed-loop run of iteration i - 1 (learned feedforward on, the same controller), then
     runs again on fresh sensor noise. Returns ``{"rows": [{"iteration", "rmse"}], "runs"}``.
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run and
-    (their diagonals) of the PD training run (``None``: :func:`viscoarm.human.default_gains`)."""
+    (their diagonals) of the PD training run (``None``: :func:`viscoarm.human.default_gains`).
+
+    With the operator loop (``k`` not None) the logged voltage contains the loop's correction
+    and the retrained feedforward passes through the loop again, scaled by 1 / (1 - k): the
+    iteration drifts, the more the larger k. Measured (rigid arm, ``iterations=4``, seeds 0 and
+    1, mean RMSE of the two links at the last iteration over iteration 0): k = 0.1 0.54 / 0.33,
+    k = 0.3 1.43 / 1.29 (best at iterations 1-2), k = 0.5 1.80 / 1.82; ``k=None`` improves
+    (the report runs both arms, stage 7c)."""
     ds = collect_training_data(params, traj, seed=seed, n_modes=n_modes, R=R, D=D)
     rows, runs = [], {}
     for it in range(iterations + 1):

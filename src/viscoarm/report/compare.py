@@ -271,18 +271,40 @@ def autotune(rows: list) -> list:
     return out
 
 
-def refinement(rows: list) -> list:
+def _refinement_line(rows: list, j: int) -> str:
+    r0 = float(rows[0]["rmse"][j])
+    vals = np.array([r["rmse"][j] for r in rows])
+    b = int(np.argmin(vals))
+    return (f"RMSE {_r(r0)} trained on PD data (iteration 0), best {_r(vals[b])} at iteration "
+            f"{rows[b]['iteration']}, {_r(vals[-1])} after the last "
+            f"({_pct(vals[-1] / r0 - 1)} from iteration 0)"
+            + ("; not monotone" if np.any(np.diff(vals) > 0) else "; monotone"))
+
+
+def refinement(rows: list, rows_no_operator: list | None = None, k: float | None = None) -> list:
+    """Findings of the refinement study; with ``rows_no_operator`` (the same retraining without
+    the operator loop) one more per link comparing the two, and the operator loop's learning
+    gain 1 / (1 - k)."""
     if len(rows) < 2:
         return []
-    r0 = np.asarray(rows[0]["rmse"], float)
     out = []
     for j in range(2):
-        vals = np.array([r["rmse"][j] for r in rows])
-        b = int(np.argmin(vals))
-        out.append(_finding(
-            "refinement", "note",
-            f"{_cap(LINK[j])}: RMSE {_r(r0[j])} trained on PD data (iteration 0), "
-            f"best {_r(vals[b])} at iteration {rows[b]['iteration']}, "
-            f"{_r(vals[-1])} after the last ({_pct(vals[-1] / r0[j] - 1)} from iteration 0)"
-            + ("; not monotone." if np.any(np.diff(vals) > 0) else "; monotone.")))
+        out.append(_finding("refinement", "note",
+                            f"{_cap(LINK[j])}: {_refinement_line(rows, j)}."))
+    if rows_no_operator and len(rows_no_operator) >= 2:
+        for j in range(2):
+            out.append(_finding("refinement", "note",
+                                f"{_cap(LINK[j])}, the same retraining without the operator "
+                                f"loop: {_refinement_line(rows_no_operator, j)}."))
+        if k:
+            out.append(_finding(
+                "refinement", "note",
+                "The logged voltage of the proposed controller contains the operator loop's "
+                "correction, and the retrained feedforward goes back through that loop, which "
+                f"scales it by 1 / (1 - k) = {1.0 / (1.0 - k):.2f} at k = {k:g}: a learning "
+                "gain above one, a likely cause of drift over iterations (without the loop the "
+                "gain is one). Outside the report the drift grows with k (rigid arm, two seeds "
+                "each, four iterations: k = 0.1 ended at 33-54 % of its iteration-0 RMSE, "
+                "k = 0.3 at 129-143 %, k = 0.5 at 180 %; viscoarm.experiments.beyond."
+                "refinement)."))
     return out

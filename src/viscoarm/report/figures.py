@@ -299,12 +299,19 @@ def fig_autotune(rows: list):
     return fig
 
 
-def fig_refinement(rows: list):
-    """RMSE per refinement iteration (0 = trained on PD data, as the paper)."""
+def fig_refinement(rows: list, rows_no_operator: list | None = None, k: float | None = None):
+    """RMSE per refinement iteration (0 = trained on PD data, as the paper); dashed, the same
+    retraining without the operator loop."""
     fig, ax = plt.subplots(figsize=(6.5, 4.0), constrained_layout=True)
     it = [r["iteration"] for r in rows]
+    with_op = "" if k is None else f", operator k = {k:g}"
     for j in range(2):
-        ax.plot(it, [1e3 * r["rmse"][j] for r in rows], "o-", label=LINKS[j])
+        line, = ax.plot(it, [1e3 * r["rmse"][j] for r in rows], "o-",
+                        label=f"{LINKS[j]}{with_op}")
+        if rows_no_operator:
+            ax.plot([r["iteration"] for r in rows_no_operator],
+                    [1e3 * r["rmse"][j] for r in rows_no_operator], "s--",
+                    color=line.get_color(), alpha=0.7, label=f"{LINKS[j]}, no operator loop")
     ax.set_xticks(it)
     ax.set_xlabel("iteration [-] (0: trained on PD data)")
     ax.set_ylabel("RMSE [mrad]")

@@ -117,7 +117,9 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
     if "autotune" in d:
         cmp["autotune"] = compare.autotune(d["autotune"]["rows"])
     if "refinement" in d:
-        cmp["refinement"] = compare.refinement(d["refinement"]["rows"])
+        cmp["refinement"] = compare.refinement(d["refinement"]["rows"],
+                                               d["refinement"].get("rows_no_operator"),
+                                               d["refinement"].get("k"))
     out["comparisons"] = cmp
     out["figures"] = [{**f, "stage": sid} for sid, e in entries.items()
                       for f in e.data.get("figures", [])]

@@ -123,7 +123,10 @@ SCHEMA = _obj({
                                               "cost_s": {"type": "number", "minimum": 0}}))}),
         "refinement": _obj({"rows": _rows(_obj({"iteration": {"type": "integer",
                                                               "minimum": 0},
-                                                "rmse": RMSE_PAIR}))})}),
+                                                "rmse": RMSE_PAIR}))}, {
+            "rows_no_operator": _rows(_obj({"iteration": {"type": "integer", "minimum": 0},
+                                            "rmse": RMSE_PAIR})),
+            "k": {"type": "number"}})}),
 })
 
 _TYPES = {"object": dict, "array": list, "string": str, "boolean": bool}

@@ -550,6 +550,7 @@ def _refinement_settings(cfg):
 
 
 def _refinement(ctx: StageContext) -> dict:
+    from ..experiments.spec import DEFAULT_K
     fn = _beyond("refinement")
     p = _beyond_params(ctx.cfg)
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
@@ -559,12 +560,22 @@ def _refinement(ctx: StageContext) -> dict:
     rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
     for it, run in res.get("runs", {}).items():
         ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
-    ctx.save_figure("fig_refinement", F.fig_refinement(rows), paper_figure=None,
-                    title="Iterative refinement",
+    # the same retraining without the operator loop: the loop's 1/(1 - k) gain acts on the
+    # learned part of the logged voltage, and this arm shows the learning without it
+    plain = _call(fn, p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
+                  seed=ctx.cfg.beyond_seeds[0], C=C, k=None, progress=ctx.progress,
+                  **_gains(ctx))
+    rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
+                  for r in plain["rows"]]
+    ctx.save_figure("fig_refinement", F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
+                    paper_figure=None, title="Iterative refinement",
                     caption="Beyond the paper: RMSE [mrad] per iteration; iteration 0 is trained "
                             "on PD data (the paper), iteration i on the data logged in the "
-                            "closed-loop run of iteration i - 1 with the learned feedforward on.")
-    return {"rows": rows, "C": list(C), "n_modes": ctx.cfg.beyond_n_modes}
+                            "closed-loop run of iteration i - 1 with the learned feedforward on; "
+                            "solid: the proposed controller (operator loop, k = "
+                            f"{DEFAULT_K:g}), dashed: the same without the operator loop.")
+    return {"rows": rows, "rows_no_operator": rows_plain, "k": DEFAULT_K, "C": list(C),
+            "n_modes": ctx.cfg.beyond_n_modes}
 
 
 STAGES = (
@@ -588,7 +599,7 @@ STAGES = (
           ("training", "c_sweep"), _autotune_settings, _autotune,
           lambda c: 3 * len(c.beyond_seeds)),
     Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("c_sweep",),
-          _refinement_settings, _refinement, lambda c: c.refinement_iterations + 1),
+          _refinement_settings, _refinement, lambda c: 2 * (c.refinement_iterations + 1)),
 )
 STAGE_IDS = tuple(s.id for s in STAGES)
 
