@@ -262,8 +262,10 @@ def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1)
     (their diagonals) of the PD training run (``None``: :func:`viscoarm.human.default_gains`).
 
     With the operator loop (``k`` not None) the logged voltage contains the loop's correction
-    and the retrained feedforward passes through the loop again, scaled by 1 / (1 - k): the
-    iteration drifts, the more the larger k. Measured (rigid arm, ``iterations=4``, seeds 0 and
+    and the retrained feedforward passes through the loop again, scaled by 1 / (1 - k): a
+    learning gain above one, consistent with the drift, which grows with k. (Retraining on the
+    loop's input r = volts - operator part instead did not help: 6.0 -> 8.2 mrad at iteration 1,
+    so the mechanism is not settled.) Measured (rigid arm, ``iterations=4``, seeds 0 and
     1, mean RMSE of the two links at the last iteration over iteration 0): k = 0.1 0.54 / 0.33,
     k = 0.3 1.43 / 1.29 (best at iterations 1-2), k = 0.5 1.80 / 1.82; ``k=None`` improves
     (the report runs both arms, stage 7c)."""

@@ -302,8 +302,8 @@ def refinement(rows: list, rows_no_operator: list | None = None, k: float | None
                 "The logged voltage of the proposed controller contains the operator loop's "
                 "correction, and the retrained feedforward goes back through that loop, which "
                 f"scales it by 1 / (1 - k) = {1.0 / (1.0 - k):.2f} at k = {k:g}: a learning "
-                "gain above one, a likely cause of drift over iterations (without the loop the "
-                "gain is one). Outside the report the drift grows with k (rigid arm, two seeds "
+                "gain above one, which would make the iteration drift (without the loop the "
+                "gain is one). Consistent with it, outside the report the drift grows with k (rigid arm, two seeds "
                 "each, four iterations: k = 0.1 ended at 33-54 % of its iteration-0 RMSE, "
                 "k = 0.3 at 129-143 %, k = 0.5 at 180 %; viscoarm.experiments.beyond."
                 "refinement)."))
