@@ -98,6 +98,14 @@ class PlantPack:
         Encoder noise [counts].
     dof : int
         2 + number of modes.
+    h_target : float
+        RK4's substep bound [s] (SimulatedArm's rule with RK4, whatever ``integrator`` is; not
+        ``SimulatedArm.h_target``, which is the step in use).
+    integrator : str
+        ``"rk4"`` or ``"ros2"`` (resolved: never None).
+    implicit_step : float
+        ROS2 step [s].
+    counts_per_rev : tuple of int
     """
 
     consts: np.ndarray
