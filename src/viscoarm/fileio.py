@@ -12,6 +12,22 @@ import os
 import tempfile
 from pathlib import Path
 
+from .errors import InputFileError
+
+
+def require_file(path, what: str, kind: str, error=InputFileError) -> Path:
+    """``path`` as a Path if it is an existing file, else ``error`` with the one line
+    "``what``: expected an existing ``kind`` file, got '<path>'" (a path the file system
+    refuses, e.g. a name too long, counts as missing)."""
+    path = Path(path)
+    try:
+        found = path.is_file()
+    except (OSError, ValueError):
+        found = False
+    if not found:
+        raise error(f"{what}: expected an existing {kind} file, got {str(path)[:200]!r}")
+    return path
+
 
 def atomic_write_bytes(path, data: bytes, *, make_parents: bool = True) -> Path:
     """Write ``data`` to ``path`` atomically; returns the path.

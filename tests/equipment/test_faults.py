@@ -5,8 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from viscoarm.control.feedback import torque_to_volts
-from viscoarm.control.velocity import VelocityEstimator
 from viscoarm.equipment.device_server import DeviceServer
 from viscoarm.equipment.faults import FaultSpec, FaultyEquipment, TransportFaults, parse_fault
 from viscoarm.equipment.protocol import STATUS_CURRENT_LIMIT
@@ -18,6 +16,7 @@ from viscoarm.experiments.realtime import run_realtime
 from viscoarm.experiments.ticklog import read_ticklog
 from viscoarm.experiments.trajectories import Q_START, reach
 from viscoarm.params import load_params
+from simple_pd import PD
 
 P = load_params("paper")
 DT = P.sample_time
@@ -27,20 +26,6 @@ SimulatedArm(P).wait_until(1e-3)     # load the compiled integrator before any t
 @pytest.fixture(autouse=True)
 def _loopback_only(monkeypatch):
     monkeypatch.setenv("VISCOARM_LOOPBACK_ONLY", "1")
-
-
-class PD:
-    def __init__(self, traj):
-        self.traj, self.vel = traj, VelocityEstimator(traj.dt)
-
-    def reset(self, q0):
-        self.vel.reset(q0)
-
-    def step(self, k, q):
-        qd = self.vel.update(q)
-        u = torque_to_volts(np.array([0.5, 0.1]) * (self.traj.q[k] - q)
-                            + np.array([0.05, 0.01]) * (self.traj.qd[k] - qd), P)
-        return u, {"feedback": u, "qd_est": qd}
 
 
 TRAJ = reach(P, Q_START, (0.06, 0.06), 1.0, t_hold_before=0.1, t_hold_after=0.1)

@@ -4,8 +4,6 @@ import math
 import numpy as np
 import pytest
 
-from viscoarm.control.feedback import torque_to_volts
-from viscoarm.control.velocity import VelocityEstimator
 from viscoarm.equipment.protocol import STATUS_CURRENT_LIMIT, STATUS_DEVICE_FAULT, Reading
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.supervisor import SafetyLimits, SafetySupervisor
@@ -14,6 +12,7 @@ from viscoarm.errors import ParameterError, SafetyFault
 from viscoarm.experiments.closedloop import run_closed_loop
 from viscoarm.experiments.trajectories import default_trajectory
 from viscoarm.params import load_params
+from simple_pd import PD
 
 P = load_params("paper")
 CPR = (4096, 4096)
@@ -242,20 +241,6 @@ def test_limits_from_params():
     lim = SafetyLimits.from_params(P)
     assert lim.v_max == (10.0, 10.0) and lim.q_max == tuple(P.arm.q_max)
     assert lim.max_gap == pytest.approx(0.03)
-
-
-class PD:
-    def __init__(self, traj):
-        self.traj, self.vel = traj, VelocityEstimator(traj.dt)
-
-    def reset(self, q0):
-        self.vel.reset(q0)
-
-    def step(self, k, q):
-        qd = self.vel.update(q)
-        u = torque_to_volts(np.array([0.5, 0.1]) * (self.traj.q[k] - q)
-                            + np.array([0.05, 0.01]) * (self.traj.qd[k] - qd), P)
-        return u, {"feedback": u, "qd_est": qd}
 
 
 def test_no_false_alarm_on_a_normal_run_and_same_numbers():

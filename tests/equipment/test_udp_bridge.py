@@ -9,8 +9,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from viscoarm.control.feedback import torque_to_volts
-from viscoarm.control.velocity import VelocityEstimator
 from viscoarm.equipment.device_server import DeviceServer
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.udp import (ERR_BAD_VALUE, ERR_NOT_OWNER, ERR_NOT_RESET, ERR_UNSUPPORTED,
@@ -22,6 +20,7 @@ from viscoarm.errors import ParameterError
 from viscoarm.experiments.closedloop import run_closed_loop
 from viscoarm.experiments.trajectories import Q_START, reach
 from viscoarm.params import load_params
+from simple_pd import PD
 
 P = load_params("paper")
 
@@ -39,22 +38,6 @@ def lockstep():
     finally:
         srv.stop()
         srv.close()
-
-
-class PD:
-    """Small PD controller (the tests' own; the bridge must not care what drives it)."""
-
-    def __init__(self, traj):
-        self.traj, self.vel = traj, VelocityEstimator(traj.dt)
-
-    def reset(self, q0):
-        self.vel.reset(q0)
-
-    def step(self, k, q):
-        qd = self.vel.update(q)
-        u = torque_to_volts(np.array([0.5, 0.1]) * (self.traj.q[k] - q)
-                            + np.array([0.05, 0.01]) * (self.traj.qd[k] - qd), P)
-        return u, {"feedback": u, "qd_est": qd}
 
 
 def short_traj():

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import EquipmentParams
+from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK
 
 
 def da_convert(volts, eq: EquipmentParams) -> np.ndarray:
@@ -50,6 +51,19 @@ def motor_torque(volts, eq: EquipmentParams) -> tuple[np.ndarray, np.ndarray, np
     v_da = da_convert(volts, eq)
     i, limited = motor_current(v_da, eq)
     return v_da, np.asarray(eq.Kt) * i, limited
+
+
+def write_status(volts, limited, eq: EquipmentParams) -> int:
+    """Status bits of a write: ``STATUS_CURRENT_LIMIT`` when a servo amplifier is at its limit
+    (``limited`` from :func:`motor_torque`), ``STATUS_DA_SATURATED`` when a command is not
+    finite or beyond +-da_range."""
+    v = np.asarray(volts, float)
+    status = STATUS_OK
+    if np.any(limited):
+        status |= STATUS_CURRENT_LIMIT
+    if np.any(~np.isfinite(v) | (np.abs(v) > eq.da_range)):
+        status |= STATUS_DA_SATURATED
+    return status
 
 
 def encoder_counts(q, eq: EquipmentParams, noise=None) -> np.ndarray:

@@ -138,21 +138,14 @@ def _deriv_into(x, tau_m, fric, c, dof, out, B, rhs, L, y):
 
 
 @njit(cache=True)
-def rk4_advance(x, tau_m, fric, c, h, nsub):
-    """Advance state ``x`` (2 dof,) by ``nsub`` classical RK4 steps of ``h`` [s] under constant
-    motor torque ``tau_m`` (2,) [N m]; returns the new state (``x`` is not modified)."""
-    m = x.shape[0]
+def _rk4_inplace(y, tau_m, fric, c, h, nsub, tmp, k1, k2, k3, k4, B, rhs, L, wk, limit):
+    """``nsub`` classical RK4 steps of ``h`` [s] on ``y`` in place, workspace given.
+
+    Stops early (returns False) when a state component leaves |x| < ``limit`` (``np.inf``:
+    only a non-finite state stops it); the fused loop passes 1e6, since an unstable step
+    would otherwise overflow inside the next stages (:func:`_solve_into` then divides by 0)."""
+    m = y.shape[0]
     dof = m // 2
-    y = x.copy()
-    tmp = np.empty(m)
-    k1 = np.empty(m)
-    k2 = np.empty(m)
-    k3 = np.empty(m)
-    k4 = np.empty(m)
-    B = np.zeros((dof, dof))
-    L = np.zeros((dof, dof))
-    rhs = np.zeros(dof)
-    wk = np.zeros(dof)
     for _ in range(nsub):
         _deriv_into(y, tau_m, fric, c, dof, k1, B, rhs, L, wk)
         for i in range(m):
@@ -164,6 +157,24 @@ def rk4_advance(x, tau_m, fric, c, h, nsub):
         for i in range(m):
             tmp[i] = y[i] + h * k3[i]
         _deriv_into(tmp, tau_m, fric, c, dof, k4, B, rhs, L, wk)
+        ok = True
         for i in range(m):
             y[i] = y[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not abs(y[i]) < limit:
+                ok = False
+        if not ok:
+            return False
+    return True
+
+
+@njit(cache=True)
+def rk4_advance(x, tau_m, fric, c, h, nsub):
+    """Advance state ``x`` (2 dof,) by ``nsub`` classical RK4 steps of ``h`` [s] under constant
+    motor torque ``tau_m`` (2,) [N m]; returns the new state (``x`` is not modified)."""
+    m = x.shape[0]
+    dof = m // 2
+    y = x.copy()
+    _rk4_inplace(y, tau_m, fric, c, h, nsub, np.empty(m), np.empty(m), np.empty(m), np.empty(m),
+                 np.empty(m), np.zeros((dof, dof)), np.zeros(dof), np.zeros((dof, dof)),
+                 np.zeros(dof), np.inf)
     return y

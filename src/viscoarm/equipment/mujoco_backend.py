@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..params import Params
 from . import chain
-from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading
+from .protocol import STATUS_OK, Reading, check_q0
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 COULOMB_MODES = ("applied", "passive")
@@ -172,9 +172,7 @@ class MujocoArm:
     # -- protocol ----------------------------------------------------------------------------
     def reset(self, *, q0=None, seed: int | None = None) -> Reading:
         """Place the arm at rest at ``q0`` [rad] (default (0, 0)), t = 0; reseed the noise."""
-        q0 = np.zeros(2) if q0 is None else np.asarray(q0, float)
-        if q0.shape != (2,) or not np.all(np.isfinite(q0)):
-            raise ParameterError(f"q0: expected 2 finite angles [rad], got {q0!r}")
+        q0 = check_q0(q0)
         self._seed = self._seed if seed is None else seed
         self.rng = np.random.default_rng(self._seed)
         self._mj.mj_resetData(self.model, self.data)
@@ -194,12 +192,7 @@ class MujocoArm:
         eq = self.params.equipment
         self.volts = v
         self.v_da, self.tau_m, limited = chain.motor_torque(v, eq)
-        status = STATUS_OK
-        if np.any(limited):
-            status |= STATUS_CURRENT_LIMIT
-        if np.any(~np.isfinite(v)) or np.any(np.abs(v) > eq.da_range):
-            status |= STATUS_DA_SATURATED
-        self.status = status
+        self.status = chain.write_status(v, limited, eq)
 
     def wait_until(self, t: float) -> None:
         """Step MuJoCo from the current time to ``t`` [s] under the held motor torque."""

@@ -21,6 +21,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import ParameterError
+
 # status flags a device may raise in Reading.status (bit mask)
 STATUS_OK = 0
 STATUS_CURRENT_LIMIT = 1 << 0   # servo amplifier at its current limit
@@ -66,6 +68,15 @@ class Equipment(Protocol):
     def read(self) -> Reading: ...
 
     def close(self) -> None: ...
+
+
+def check_q0(q0) -> np.ndarray:
+    """The initial posture of a ``reset`` as a float array (2,) [rad] (None: (0, 0)); anything
+    else than two finite angles is a one-line :class:`~viscoarm.errors.ParameterError`."""
+    q0 = np.zeros(2) if q0 is None else np.asarray(q0, float)
+    if q0.shape != (2,) or not np.all(np.isfinite(q0)):
+        raise ParameterError(f"q0: expected 2 finite angles [rad], got {q0!r}")
+    return q0
 
 
 def counts_to_angle(counts, counts_per_rev) -> np.ndarray:

@@ -33,7 +33,7 @@ from ..params import INTEGRATORS, Params
 from . import chain
 from .kernels import rk4_advance
 from .ros2 import _ROS2_GAMMA, ros2_advance
-from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading
+from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading, check_q0
 
 
 def check_integrator(integrator, params: Params) -> str:
@@ -102,9 +102,7 @@ class SimulatedArm:
     # -- protocol ----------------------------------------------------------------------------
     def reset(self, *, q0=None, seed: int | None = None) -> Reading:
         """Place the arm at rest at ``q0`` [rad] (default (0, 0)), modes undeflected, t = 0."""
-        q0 = np.zeros(2) if q0 is None else np.asarray(q0, float)
-        if q0.shape != (2,) or not np.all(np.isfinite(q0)):
-            raise ParameterError(f"q0: expected 2 finite angles [rad], got {q0!r}")
+        q0 = check_q0(q0)
         self._seed = self._seed if seed is None else seed
         self.rng = np.random.default_rng(self._seed)
         self.x = np.zeros(2 * self.dof)
@@ -127,15 +125,8 @@ class SimulatedArm:
         v = np.array(volts, dtype=float).reshape(2)
         self.volts = v
         if self.backend == "reference":
-            eq = self.params.equipment
-            self.v_da, self.tau_m, limited = chain.motor_torque(v, eq)
-            saturated = ~np.isfinite(v) | (np.abs(v) > eq.da_range)
-            status = STATUS_OK
-            if np.any(limited):
-                status |= STATUS_CURRENT_LIMIT
-            if np.any(saturated):
-                status |= STATUS_DA_SATURATED
-            self.status = status
+            self.v_da, self.tau_m, limited = chain.motor_torque(v, self.params.equipment)
+            self.status = chain.write_status(v, limited, self.params.equipment)
             return
         status = STATUS_OK
         out_da, out_tau = [0.0, 0.0], [0.0, 0.0]

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..equipment.kernels import _deriv_into
+from ..equipment.kernels import _rk4_inplace
 from ..equipment.ros2 import _BLOWUP, _ROS2_GAMMA, _ros2_inplace
 
 INTEGRATOR_CODES = {"rk4": 0, "ros2": 1}
@@ -35,35 +35,6 @@ OPERATOR_CODES = {None: 0, "coprime": 1, "observer": 2, "both": 3}
 
 
 # ----------------------------------------------------------------------------------- integrators
-@njit(cache=True)
-def _rk4_inplace(y, tau_m, fric, c, h, nsub, tmp, k1, k2, k3, k4, B, rhs, L, wk):
-    """``nsub`` classical RK4 steps of ``h`` in place (same arithmetic as kernels.rk4_advance).
-
-    Stops early (returns False) when a state component leaves |x| < 1e6: an unstable step
-    would otherwise overflow inside the next stages (kernels._solve_into then divides by 0)."""
-    m = y.shape[0]
-    dof = m // 2
-    for _ in range(nsub):
-        _deriv_into(y, tau_m, fric, c, dof, k1, B, rhs, L, wk)
-        for i in range(m):
-            tmp[i] = y[i] + 0.5 * h * k1[i]
-        _deriv_into(tmp, tau_m, fric, c, dof, k2, B, rhs, L, wk)
-        for i in range(m):
-            tmp[i] = y[i] + 0.5 * h * k2[i]
-        _deriv_into(tmp, tau_m, fric, c, dof, k3, B, rhs, L, wk)
-        for i in range(m):
-            tmp[i] = y[i] + h * k3[i]
-        _deriv_into(tmp, tau_m, fric, c, dof, k4, B, rhs, L, wk)
-        ok = True
-        for i in range(m):
-            y[i] = y[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            if not abs(y[i]) < _BLOWUP:
-                ok = False
-        if not ok:
-            return False
-    return True
-
-
 @njit(cache=True, inline="always")
 def _rigid_accel(th2, t1d, t2d, tau0, tau1, a11, b11, J2a, LS):
     """Rigid-arm accelerations, the n = 0 branch of ``kernels._accel_into`` written with
@@ -546,7 +517,8 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
             elif integ == 0 and dof == 3:
                 _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
             elif integ == 0:
-                _rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk)
+                _rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk,
+                             _BLOWUP)
             elif dof == 3:
                 _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, ns)
             else:

@@ -72,6 +72,7 @@ from ..control.feedback import ViscoelasticFeedback, chain_gain
 from ..control.operators import OperatorCompensator
 from ..control.velocity import VelocityEstimator
 from ..dynamics.rigid import forward_kinematics
+from ..equipment.protocol import check_q0
 from ..equipment.simulated import SimulatedArm, check_integrator
 from ..errors import ParameterError
 from ..params import INTEGRATORS, Params  # noqa: F401 (INTEGRATORS: re-exported)
@@ -261,9 +262,7 @@ def pack_controller(controller, traj, *, describe: bool = True) -> ControllerPac
 
 
 def _initial_state(traj, q0, dof) -> tuple[np.ndarray, np.ndarray]:
-    q0 = np.asarray(traj.q[0] if q0 is None else q0, float)
-    if q0.shape != (2,) or not np.all(np.isfinite(q0)):
-        raise ParameterError(f"q0: expected 2 finite angles [rad], got {q0!r}")
+    q0 = check_q0(traj.q[0] if q0 is None else q0)
     x0 = np.zeros(2 * dof)
     x0[:2] = q0
     return q0, x0

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
+from ..fileio import require_file
 
 COLUMNS = ("t", "dq1", "dq2", "dqd1", "dqd2", "dqdd1", "dqdd2", "dtau1", "dtau2")
 FORMAT = "viscoarm-perturbation-log"
@@ -174,15 +175,8 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
         Missing file or column, a value that is not a finite number (names row and column),
         time not strictly increasing (names the row), fewer than 10 rows, bad sidecar.
     """
-    path = Path(path)
+    path = require_file(path, "perturbation log", "CSV")
     name = path.name
-    try:
-        found = path.is_file()
-    except (OSError, ValueError):     # e.g. a name too long for the file system
-        found = False
-    if not found:
-        raise InputFileError(f"perturbation log: expected an existing CSV file, got "
-                             f"{str(path)[:200]!r}")
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from ..errors import InputFileError, ParameterError
+from ..fileio import require_file
 from ._io import atomic_write_text
 from .features import STATE_COLUMNS
 
@@ -448,13 +449,7 @@ def load_dataset(path) -> Dataset:
     InputFileError
         Naming the file, the row (1-based data row and file line) and the column at fault.
     """
-    path = Path(path)
-    try:
-        found = path.is_file()
-    except (OSError, ValueError):     # e.g. a name too long for the file system
-        found = False
-    if not found:
-        raise InputFileError(f"dataset file: expected an existing CSV file, got {str(path)[:200]!r}")
+    path = require_file(path, "dataset file", "CSV")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

@@ -52,6 +52,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .. import __version__
 from ..errors import InputFileError, ParameterError
+from ..fileio import require_file
 from ._io import atomic_write_bytes
 from .dataset import to_json
 from .features import FEATURE_SETS, STATE_COLUMNS, feature_names
@@ -174,14 +175,7 @@ def model_to_bytes(model: SVRFeedforward, meta: dict | None = None) -> bytes:
 
 
 def _read_file(path) -> bytes:
-    path = Path(path)
-    try:
-        found = path.is_file()
-    except (OSError, ValueError):     # e.g. a name too long for the file system
-        found = False
-    if not found:
-        raise InputFileError(
-            f"model file: expected an existing {MODEL_FORMAT} file, got {str(path)[:200]!r}")
+    path = require_file(path, "model file", MODEL_FORMAT)
     try:
         return path.read_bytes()
     except OSError as exc:

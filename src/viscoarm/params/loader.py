@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..fileio import require_file
 from .model import ArmParams, EquipmentParams, Params
 
 PRESETS = ("paper", "flexible")
@@ -232,13 +233,7 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
         raise ParameterError(f"preset: expected one of {', '.join(list_presets())} or a .toml "
                              f"file path, got {text_name[:80]!r} ({exc.__class__.__name__})")
     if is_file:
-        try:
-            found = path.is_file()
-        except (OSError, ValueError):
-            found = False
-        if not found:
-            raise ParameterError(f"parameter file: expected an existing .toml file, got "
-                                 f"{text_name[:200]!r}")
+        require_file(path, "parameter file", ".toml", ParameterError)
         try:
             text = path.read_text()
         except (OSError, UnicodeDecodeError) as exc:
