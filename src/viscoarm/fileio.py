@@ -15,16 +15,21 @@ from pathlib import Path
 from .errors import InputFileError
 
 
+def is_existing_file(path) -> bool:
+    """``Path(path).is_file()``, False for a path the file system refuses (a name too long,
+    a NUL byte) instead of raising."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def require_file(path, what: str, kind: str, error=InputFileError) -> Path:
     """``path`` as a Path if it is an existing file, else ``error`` with the one line
     "``what``: expected an existing ``kind`` file, got '<path>'" (a path the file system
     refuses, e.g. a name too long, counts as missing)."""
     path = Path(path)
-    try:
-        found = path.is_file()
-    except (OSError, ValueError):
-        found = False
-    if not found:
+    if not is_existing_file(path):
         raise error(f"{what}: expected an existing {kind} file, got {str(path)[:200]!r}")
     return path
 

@@ -23,6 +23,13 @@ def test_missing_preset_file(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_trajectory_name_too_long_for_the_file_system(tmp_path, capsys):
+    """Found by the fuzz module: a 300-character --trajectory made Path.is_file raise."""
+    _fails(["--trajectory", "x" * 300, "--out", str(tmp_path / "o")], capsys,
+           contains="--trajectory: expected an existing CSV file")
+    assert not (tmp_path / "o").exists()
+
+
 def test_unknown_preset_name(tmp_path, capsys):
     _fails(["--preset", "nosuchpreset", "--out", str(tmp_path / "o")], capsys,
            contains="nosuchpreset")

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
-from ..fileio import require_file
+from ..fileio import is_existing_file, require_file
 
 COLUMNS = ("t", "dq1", "dq2", "dqd1", "dqd2", "dqdd1", "dqdd2", "dtau1", "dtau2")
 FORMAT = "viscoarm-perturbation-log"
@@ -227,7 +227,7 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
     inertia = posture = None
     meta: dict = {}
     side = sidecar_path(path)
-    if side.is_file():
+    if is_existing_file(side):
         try:
             meta = json.loads(side.read_text())
         except (ValueError, OSError) as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits

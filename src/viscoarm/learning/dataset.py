@@ -27,7 +27,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from ..errors import InputFileError, ParameterError
-from ..fileio import require_file
+from ..fileio import is_existing_file, require_file
 from ._io import atomic_write_text
 from .features import STATE_COLUMNS
 
@@ -409,7 +409,7 @@ def save_dataset(ds: Dataset, path) -> Path:
 
 def _read_sidecar(path: Path) -> dict | None:
     side = sidecar_path(path)
-    if not side.is_file():
+    if not is_existing_file(side):
         return None
     try:
         info = json.loads(side.read_text(encoding="utf-8"))

@@ -49,6 +49,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ParameterError, expect
+from ..fileio import is_existing_file
 from ..params import INTEGRATORS, Params, load_params
 
 #: Bumped when the stage code changes what it stores (invalidates every cache entry).
@@ -245,7 +246,7 @@ def load_gains(viscoelasticity, params: Params):
            ParameterError)
     human = load_viscoelasticity(given)          # validates (one-line ParameterError)
     path = Path(given)
-    if path.is_file():
+    if is_existing_file(path):
         digest = _sha256_file(path, "--viscoelasticity")
     else:
         res = resources.files("viscoarm.human").joinpath("data", f"{given}.toml")
@@ -270,7 +271,7 @@ def load_target(trajectory, params: Params):
     if trajectory is None:
         return None, None
     path = Path(trajectory)
-    expect(path.is_file(), "--trajectory", "an existing CSV file with columns t, theta1, "
+    expect(is_existing_file(path), "--trajectory", "an existing CSV file with columns t, theta1, "
            "theta2 (s, rad)", str(trajectory), InputFileError)
     digest = _sha256_file(path, "--trajectory")
     return load_trajectory_csv(path, params), digest
