@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib
 import io
 import json
 import math
@@ -64,7 +65,7 @@ def _commands(group=_group, prefix=()):
 
 
 COMMANDS = dict(_commands())
-#: Commands the issues promise; a missing one is skipped with this reason (checked at the end).
+#: Commands the issues promise; a missing one fails the test that needs it.
 EXPECTED = [("run",), ("train",), ("simulate",), ("viscoelasticity", "list"),
             ("viscoelasticity", "show"), ("viscoelasticity", "scale"),
             ("viscoelasticity", "estimate"), ("viscoelasticity", "simulate-perturbation"),
@@ -72,9 +73,9 @@ EXPECTED = [("run",), ("train",), ("simulate",), ("viscoelasticity", "list"),
 
 
 def need(path: tuple) -> click.Command:
-    """The command at ``path`` or a skip saying it is not registered."""
+    """The command at ``path`` (a missing one fails: a rename must not skip its cases)."""
     if path not in COMMANDS:
-        pytest.skip(f"'viscoarm {' '.join(path)}' is not registered (yet) in viscoarm.cli")
+        pytest.fail(f"'viscoarm {' '.join(path)}' is not registered in viscoarm.cli")
     return COMMANDS[path]
 
 
@@ -111,8 +112,9 @@ def _import_every_module():
     for info in pkgutil.walk_packages(viscoarm.__path__, "viscoarm."):
         try:
             importlib.import_module(info.name)
-        except ImportError:       # optional backends (mujoco) may be missing
-            pass
+        except ImportError as exc:    # only an optional third-party backend may be missing
+            if (exc.name or "").startswith("viscoarm"):
+                raise
 
 
 @pytest.fixture
@@ -121,14 +123,11 @@ def tripwire(monkeypatch):
     import importlib
     _import_every_module()
     for mod, attr in EXPENSIVE:
-        try:
-            m = importlib.import_module(mod)
-        except ImportError:
-            continue
+        m = importlib.import_module(mod)       # a moved module fails here, never skips
         owner, name = (m, attr) if "." not in attr else (getattr(m, attr.split(".")[0], None),
                                                          attr.split(".")[1])
         if owner is None or not hasattr(owner, name):
-            continue
+            raise AssertionError(f"tripwire {mod}.{attr}: no such function (update EXPENSIVE)")
 
         def wire(*a, _where=f"{mod}.{attr}", **k):
             raise Reached(_where)
@@ -140,10 +139,7 @@ def test_tripwires_are_armed():
     import importlib
     missing = []
     for mod, attr in EXPENSIVE:
-        try:
-            m = importlib.import_module(mod)
-        except ImportError:
-            continue            # an optional part not installed / not written yet
+        m = importlib.import_module(mod)       # a moved module fails here, never skips
         obj = m
         for part in attr.split("."):
             obj = getattr(obj, part, None)
@@ -1198,7 +1194,7 @@ def test_model_file_signed_but_inconsistent(change):
                        max_size=3)).map(lambda a: a[0] + a[1] + "".join("," + k for k in a[2]))))
 def test_fault_spec_fuzz(text):
     """``device-sim --fault`` strings: a FaultSpec or a one-line ParameterError."""
-    faults = pytest.importorskip("viscoarm.equipment.faults")
+    faults = importlib.import_module("viscoarm.equipment.faults")
     assert_loader_ok(faults.parse_fault, text)
 
 
@@ -1219,7 +1215,7 @@ _MC_TABLE = st.dictionaries(
                                   _TOML_VALUE, max_size=2))
 def test_montecarlo_config_fuzz(tmp_path, study, fields, controller):
     """Monte Carlo TOML configurations: a StudyConfig or a one-line ViscoarmError."""
-    mc = pytest.importorskip("viscoarm.experiments.montecarlo")
+    mc = importlib.import_module("viscoarm.experiments.montecarlo")
     text = ""
     for sec, kv in (("study", study), ("controller", controller)):
         if kv:
@@ -1275,7 +1271,7 @@ def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, se
                                                                   version, magic):
     """Packets with a valid CRC but any header and field values (random bytes rarely get past
     the CRC, these do): decode exactly the fields, or raise PacketError (one line)."""
-    udp = pytest.importorskip("viscoarm.equipment.udp")
+    udp = importlib.import_module("viscoarm.equipment.udp")
     req = _crc_packet("<4sBBHIIdd", magic, version, typ, flags, seq, arg, x0, x1)
     t = x0
     rep = _crc_packet("<4sBBHIIdii", magic, version, typ, flags, seq, arg, t, *c)
@@ -1299,7 +1295,7 @@ def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, se
 @pytest.fixture(scope="module")
 def device():
     """A lockstep DeviceServer around a rigid SimulatedArm (in process, loopback port)."""
-    ds = pytest.importorskip("viscoarm.equipment.device_server")
+    ds = importlib.import_module("viscoarm.equipment.device_server")
     from viscoarm.equipment.simulated import SimulatedArm
     arm = SimulatedArm(P.replace(**{"arm.n_modes": 0}), seed=0)
     server = ds.DeviceServer(arm, host="127.0.0.1", port=0, clock="lockstep", watchdog=0.05,
@@ -1321,7 +1317,7 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
     """Garbage, unknown types, NaN/inf/huge values, requests from a second host, in any order:
     ``handle`` answers or drops, never raises, and every answer is encodable; afterwards the
     device still says HELLO and accepts a RESET."""
-    udp = pytest.importorskip("viscoarm.equipment.udp")
+    udp = importlib.import_module("viscoarm.equipment.udp")
     for i, op in enumerate(ops):
         if op[0] == "raw":
             data, addr = op[1], ("127.0.0.1", 5000)
@@ -1342,8 +1338,8 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
 
 def test_garbage_datagrams_do_not_stop_a_serving_device():
     """Over a real loopback socket: 300 malformed datagrams, then a client still connects."""
-    ds = pytest.importorskip("viscoarm.equipment.device_server")
-    udp = pytest.importorskip("viscoarm.equipment.udp")
+    ds = importlib.import_module("viscoarm.equipment.device_server")
+    udp = importlib.import_module("viscoarm.equipment.udp")
     from viscoarm.equipment.simulated import SimulatedArm
     arm = SimulatedArm(P.replace(**{"arm.n_modes": 0}), seed=0)
     server = ds.DeviceServer(arm, host="127.0.0.1", port=0, clock="lockstep").start()
@@ -1371,8 +1367,7 @@ def test_garbage_datagrams_do_not_stop_a_serving_device():
 def test_realtime_run_without_a_device_is_a_one_line_error(capfd, tmp_path):
     """``run --realtime --device`` to a port where nothing listens: a one-line error, no traceback,
     and no output or log file claiming a run."""
-    if "run" not in _group.commands:
-        pytest.skip("'viscoarm run' is not registered")
+    need(("run",))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:   # a port that is surely free
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

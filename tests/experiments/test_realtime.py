@@ -1,5 +1,6 @@
 """Paced real-time loop: same numbers as simulated time, miss policy, logs, and the real path
 over UDP to ``viscoarm device-sim`` (a separate process, wall clock)."""
+import importlib
 import re
 import signal
 import subprocess
@@ -244,7 +245,7 @@ def test_rmse_realtime_matches_simulated_time(device_sim, tmp_path):
     latency moves joint 1's RMSE by 0.2 %, measured; 3 ms of sampling delay under heavy load moved
     joint 2's by -7 %); it is only asserted when the samples were taken on time (p99 of the
     sampling offset below 1 ms)."""
-    system = pytest.importorskip("viscoarm.control.system")
+    system = importlib.import_module("viscoarm.control.system")
     traj = reach(P, Q_START, (0.06, 0.06), 1.0, t_hold_before=0.2, t_hold_after=0.3)
     ref = np.array([run_closed_loop(SimulatedArm(P, seed=s),
                                     system.make_controller(P, traj, feedforward="mechanical"),
