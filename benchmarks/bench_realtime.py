@@ -36,10 +36,10 @@ from viscoarm.control.system import make_controller
 from viscoarm.dynamics.rigid import forward_kinematics
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.supervisor import SafetyLimits
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.realtime import replay_timing, run_on_device
-from viscoarm.experiments.ticklog import read_ticklog
-from viscoarm.experiments.trajectories import Q_START, Trajectory, reach
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.loop.realtime import replay_timing, run_on_device
+from viscoarm.loop.ticklog import read_ticklog
+from viscoarm.trajectories import Q_START, Trajectory, reach
 from viscoarm.params import load_params
 
 

@@ -4,7 +4,7 @@ Run ``python benchmarks/bench_svr.py [--json] [--repeats N] [--n-train N]``. Pri
 per control tick (both links) of the compiled fast path and of per-sample ``SVR.predict``,
 measured side by side (medians over interleaved repetitions), their ratio and the largest
 absolute difference between the two [V]. The measurement lives in
-:func:`viscoarm.learning.bench.bench_svr` so that ``viscoarm bench`` can call it too.
+:func:`viscoarm.bench.svr.bench_svr` so that ``viscoarm bench`` can call it too.
 """
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import argparse
 import json
 import sys
 
-from viscoarm.learning.bench import bench_svr, format_bench
+from viscoarm.bench.svr import bench_svr, format_bench
 
 __all__ = ["bench_svr", "main"]
 

@@ -85,16 +85,16 @@ class Reached(Exception):
 
 #: (module, attribute) of the expensive steps every command reaches only after validation:
 #: simulations, training, serving, the Monte Carlo runs, each benchmark, the reproduce stages.
-EXPENSIVE = [("viscoarm.experiments.closedloop", "run_closed_loop"),
-             ("viscoarm.experiments.training", "collect_training_data"),
-             ("viscoarm.experiments.realtime", "run_realtime"),
+EXPENSIVE = [("viscoarm.loop.reference", "run_closed_loop"),
+             ("viscoarm.studies.training", "collect_training_data"),
+             ("viscoarm.loop.realtime", "run_realtime"),
              ("viscoarm.human", "simulate_perturbation"),
              ("viscoarm.human.perturbation", "simulate_perturbation"),
-             ("viscoarm.experiments.montecarlo", "_run_chunk"),
-             ("viscoarm.experiments.montecarlo", "fast_run_many"),
+             ("viscoarm.studies.montecarlo", "_run_chunk"),
+             ("viscoarm.studies.montecarlo", "fast_run_many"),
              ("viscoarm.bench.closedloop", "bench_full_controller"),
              ("viscoarm.bench.closedloop", "bench_mujoco"),
-             ("viscoarm.learning.bench", "bench_svr"),
+             ("viscoarm.bench.svr", "bench_svr"),
              ("viscoarm.bench.montecarlo", "bench_montecarlo"),
              ("viscoarm.bench.reproduce", "bench_reproduce"),
              ("viscoarm.equipment.device_server", "DeviceServer.serve"),
@@ -926,7 +926,7 @@ def _traj_value(c, t):
 def test_trajectory_csv_fuzz(capfd, tripwire, tmp_path, case):
     """Malformed trajectory CSVs: a valid Trajectory or an InputFileError, and the same verdict
     through ``viscoarm run --trajectory`` (exit 2, or the run is reached for a valid file)."""
-    from viscoarm.experiments.trajectories import load_trajectory_csv
+    from viscoarm.trajectories import load_trajectory_csv
     valid, text = render_case(case, _traj_value)
     f = tmp_path / "traj.csv"
     f.write_text(text)
@@ -942,7 +942,7 @@ def test_trajectory_csv_fuzz(capfd, tripwire, tmp_path, case):
     if traj is None:
         assert_error(code, out, err, "trajectory")
     else:
-        assert code == "reached viscoarm.experiments.closedloop.run_closed_loop", (code, err)
+        assert code == "reached viscoarm.loop.reference.run_closed_loop", (code, err)
 
 
 @FAST
@@ -1060,7 +1060,7 @@ def test_parameter_file_fuzz(capfd, tripwire, tmp_path, changes, with_base):
     """Wrong types, ranges and unknown fields in a preset file: Params or ParameterError; a
     Params that loads builds the simulated arm and the default reach, or says why not."""
     from viscoarm.equipment.simulated import SimulatedArm
-    from viscoarm.experiments.trajectories import default_trajectory
+    from viscoarm.trajectories import default_trajectory
     top, secs = {}, {"arm": {}, "equipment": {}}
     if with_base:
         top["base"] = "paper"
@@ -1080,7 +1080,7 @@ def test_parameter_file_fuzz(capfd, tripwire, tmp_path, changes, with_base):
     code, out, err = call(capfd, ["run", "--preset", f])
     if params is None:
         assert_error(code, out, err, "p.toml")
-    elif code != "reached viscoarm.experiments.closedloop.run_closed_loop":
+    elif code != "reached viscoarm.loop.reference.run_closed_loop":
         assert_error(code, out, err)     # e.g. the default reach outside the file's limits
 
 
@@ -1215,7 +1215,7 @@ _MC_TABLE = st.dictionaries(
                                   _TOML_VALUE, max_size=2))
 def test_montecarlo_config_fuzz(tmp_path, study, fields, controller):
     """Monte Carlo TOML configurations: a StudyConfig or a one-line ViscoarmError."""
-    mc = importlib.import_module("viscoarm.experiments.montecarlo")
+    mc = importlib.import_module("viscoarm.studies.montecarlo")
     text = ""
     for sec, kv in (("study", study), ("controller", controller)):
         if kv:
@@ -1231,14 +1231,14 @@ def test_montecarlo_config_fuzz(tmp_path, study, fields, controller):
 
 
 # ================================================================================ 4. writers
-@pytest.mark.parametrize("writer", ["experiments", "learning", "logfile"])
-def test_atomic_writers_leave_old_file_when_the_write_fails(tmp_path, monkeypatch, writer):
-    """An interrupted write (os.replace fails) leaves the old file and no temporary file."""
-    from viscoarm.experiments import io as exio
-    from viscoarm.human import logfile
-    from viscoarm.learning import _io
-    fn = {"experiments": exio.atomic_write_text, "learning": _io.atomic_write_text,
-          "logfile": logfile._atomic_write}[writer]
+@pytest.mark.parametrize("make_parents", [True, False])
+def test_atomic_writers_leave_old_file_when_the_write_fails(tmp_path, monkeypatch, make_parents):
+    """An interrupted write (os.replace fails) leaves the old file and no temporary file (the
+    one writer of every output: viscoarm.fileio)."""
+    from functools import partial
+
+    from viscoarm.fileio import atomic_write_text
+    fn = partial(atomic_write_text, make_parents=make_parents)
     target = tmp_path / "out.csv"
     target.write_text(SENTINEL)
 

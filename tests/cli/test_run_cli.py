@@ -6,7 +6,7 @@ from viscoarm.cli.main import main
 from viscoarm.equipment.device_server import DeviceServer
 from viscoarm.equipment.faults import parse_fault
 from viscoarm.equipment.simulated import SimulatedArm
-from viscoarm.experiments.ticklog import read_ticklog
+from viscoarm.loop.ticklog import read_ticklog
 from viscoarm.params import load_params
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from viscoarm.cli.main import main
 from viscoarm.equipment import chain, counts_to_angle
-from viscoarm.experiments.run import Run
+from viscoarm.loop.run import Run
 from viscoarm.params import load_params
 
 P = load_params("paper")

@@ -11,7 +11,7 @@ from viscoarm.dynamics import nominal_model
 from viscoarm.equipment.nominal_plant import NominalPlantEquipment
 from viscoarm.equipment.protocol import counts_to_angle
 from viscoarm.errors import ParameterError
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.trajectories import default_trajectory
 from viscoarm.params import load_params
 
 

@@ -10,7 +10,7 @@ from viscoarm.dynamics.rigid import inverse_dynamics
 from viscoarm.equipment.nominal_plant import NominalPlantEquipment
 from viscoarm.equipment.protocol import counts_to_angle
 from viscoarm.errors import ParameterError
-from viscoarm.experiments.trajectories import Q_START, default_trajectory, reach
+from viscoarm.trajectories import Q_START, default_trajectory, reach
 from viscoarm.params import load_params
 
 

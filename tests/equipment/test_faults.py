@@ -12,9 +12,9 @@ from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.supervisor import SafetyLimits
 from viscoarm.equipment.udp import UdpEquipment
 from viscoarm.errors import ParameterError
-from viscoarm.experiments.realtime import run_realtime
-from viscoarm.experiments.ticklog import read_ticklog
-from viscoarm.experiments.trajectories import Q_START, reach
+from viscoarm.loop.realtime import run_realtime
+from viscoarm.loop.ticklog import read_ticklog
+from viscoarm.trajectories import Q_START, reach
 from viscoarm.params import load_params
 from simple_pd import PD
 

@@ -144,8 +144,8 @@ def test_closed_loop_same_rmse(params, kw, coulomb, rtol):
     flips (10 % RMSE changes), so it is checked with the Coulomb term at every RK4 stage (the
     same ODE): the same run."""
     from viscoarm.control.system import make_controller
-    from viscoarm.experiments.closedloop import run_closed_loop
-    from viscoarm.experiments.trajectories import default_trajectory
+    from viscoarm.loop.reference import run_closed_loop
+    from viscoarm.trajectories import default_trajectory
 
     traj = default_trajectory(params)
     rm = run_closed_loop(MujocoArm(params, coulomb=coulomb), make_controller(params, traj, **kw),

@@ -9,8 +9,8 @@ from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.supervisor import SafetyLimits, SafetySupervisor
 from viscoarm.equipment.udp import STATUS_NOT_HOMED, STATUS_WATCHDOG, LinkTimeout
 from viscoarm.errors import ParameterError, SafetyFault
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.trajectories import default_trajectory
 from viscoarm.params import load_params
 from simple_pd import PD
 

@@ -17,8 +17,8 @@ from viscoarm.equipment.udp import (ERR_BAD_VALUE, ERR_NOT_OWNER, ERR_NOT_RESET,
                                     LinkError, LinkTimeout, Reply, Request, UdpEquipment,
                                     decode_reply, encode_reply, encode_request)
 from viscoarm.errors import ParameterError
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.trajectories import Q_START, reach
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.trajectories import Q_START, reach
 from viscoarm.params import load_params
 from simple_pd import PD
 

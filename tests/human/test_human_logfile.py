@@ -1,4 +1,5 @@
 """Perturbation log CSV: round trip, atomic write, validation naming row and column."""
+import os
 import json
 
 import numpy as np
@@ -110,7 +111,7 @@ def test_save_is_atomic_on_failure(tmp_path, log, monkeypatch):
 
     def boom(src, dst):
         raise OSError("disk full")
-    monkeypatch.setattr(lf.os, "replace", boom)
+    monkeypatch.setattr(os, "replace", boom)
     with pytest.raises(OSError):
         log.save(path)
     assert path.read_text() == "old\n"

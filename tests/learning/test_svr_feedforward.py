@@ -70,10 +70,10 @@ def test_plugs_into_the_closed_loop_and_beats_no_feedforward():
     feedforward (the paper's Table 4 claim, on the training trajectory)."""
     from viscoarm.control.system import make_controller
     from viscoarm.equipment.simulated import SimulatedArm
-    from viscoarm.experiments.closedloop import run_closed_loop
-    from viscoarm.experiments.metrics import rmse
-    from viscoarm.experiments.training import collect_training_data
-    from viscoarm.experiments.trajectories import default_trajectory
+    from viscoarm.loop.reference import run_closed_loop
+    from viscoarm.loop.metrics import rmse
+    from viscoarm.studies.training import collect_training_data
+    from viscoarm.trajectories import default_trajectory
     from viscoarm.learning.svr import from_dataset
     from viscoarm.params import load_params
 

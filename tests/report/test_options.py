@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from viscoarm.cli.main import main
-from viscoarm.experiments.run import Run
-from viscoarm.experiments.spec import DEFAULT_K, RunSpec, execute
-from viscoarm.experiments.trajectories import Q_START, load_trajectory_csv, reach
+from viscoarm.loop.run import Run
+from viscoarm.studies.spec import DEFAULT_K, RunSpec, execute
+from viscoarm.trajectories import Q_START, load_trajectory_csv, reach
 from viscoarm.human import load_viscoelasticity, scale_to_robot
 from viscoarm.params import load_params
 from viscoarm.report import reproduce

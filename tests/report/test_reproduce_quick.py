@@ -97,7 +97,7 @@ def test_every_output_file_exists(quick_study):
 
 
 def test_saved_runs_and_models_reload(quick_study):
-    from viscoarm.experiments.run import Run
+    from viscoarm.loop.run import Run
     from viscoarm.learning import load_model
     out, res, _ = quick_study
     rec = next(r for r in res["runs"] if r["stage"] == "feedforward" and r["name"] == "ff_svr")
@@ -203,7 +203,7 @@ def test_failing_stage_is_reported_and_dependants_skipped(study_copy, monkeypatc
         p.unlink()
 
     def broken(ctx):
-        raise S.StageUnavailable("viscoarm.experiments.svr_study.c_sweep: expected a function, "
+        raise S.StageUnavailable("viscoarm.studies.paper_tables.c_sweep: expected a function, "
                                  "got nothing")
 
     stages = tuple(dataclasses.replace(s, compute=broken) if s.id == "c_sweep" else s

@@ -27,8 +27,8 @@ def test_stage_graph_is_ordered():
 def test_assumptions_cover_params_and_module_constants():
     from viscoarm.control.operators import FC_DIFF
     from viscoarm.control.velocity import FC_VELOCITY
-    from viscoarm.experiments.spec import DEFAULT_K
-    from viscoarm.experiments.svr_study import DEFAULT_EPSILON
+    from viscoarm.studies.spec import DEFAULT_K
+    from viscoarm.studies.paper_tables import DEFAULT_EPSILON
     from viscoarm.learning.dataset import DEFAULT_FC
     p = load_params("paper")
     got = {a["name"]: a for a in collect_assumptions(p)}
@@ -46,8 +46,8 @@ def test_assumptions_cover_params_and_module_constants():
 
 
 def test_parallel_lipschitz_tasks_equal_the_k_sweep_estimates():
-    from viscoarm.experiments.operator_study import k_sweep
-    from viscoarm.experiments.trajectories import default_trajectory
+    from viscoarm.studies.operator import k_sweep
+    from viscoarm.trajectories import default_trajectory
     p = load_params("paper").replace(**{"arm.n_modes": 0})
     ref = k_sweep(p, default_trajectory(p), ks=(0.3,), mismatches=(1.3,), seed=7)
     mine = _lipschitz_task((p, 0.3, 1.3, 7))

@@ -18,9 +18,9 @@ import numpy as np
 
 from ..control.system import make_controller
 from ..equipment.simulated import SimulatedArm
-from ..experiments.closedloop import run_closed_loop
-from ..experiments.fastloop import fast_run, pack_controller, pack_plant
-from ..experiments.trajectories import default_trajectory
+from ..loop.reference import run_closed_loop
+from ..loop.fused import fast_run, pack_controller, pack_plant
+from ..trajectories import default_trajectory
 from ..params import load_params
 from .reference import refined_replay, tight_reference
 from .timing import interleaved
@@ -29,7 +29,7 @@ from .timing import interleaved
 def train_svr_feedforward(params, traj, *, C: float = 0.1, seed: int = 0):
     """A small SVR feedforward trained on one PD run of ``traj`` (rigid arm, the paper's way of
     logging data): returns an ``SVRFeedforwardController``."""
-    from ..experiments.training import collect_training_data
+    from ..studies.training import collect_training_data
     from ..learning.feedforward import SVRFeedforwardController
     from ..learning.svr import SVRFeedforward
 

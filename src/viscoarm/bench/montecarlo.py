@@ -1,6 +1,6 @@
 """Benchmark 4 of issue 7: Monte Carlo runs per second on one worker and the speed-up of two.
 
-Runs :func:`viscoarm.experiments.montecarlo.run_study` (default configuration: the rigid arm,
+Runs :func:`viscoarm.studies.montecarlo.run_study` (default configuration: the rigid arm,
 the parameter distributions of ``montecarlo_default.toml``) at several N on one worker (in this
 process), then at the largest N on ``workers`` local processes (joblib; the pool is started and
 warmed first so that process start-up and numba cache loading are not counted). The whole study
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..experiments.montecarlo import run_study
+from ..studies.montecarlo import run_study
 from .timing import interleaved
 
 
@@ -27,7 +27,7 @@ def bench_montecarlo(sizes=(10, 100, 1000), repeats: int = 3, *, workers: int = 
     workers : int
         Local worker processes for the parallel measurement (<= 1 skips it).
     controller : str
-        Controller of the study (:func:`~viscoarm.experiments.montecarlo.parse_controller`).
+        Controller of the study (:func:`~viscoarm.studies.montecarlo.parse_controller`).
     parallel_n : int, optional
         N of the parallel measurement (default: the largest size).
 

@@ -21,8 +21,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..equipment.kernels import rk4_advance
-from ..experiments import _fastkernel as K
-from ..experiments.fastloop import pack_plant
+from ..loop import _kernel as K
+from ..loop.fused import pack_plant
 from ..errors import ParameterError
 from ..params import Params
 

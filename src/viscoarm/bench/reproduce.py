@@ -1,7 +1,7 @@
 """Benchmark 5 of issue 7: ``viscoarm reproduce --quick`` end to end, in a subprocess.
 
 For the default command the measurement of the report layer is used when it exists
-(:func:`viscoarm.report.bench.bench_reproduce`: a cold run into a fresh folder, then a warm run
+(:func:`viscoarm.bench.report_stages.bench_reproduce`: a cold run into a fresh folder, then a warm run
 from its cache, each in a fresh process); otherwise, and for any other arguments, the command is
 timed once here in a temporary working directory. Skipped (with a note) when the ``reproduce``
 command is not registered in this installation.
@@ -40,7 +40,7 @@ def bench_reproduce(args=("reproduce", "--quick"), *, timeout: float = 1800.0,
                 "skipped": "the 'reproduce' command is not registered in this installation"}
     if args == ("reproduce", "--quick"):
         try:
-            from ..report.bench import bench_reproduce as report_bench
+            from .report_stages import bench_reproduce as report_bench
         except ImportError:
             report_bench = None
         if report_bench is not None:

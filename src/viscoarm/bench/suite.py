@@ -37,7 +37,7 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
     mc_sizes, mc_parallel_n : optional
         Monte Carlo sizes (default (10, 100, 1000), quick (10, 100)) and parallel N.
     svr_kwargs : dict, optional
-        Extra arguments of :func:`viscoarm.learning.bench.bench_svr`.
+        Extra arguments of :func:`viscoarm.bench.svr.bench_svr`.
     reproduce_args : sequence of str
         Arguments of the end-to-end command.
     progress : callable, optional
@@ -69,9 +69,9 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
                 r = bench_mujoco(rep, traj=traj)
         elif name == "svr":
             try:
-                from ..learning.bench import bench_svr
+                from .svr import bench_svr
             except ImportError as exc:
-                r = {"skipped": f"viscoarm.learning.bench is not available ({exc})"}
+                r = {"skipped": f"viscoarm.bench.svr is not available ({exc})"}
             else:
                 kw = dict(svr_kwargs or ({"n_calls": 500, "n_sklearn_calls": 50,
                                           "features": ("paper",)} if quick else {}))
@@ -206,7 +206,7 @@ def format_report(res: dict) -> str:
         if "skipped" in r["svr"]:
             L.append(f"3. SVR: skipped ({r['svr']['skipped']})")
         else:
-            from ..learning.bench import format_bench
+            from .svr import format_bench
             L.append("3. " + format_bench(r["svr"]).replace("\n", "\n   "))
     if "montecarlo" in r:
         c = r["montecarlo"]

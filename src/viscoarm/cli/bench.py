@@ -30,7 +30,7 @@ def bench(as_json, quick, repeats, only, out_path) -> int:
     from rich.console import Console
 
     from ..bench import format_report, run_benchmarks
-    from ..experiments.io import atomic_write_json
+    from ..fileio import atomic_write_json
 
     from ..errors import ParameterError
     from .common import check_out_file

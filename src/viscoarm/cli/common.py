@@ -28,7 +28,7 @@ def parse_pair(text: str, what: str, *, positive: bool = False) -> tuple[float, 
 
 def load_trajectory(path, params):
     """The default reach, or a validated trajectory CSV (columns t, theta1, theta2)."""
-    from ..experiments.trajectories import default_trajectory, load_trajectory_csv
+    from ..trajectories import default_trajectory, load_trajectory_csv
     if path is None:
         return default_trajectory(params)
     return load_trajectory_csv(path, params)

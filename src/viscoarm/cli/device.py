@@ -45,7 +45,7 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
     from ..equipment.device_server import DeviceServer
     from ..equipment.faults import parse_fault
     from ..equipment.simulated import SimulatedArm
-    from ..experiments.realtime import set_rt_priority
+    from ..loop.realtime import set_rt_priority
     from ..params import load_params
 
     from ..equipment.udp import is_loopback

@@ -45,7 +45,7 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ..errors import ParameterError
-    from ..experiments.montecarlo import load_config, parse_controller, run_study
+    from ..studies.montecarlo import load_config, parse_controller, run_study
 
     if out_path is not None and not out_path.endswith((".json", ".csv")):
         raise ParameterError(f"--out: expected a .json or .csv file name, got {out_path!r}")

@@ -52,11 +52,11 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
     """The simulated run (reference path for rk4, fused loop for ros2); a blown-up simulated
     state (extreme but individually valid preset values) is a one-line error, exit 2."""
     from ..equipment.simulated import SimulatedArm
-    from ..experiments.closedloop import run_closed_loop
+    from ..loop.reference import run_closed_loop
 
     dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else params.sample_time
     if integrator == "ros2":
-        from ..experiments.fastloop import fast_run
+        from ..loop.fused import fast_run
         run = fast_run(params, ctrl, traj, seed=seed, n_modes=modes, integrator="ros2",
                        label=ctrl.label)
         for f in run.faults:
@@ -95,7 +95,7 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
               help="Simulated arm's integrator (default: the preset's equipment.integrator, "
                    "rk4 in the shipped ones). rk4: the reference path (runner + SimulatedArm); "
                    "ros2: the fused compiled loop with ROS2 at max_step, the fast path for the "
-                   "flexible arm (n_modes >= 1; its accuracy: viscoarm.experiments.fastloop).")
+                   "flexible arm (n_modes >= 1; its accuracy: viscoarm.loop.fused).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
@@ -109,7 +109,7 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     Prints {"rmse": [link1, link2], ...} in rad with --json.
     """
     from ..control.system import make_controller
-    from ..experiments.spec import DEFAULT_K
+    from ..studies.spec import DEFAULT_K
     from ..params import load_params
 
     params = load_params(preset)
@@ -134,7 +134,7 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         if integrator is not None:
             raise ParameterError("--integrator: expected none with --realtime (the device "
                                  f"integrates itself), got {integrator!r}")
-        from ..experiments.realtime import run_on_device
+        from ..loop.realtime import run_on_device
         lp = log_path or (str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
                           else "run.ticks.jsonl")
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
@@ -157,6 +157,6 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         if out_path is not None:
             click.echo(f"wrote {out_path.with_suffix('.csv')} and {out_path.with_suffix('.json')}")
     if run.faults:      # the run, its log and its outputs are kept; the exit code says why
-        from ..experiments.realtime import raise_if_faulted
+        from ..loop.realtime import raise_if_faulted
         raise_if_faulted(run)
     return 0

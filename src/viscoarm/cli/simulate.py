@@ -18,12 +18,12 @@ Closed loop under PD::
 ``tau = KP e + KD ed`` per joint with ``e = q_ref - q`` from the encoders and ``ed`` from the
 encoder difference through an RC filter at ``--fc`` (10 Hz); the torque becomes volts through the
 known chain ``v = tau / (Kt servo_gain buffer_gain)`` (no dead-zone compensation: a *plain* PD).
-The trajectory is ``viscoarm.experiments.trajectories.default_trajectory`` unless ``--trajectory``
+The trajectory is ``viscoarm.trajectories.default_trajectory`` unless ``--trajectory``
 gives a CSV (columns ``t, theta1, theta2``).
 
 Both write ``OUT.csv`` (one row per tick: time, reference, voltages, motor torques, measured and
 true angles, encoder counts, status) and ``OUT.json`` (parameters, seed, version, options) through
-:meth:`viscoarm.experiments.run.Run.save` (atomic). Bad input ends with one line on stderr and
+:meth:`viscoarm.loop.run.Run.save` (atomic). Bad input ends with one line on stderr and
 exit code 2.
 """
 from __future__ import annotations
@@ -249,8 +249,8 @@ def _pair(name: str, value, lo: float = 0.0) -> np.ndarray:
 def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, q0, out) -> int:
     """Run the simulated equipment open loop from a voltage profile, or under a plain PD."""
     from ..equipment.simulated import SimulatedArm
-    from ..experiments.closedloop import run_closed_loop
-    from ..experiments.trajectories import Q_START, default_trajectory, load_trajectory_csv
+    from ..loop.reference import run_closed_loop
+    from ..trajectories import Q_START, default_trajectory, load_trajectory_csv
     from ..params import load_params, params_from_dict
 
     if (voltages is None) == (not use_pd):

@@ -47,8 +47,8 @@ def _make_folder(path, what: str) -> None:
 def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, preset, seed, fc,
               dataset_out, out, as_json):
     """Log PD runs on the simulated arm, fit the SVR feedforward, write a model file."""
-    from ..experiments.beyond import excitation_trajectories
-    from ..experiments.training import collect_training_data
+    from ..studies.generalisation import excitation_trajectories
+    from ..studies.training import collect_training_data
     from ..learning.modelfile import save_model
     from ..learning.svr import SVRFeedforward, from_dataset
     from ..learning.residual import residual_targets

@@ -1,6 +1,6 @@
 """The one I/O protocol between controllers and an arm, simulated or real.
 
-The closed-loop runner (``viscoarm.experiments.closedloop``) talks only to this protocol, so the
+The closed-loop runner (``viscoarm.loop.reference``) talks only to this protocol, so the
 same controller drives the simulated equipment, the MuJoCo backend, or a real arm behind the UDP
 bridge. A device implements five methods::
 

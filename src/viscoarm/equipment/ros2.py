@@ -3,7 +3,7 @@
 Verwer, Spee, Blom & Hundsdorfer 1999, SIAM J Sci Comput 20:1456. The generic kernel for any
 number of modes (6x6 LU of ``W = I - gamma h J``, every column of ``J`` by finite differences),
 used by :class:`~viscoarm.equipment.simulated.SimulatedArm` with ``equipment.integrator =
-"ros2"`` and by the fused loop (:mod:`viscoarm.experiments._fastkernel`, which has a scalar
+"ros2"`` and by the fused loop (:mod:`viscoarm.loop._kernel`, which has a scalar
 one-mode kernel beside it, tested against this one). The numpy backend of SimulatedArm has its
 own plain implementation (``np.linalg.solve``), the slow reference of this kernel.
 """

@@ -12,7 +12,7 @@ number comes from one ``numpy.random.Generator`` seeded at ``reset``.
 
 With ``equipment.integrator = "ros2"`` (or ``integrator="ros2"``) the arm is integrated instead
 by the L-stable Rosenbrock-W method ROS2 at ``max_step``, which steps over the stiff mode
-(:mod:`.ros2`; its accuracy: :mod:`viscoarm.experiments.fastloop`).
+(:mod:`.ros2`; its accuracy: :mod:`viscoarm.loop.fused`).
 
 ``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels` and runs
 the drive chain of ``write`` as scalar Python arithmetic (about 2 us instead of 30 us);

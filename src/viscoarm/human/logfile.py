@@ -38,15 +38,13 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputFileError
-from ..fileio import is_existing_file, require_file
+from ..fileio import atomic_write_text, is_existing_file, require_file
 
 COLUMNS = ("t", "dq1", "dq2", "dqd1", "dqd2", "dqdd1", "dqdd2", "dtau1", "dtau2")
 FORMAT = "viscoarm-perturbation-log"
@@ -111,8 +109,8 @@ class PerturbationLog:
         path = Path(path)
         data = np.column_stack([self.t, self.dq, self.dqd, self.dqdd, self.dtau])
         lines = [",".join(COLUMNS)] + [",".join(repr(float(v)) for v in row) for row in data]
-        _atomic_write(path, "\n".join(lines) + "\n")
-        _atomic_write(sidecar_path(path), json.dumps(self.sidecar(), indent=1) + "\n")
+        atomic_write_text(path, "\n".join(lines) + "\n")
+        atomic_write_text(sidecar_path(path), json.dumps(self.sidecar(), indent=1) + "\n")
         return path
 
     @classmethod
@@ -126,19 +124,6 @@ def sidecar_path(path) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def _matrix2(value, what: str) -> np.ndarray:

@@ -28,7 +28,7 @@ from scipy.signal import lfilter
 
 from ..errors import InputFileError, ParameterError
 from ..fileio import is_existing_file, require_file
-from ._io import atomic_write_text
+from ..fileio import atomic_write_text
 from .features import STATE_COLUMNS
 
 #: Columns of a dataset CSV file, in the order they are written.
@@ -402,8 +402,8 @@ def save_dataset(ds: Dataset, path) -> Path:
     buf = io.StringIO()
     np.savetxt(buf, ds.table(), fmt="%.17g", delimiter=",", header=",".join(CSV_COLUMNS),
                comments="")
-    atomic_write_text(path, buf.getvalue())
-    atomic_write_text(sidecar_path(path), side_text + "\n")
+    atomic_write_text(path, buf.getvalue(), make_parents=False)
+    atomic_write_text(sidecar_path(path), side_text + "\n", make_parents=False)
     return path
 
 

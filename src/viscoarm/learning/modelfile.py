@@ -53,7 +53,7 @@ from sklearn.utils.validation import check_is_fitted
 from .. import __version__
 from ..errors import InputFileError, ParameterError
 from ..fileio import require_file
-from ._io import atomic_write_bytes
+from ..fileio import atomic_write_bytes
 from .dataset import to_json
 from .features import FEATURE_SETS, STATE_COLUMNS, feature_names
 from .svr import SVRFeedforward
@@ -110,7 +110,7 @@ def _pack(arrays: dict, meta: dict) -> bytes:
 
 def _write_model_file(path, arrays: dict, meta: dict) -> Path:
     """Write ``arrays`` and the JSON ``meta`` as a signed model file, atomically."""
-    return atomic_write_bytes(path, _pack(arrays, meta))
+    return atomic_write_bytes(path, _pack(arrays, meta), make_parents=False)
 
 
 def _hyperparameters(model: SVRFeedforward) -> dict:
@@ -136,7 +136,7 @@ def save_model(model: SVRFeedforward, path, meta: dict | None = None) -> Path:
     -------
     pathlib.Path
     """
-    return atomic_write_bytes(path, model_to_bytes(model, meta))
+    return atomic_write_bytes(path, model_to_bytes(model, meta), make_parents=False)
 
 
 def model_to_bytes(model: SVRFeedforward, meta: dict | None = None) -> bytes:

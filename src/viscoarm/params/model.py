@@ -189,7 +189,7 @@ class EquipmentParams:
                          "resolving it. With one mode: a 6 s run ~29x cheaper in the fused loop "
                          "(80 -> 2.8 ms per call) and ~7x through the reference runner; max "
                          "joint-angle error 6e-5 / 3e-4 rad on the run's own held torques "
-                         "(viscoarm.experiments.fastloop). For flexible arms only: on the rigid "
+                         "(viscoarm.loop.fused). For flexible arms only: on the rigid "
                          "arm (n_modes = 0) RK4 is both faster and more accurate.",
                          check="choice", choices=INTEGRATORS, optional=True)
 

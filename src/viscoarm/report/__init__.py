@@ -20,6 +20,6 @@ __all__ = ["StudyConfig", "make_config", "reproduce", "run_stages", "SCHEMA", "v
 
 def bench_reproduce(quick: bool = True, **kwargs) -> dict:
     """Cold and warm wall time of the reproduce study
-    (:func:`viscoarm.report.bench.bench_reproduce`)."""
-    from .bench import bench_reproduce as _b
+    (:func:`viscoarm.bench.report_stages.bench_reproduce`)."""
+    from ..bench.report_stages import bench_reproduce as _b
     return _b(quick=quick, **kwargs)

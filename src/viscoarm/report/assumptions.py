@@ -17,7 +17,8 @@ from ..params import Params, assumptions
 
 def _module_constants(params: Params) -> list[dict]:
     from ..control import operators, velocity
-    from ..experiments import operator_study, spec, svr_study, trajectories
+    from .. import trajectories
+    from ..studies import operator as operator_study, paper_tables as svr_study, spec
     from ..human import library, scaling
     from ..learning import dataset
 
@@ -27,11 +28,11 @@ def _module_constants(params: Params) -> list[dict]:
     traj_defaults.pop("dt", None)
     q0 = np.degrees(np.asarray(traj_defaults.pop("q_start"), float)).round(6).tolist()
     rows = [
-        ("control.k", spec.DEFAULT_K, "-", "viscoarm.experiments.spec.DEFAULT_K",
+        ("control.k", spec.DEFAULT_K, "-", "viscoarm.studies.spec.DEFAULT_K",
          "Operator design parameter k (paper eq. 58-59); the paper gives no value. About half "
          "the critical k of the discrete Bezout loop; the k sweep shows the whole range."),
         ("svr.epsilon", svr_study.DEFAULT_EPSILON, "V",
-         "viscoarm.experiments.svr_study.DEFAULT_EPSILON",
+         "viscoarm.studies.paper_tables.DEFAULT_EPSILON",
          "Width of the SVR's insensitive tube; the paper tunes only C."),
         ("svr.standardize", True, "-", "viscoarm.learning.svr.SVRFeedforward",
          "SVR inputs standardised (training mean and std) before the RBF kernel of width "
@@ -51,16 +52,16 @@ def _module_constants(params: Params) -> list[dict]:
          "The PD controller that logs the training data has the same per-joint stiffness and "
          "damping as the viscoelastic feedback, without its cross terms (paper: 'PD control', "
          "no gains)."),
-        ("trajectory.q_start", q0, "deg", "viscoarm.experiments.trajectories.default_trajectory",
+        ("trajectory.q_start", q0, "deg", "viscoarm.trajectories.default_trajectory",
          "Start posture; the paper uses the posture of its viscoelasticity measurement and "
          "prints neither."),
         ("trajectory.reach", [traj_defaults["dx"], traj_defaults["dy"]], "m",
-         "viscoarm.experiments.trajectories.default_trajectory",
+         "viscoarm.trajectories.default_trajectory",
          "Hand displacement (dx, dy), straight line, minimum jerk (Flash & Hogan 1985); the "
          "paper's target trajectory is not printed."),
         ("trajectory.timing", [traj_defaults["t_hold_before"], traj_defaults["t_move"],
                                traj_defaults["t_hold_after"]], "s",
-         "viscoarm.experiments.trajectories.default_trajectory",
+         "viscoarm.trajectories.default_trajectory",
          "Hold before, movement time, hold after (6 s in all)."),
         ("viscoelasticity.entry", library.DEFAULT_ENTRY, "-",
          "viscoarm.human.library.DEFAULT_ENTRY",
@@ -74,10 +75,10 @@ def _module_constants(params: Params) -> list[dict]:
          "Robot posture at which the scaling keeps per-joint natural frequencies and damping "
          "ratios (the start posture of the trajectory)."),
         ("operator.unstable_rmse", operator_study.UNSTABLE_RMSE, "rad",
-         "viscoarm.experiments.operator_study.UNSTABLE_RMSE",
+         "viscoarm.studies.operator.UNSTABLE_RMSE",
          "A run of the operator study counts as unstable above this RMSE, or when more than 5 % "
          "of its commands sit at the DA limit (analysis threshold, not a paper value)."),
-        ("study.test_seed", "1000 + training seed", "-", "viscoarm.experiments.svr_study",
+        ("study.test_seed", "1000 + training seed", "-", "viscoarm.studies.paper_tables",
          "Test runs use a sensor-noise seed different from their training run's; the paper's "
          "experiments each have their own measurement noise."),
     ]

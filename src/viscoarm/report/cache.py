@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..experiments.io import atomic_write_bytes, atomic_write_json
+from ..fileio import atomic_write_bytes, atomic_write_json
 
 CACHE_FORMAT = "viscoarm-stage-cache"
 ENTRY = "entry.json"

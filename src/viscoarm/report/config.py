@@ -27,14 +27,14 @@ The controller's viscoelasticity and the target trajectory can be changed
 TOML file, :func:`viscoarm.human.load_viscoelasticity`) is scaled to the robot with
 :func:`viscoarm.human.scale_to_robot` exactly as :func:`viscoarm.human.default_gains` scales the
 default entry, and its R, D are the feedback gains of every run (the PD baseline uses their
-diagonals); the CSV trajectory (:func:`viscoarm.experiments.trajectories.load_trajectory_csv`)
+diagonals); the CSV trajectory (:func:`viscoarm.trajectories.load_trajectory_csv`)
 replaces the default reach as the target of stages 1-6 and of the autotune and refinement
 studies (7b, 7c); the generalisation study (7a) keeps its own training and test reaches. Both
 go into :meth:`StudyConfig.design` with the SHA-256 of the file content, so they change the
 cache keys.
 
 Seeds: the study seed ``s`` gives the sensor-noise seeds ``100 s + i`` of the training runs;
-the studies of :mod:`viscoarm.experiments.svr_study` then test on seed ``1000 + 100 s + i`` so a
+the studies of :mod:`viscoarm.studies.paper_tables` then test on seed ``1000 + 100 s + i`` so a
 test run never sees its training run's noise. Every random number of the study comes from these.
 """
 from __future__ import annotations
@@ -156,7 +156,7 @@ class StudyConfig:
         """The target trajectory of stages 1-6, 7b, 7c: the user's file or the default reach."""
         if self.traj is not None:
             return self.traj
-        from ..experiments.trajectories import default_trajectory
+        from ..trajectories import default_trajectory
         return default_trajectory(self.params)
 
     def inputs(self) -> dict:
@@ -257,7 +257,7 @@ def load_gains(viscoelasticity, params: Params):
 
 def load_target(trajectory, params: Params):
     """``(Trajectory, sha256)`` of a user trajectory CSV (``t, theta1, theta2`` in s, rad;
-    :func:`viscoarm.experiments.trajectories.load_trajectory_csv`), or ``(None, None)``.
+    :func:`viscoarm.trajectories.load_trajectory_csv`), or ``(None, None)``.
 
     Raises
     ------
@@ -266,7 +266,7 @@ def load_target(trajectory, params: Params):
         outside the arm's limits (one line naming the row and column).
     """
     from ..errors import InputFileError
-    from ..experiments.trajectories import load_trajectory_csv
+    from ..trajectories import load_trajectory_csv
 
     if trajectory is None:
         return None, None
@@ -303,7 +303,7 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
     integrator : {"rk4", "ros2"}, optional
         Sets the preset's ``equipment.integrator`` (the simulated arm's integrator; default:
         the preset's, RK4 in the shipped ones). ``"ros2"`` makes each flexible-arm run about 30x
-        cheaper at the accuracy documented in :mod:`viscoarm.experiments.fastloop`; the full
+        cheaper at the accuracy documented in :mod:`viscoarm.loop.fused`; the full
         study on the paper preset, mostly SVR fitting, goes from 37 s to 31 s.
 
     Raises
@@ -312,9 +312,9 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         One-line message for a bad seed, job count, preset (from ``load_params``),
         viscoelasticity entry or file, or trajectory file.
     """
-    from ..experiments.operator_study import K_VALUES, MISMATCHES
-    from ..experiments.svr_study import PAPER_CS
-    from ..experiments.trajectories import default_trajectory
+    from ..studies.operator import K_VALUES, MISMATCHES
+    from ..studies.paper_tables import PAPER_CS
+    from ..trajectories import default_trajectory
 
     expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed",
            "an integer >= 0", seed, ParameterError)
@@ -376,10 +376,10 @@ def _plain(o):
 #: Source files that cannot change a stage's numbers or figures (command line, benchmarks,
 #: hardware and Monte Carlo tools, the report's presentation, redone on every run): left out of
 #: :func:`code_digest` so that editing them keeps the cache.
-DIGEST_EXCLUDE = ("cli/", "bench/", "experiments/montecarlo.py", "experiments/realtime.py",
-                  "experiments/ticklog.py", "equipment/udp.py", "equipment/device_server.py",
+DIGEST_EXCLUDE = ("cli/", "bench/", "studies/montecarlo", "loop/realtime.py",
+                  "loop/ticklog.py", "equipment/udp.py", "equipment/device_server.py",
                   "equipment/mujoco_backend.py", "report/html.py", "report/terminal.py",
-                  "report/bench.py", "report/reproduce.py", "report/results.py",
+                  "report/reproduce.py", "report/results.py",
                   "report/compare.py", "report/schema.py")
 
 

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..experiments.io import atomic_write_bytes  # noqa: E402
+from ..fileio import atomic_write_bytes  # noqa: E402
 
 DPI = 100
 LINKS = ("link 1 (shoulder)", "link 2 (elbow)")

@@ -266,7 +266,7 @@ def _section_beyond(res, out_dir) -> str:
     parts.append(f"<p>These studies run on the arm with n_modes = {study['beyond_n_modes']} "
                  f"with {'their reduced' if study['beyond_quick'] else 'their full'}"
                  f" design, noise seed {e(', '.join(map(str, study['beyond_seeds'])))} (many runs "
-                 f"and fits each; see <code>viscoarm.experiments.beyond</code> and "
+                 f"and fits each; see <code>viscoarm.studies.generalisation</code> and "
                  f"<code>viscoarm.report.config</code>).</p>")
     parts.append('<h3 id="s7a">7a. Generalisation to unseen trajectories</h3>')
     parts.append(_stage_status(res, "generalisation"))

@@ -26,7 +26,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import ParameterError, ViscoarmError
-from ..experiments.io import atomic_write_json, atomic_write_text
+from ..fileio import atomic_write_json, atomic_write_text
 from .cache import StageCache, make_readable, publish
 from .config import StudyConfig, make_config, stage_key
 from .stages import STAGES, StageContext

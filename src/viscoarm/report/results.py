@@ -38,7 +38,7 @@ def study_assumptions(cfg) -> list[dict]:
             if r["name"] == "equipment.integrator":
                 r.update(source="--integrator", why="Chosen by the user (--integrator); "
                          "rk4 is the reference, ros2 the fast path of the flexible arm "
-                         "(viscoarm.experiments.fastloop).")
+                         "(viscoarm.loop.fused).")
     if getattr(cfg, "trajectory_file", None) is not None:
         rows = [r for r in rows if not r["name"].startswith("trajectory.")]
         rows.append({"name": "trajectory.file", "value": str(cfg.trajectory_file), "unit": "-",
@@ -65,7 +65,7 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
     total_wall_s : float
         Wall time of this invocation so far [s].
     """
-    from ..experiments.spec import DEFAULT_K
+    from ..studies.spec import DEFAULT_K
 
     meta_keys = ("figures", "runs", "datasets", "models")
     d = {sid: {k: v for k, v in e.data.items() if k not in meta_keys}

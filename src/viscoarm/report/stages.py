@@ -38,7 +38,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ViscoarmError
-from ..experiments.run import Run
+from ..loop.run import Run
 from .cache import CacheEntry
 from .config import StudyConfig
 from . import figures as F
@@ -140,13 +140,13 @@ def load_datasets(entry: CacheEntry) -> list:
 
 def _beyond(name: str):
     try:
-        from ..experiments import beyond
+        from ..studies import generalisation as beyond
     except ImportError as exc:
-        raise StageUnavailable(f"viscoarm.experiments.beyond: expected the module of the "
+        raise StageUnavailable(f"viscoarm.studies.generalisation: expected the module of the "
                                f"beyond-the-paper studies, got ImportError ({exc})")
     fn = getattr(beyond, name, None)
     if fn is None:
-        raise StageUnavailable(f"viscoarm.experiments.beyond.{name}: expected a function, got "
+        raise StageUnavailable(f"viscoarm.studies.generalisation.{name}: expected a function, got "
                                "nothing (not written yet)")
     return fn
 
@@ -241,7 +241,7 @@ def _viscoelasticity(ctx: StageContext) -> dict:
 
 # 2 -------------------------------------------------------------------------------------
 def _training(ctx: StageContext) -> dict:
-    from ..experiments.training import collect_training_data
+    from ..studies.training import collect_training_data
     from ..learning.dataset import DEFAULT_FC
 
     rows = []
@@ -269,14 +269,14 @@ def _training(ctx: StageContext) -> dict:
 
 # 3 -------------------------------------------------------------------------------------
 def _c_sweep_settings(cfg):
-    from ..experiments.spec import DEFAULT_K
-    from ..experiments.svr_study import DEFAULT_EPSILON
+    from ..studies.spec import DEFAULT_K
+    from ..studies.paper_tables import DEFAULT_EPSILON
     return {**_base(cfg), "Cs": list(cfg.Cs), "seeds": list(cfg.noise_seeds), "k": DEFAULT_K,
             "epsilon": DEFAULT_EPSILON, "gamma": "paper", "features": "paper"}
 
 
 def _c_sweep(ctx: StageContext) -> dict:
-    from ..experiments.svr_study import c_sweep
+    from ..studies.paper_tables import c_sweep
     from . import paper
 
     datasets = load_datasets(ctx.inputs["training"])
@@ -304,14 +304,14 @@ def _c_sweep(ctx: StageContext) -> dict:
 
 # 4 -------------------------------------------------------------------------------------
 def _feedforward_settings(cfg):
-    from ..experiments.spec import DEFAULT_K
-    from ..experiments.svr_study import DEFAULT_EPSILON
+    from ..studies.spec import DEFAULT_K
+    from ..studies.paper_tables import DEFAULT_EPSILON
     return {**_base(cfg), "seeds": list(cfg.noise_seeds), "k": DEFAULT_K,
             "epsilon": DEFAULT_EPSILON, "gamma": "paper", "features": "paper"}
 
 
 def _feedforward(ctx: StageContext) -> dict:
-    from ..experiments.svr_study import feedforward_comparison, train_feedforward
+    from ..studies.paper_tables import feedforward_comparison, train_feedforward
 
     datasets = load_datasets(ctx.inputs["training"])
     C = ctx.inputs["c_sweep"].data["chosen_C"]
@@ -383,7 +383,7 @@ def _lipschitz_task(task):
 
 
 def _operator_settings(cfg):
-    from ..experiments.spec import DEFAULT_K
+    from ..studies.spec import DEFAULT_K
     return {**_base(cfg), "ks": list(cfg.ks), "mismatches": list(cfg.mismatches),
             "seed": cfg.noise_seeds[0], "k": DEFAULT_K, "k_sweep_feedforward": "mechanical",
             "ablation_feedforwards": ["none", "mechanical"], "lipschitz_plant": "rigid"}
@@ -395,9 +395,9 @@ def _operator_units(cfg):
 
 
 def _operator(ctx: StageContext) -> dict:
-    from ..experiments.operator_study import UNSTABLE_RMSE, ablation, k_sweep
-    from ..experiments.parallel import run_tasks
-    from ..experiments.spec import DEFAULT_K
+    from ..studies.operator import UNSTABLE_RMSE, ablation, k_sweep
+    from ..studies.parallel import run_tasks
+    from ..studies.spec import DEFAULT_K
 
     cfg, s0 = ctx.cfg, ctx.cfg.noise_seeds[0]
     # the k sweep's runs, then its Lipschitz estimates as tasks of their own (k_sweep computes
@@ -459,7 +459,7 @@ def _beyond_params(cfg):
 
 def _beyond_settings(cfg):
     """Settings of 7b and 7c (on the target trajectory, with the study's gains)."""
-    from ..experiments.spec import DEFAULT_K
+    from ..studies.spec import DEFAULT_K
     return {"params": _beyond_params(cfg).to_dict(), "seed": cfg.beyond_seeds[0],
             "quick": cfg.beyond_quick, "k": DEFAULT_K, **cfg.inputs()}
 
@@ -473,7 +473,7 @@ def _generalisation_settings(cfg):
 
 def _generalisation_units(cfg):
     try:
-        from ..experiments import beyond
+        from ..studies import generalisation as beyond
         n_tests = len(beyond.test_trajectories(_beyond_params(cfg), quick=cfg.beyond_quick))
         return n_tests * (2 + len(beyond.LEARNERS))
     except Exception:       # the module may not exist yet: an indeterminate bar
@@ -494,7 +494,7 @@ def _generalisation(ctx: StageContext) -> dict:
         ctx.save_run(f"gen_{name}", run)
     summary = []
     try:
-        from ..experiments.beyond import summarise_generalisation
+        from ..studies.generalisation import summarise_generalisation
         summary = [{"learner": s["learner"], "rmse_unseen_mean": _flist(s["rmse_unseen_mean"]),
                     "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
                    for s in summarise_generalisation(res)]
@@ -524,7 +524,7 @@ def _autotune(ctx: StageContext) -> dict:
     if ctx.cfg.beyond_n_modes == ctx.cfg.n_modes:
         datasets = load_datasets(ctx.inputs["training"])[:len(seeds)]
     else:                                     # train on data of the arm it is tested on
-        from ..experiments.training import collect_training_data
+        from ..studies.training import collect_training_data
         datasets = [collect_training_data(p, ctx.traj, seed=s, **_gains(ctx)) for s in seeds]
     res = _call(fn, p, ctx.traj, datasets, sweep_C=tuple(ctx.inputs["c_sweep"].data["chosen_C"]),
                 seeds=seeds, quick=ctx.cfg.beyond_quick, n_jobs=ctx.n_jobs,
@@ -550,7 +550,7 @@ def _refinement_settings(cfg):
 
 
 def _refinement(ctx: StageContext) -> dict:
-    from ..experiments.spec import DEFAULT_K
+    from ..studies.spec import DEFAULT_K
     fn = _beyond("refinement")
     p = _beyond_params(ctx.cfg)
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])

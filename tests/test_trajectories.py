@@ -7,7 +7,7 @@ import pytest
 
 from viscoarm.dynamics import forward_kinematics, jacobian
 from viscoarm.errors import InputFileError, ParameterError
-from viscoarm.experiments.trajectories import (Q_START, Trajectory, curved_reach,
+from viscoarm.trajectories import (Q_START, Trajectory, curved_reach,
                                                default_trajectory, jacobian_dot,
                                                load_trajectory_csv, minimum_jerk, reach)
 from viscoarm.params import load_params

@@ -17,9 +17,9 @@ import numpy as np
 from ..learning.svr import SVRFeedforward, from_dataset
 from .parallel import run_tasks
 from .spec import DEFAULT_K, RunSpec, execute
-from .svr_study import DEFAULT_EPSILON, _svr_task, train_feedforward
+from .paper_tables import DEFAULT_EPSILON, _svr_task, train_feedforward
 from .training import collect_training_data, dataset_from_run
-from .trajectories import Q_START, curved_reach, default_trajectory, reach
+from ..trajectories import Q_START, curved_reach, default_trajectory, reach
 
 #: Hand displacement of every reach of the generalisation study [m] (as the default reach).
 REACH_LENGTH = 0.06 * np.sqrt(2)

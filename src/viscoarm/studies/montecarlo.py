@@ -4,7 +4,7 @@ The controller is designed once on the nominal parameters (its gains, its known 
 nominal model, its feedforward plan); the *plant* of each run is drawn from the distributions of
 a TOML configuration (default :data:`DEFAULT_CONFIG`, format in that file's header): inertias,
 friction, dead zone, amplifier gain, torque constants, sensor noise. Each run is a closed loop of
-the fused compiled path (:func:`viscoarm.experiments.fastloop.fast_run_many`, equal to the
+the fused compiled path (:func:`viscoarm.loop.fused.fast_run_many`, equal to the
 reference runner run by run), and the study reports the RMSE distribution per link (paper eq. 60:
 mean, std, percentiles) and the failures (state blow-up "nan", "diverged" beyond
 ``study.divergence`` rad, "fault": joint or speed limit exceeded).
@@ -32,8 +32,8 @@ import numpy as np
 from ..errors import InputFileError, ParameterError
 from ..params import ArmParams, EquipmentParams, Params, load_params
 from ..params.loader import MAX_MODES, params_from_dict
-from .fastloop import INTEGRATORS, OUTCOMES, ControllerPack, fast_run_many, pack_controller
-from .io import atomic_write_json, atomic_write_text
+from ..loop.fused import INTEGRATORS, OUTCOMES, ControllerPack, fast_run_many, pack_controller
+from ..fileio import atomic_write_json, atomic_write_text
 
 #: The shipped default configuration (a file inside the package).
 DEFAULT_CONFIG = "montecarlo_default.toml"
@@ -387,7 +387,7 @@ class MonteCarloResult:
     rmse : ndarray (n, 2)
         RMSE per link [rad] (NaN for blown-up runs).
     outcome : ndarray of int64 (n,)
-        0 ok, 1 nan, 2 diverged, 3 fault (:data:`~viscoarm.experiments.fastloop.OUTCOMES`).
+        0 ok, 1 nan, 2 diverged, 3 fault (:data:`~viscoarm.loop.fused.OUTCOMES`).
     max_error : ndarray (n, 2)
         max |e| [rad].
     saturated : ndarray (n,)
@@ -546,7 +546,7 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: StudyConfig |
         config = load_config(config)
     nominal = load_params(config.preset)
     if traj is None:
-        from .trajectories import default_trajectory
+        from ..trajectories import default_trajectory
         traj = default_trajectory(nominal)
     cs = build_controller(controller, nominal, traj, config, model)
     pack = pack_controller(cs, traj, describe=False)

@@ -37,7 +37,7 @@ def settling_time(t, e, t_end_move: float, band) -> np.ndarray:
 
 
 def tracking_metrics(run) -> dict:
-    """Metrics of a :class:`~viscoarm.experiments.run.Run` as plain floats/lists.
+    """Metrics of a :class:`~viscoarm.loop.run.Run` as plain floats/lists.
 
     Keys: ``rmse`` [rad] (eq. 60), ``max_abs_error`` [rad], ``rmse_move`` [rad] (during the
     movement window of the trajectory, ``meta["t_move"] = [start, end]``), ``final_error`` [rad]

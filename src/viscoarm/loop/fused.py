@@ -76,7 +76,7 @@ from ..equipment.protocol import check_q0
 from ..equipment.simulated import SimulatedArm, check_integrator
 from ..errors import ParameterError
 from ..params import INTEGRATORS, Params  # noqa: F401 (INTEGRATORS: re-exported)
-from . import _fastkernel as K
+from . import _kernel as K
 from .run import Run
 
 assert set(K.INTEGRATOR_CODES) == set(INTEGRATORS)      # one kernel code per integrator

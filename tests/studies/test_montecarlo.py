@@ -10,12 +10,12 @@ import pytest
 from viscoarm.cli.main import main
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.errors import InputFileError, ParameterError
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.fastloop import fast_run
-from viscoarm.experiments.montecarlo import (StudyConfig, Uncertainty, build_controller,
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.loop.fused import fast_run
+from viscoarm.studies.montecarlo import (StudyConfig, Uncertainty, build_controller,
                                              config_from_dict, load_config, parse_controller,
                                              run_study, sample_plant)
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.trajectories import default_trajectory
 from viscoarm.params import load_params
 
 

@@ -5,7 +5,7 @@ import importlib.util
 import json
 from pathlib import Path
 
-from viscoarm.learning.bench import bench_svr, format_bench
+from viscoarm.bench.svr import bench_svr, format_bench
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_svr.py"
 

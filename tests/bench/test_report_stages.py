@@ -1,7 +1,7 @@
 """bench_reproduce's bookkeeping (the real measurement is benchmarks/bench_reproduce.py)."""
 from __future__ import annotations
 
-import viscoarm.report.bench as B
+import viscoarm.bench.report_stages as B
 from viscoarm.report import bench_reproduce
 
 

@@ -11,9 +11,9 @@ from viscoarm.dynamics import inverse_dynamics
 from viscoarm.equipment import chain, counts_to_angle
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.errors import InputFileError
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.metrics import quantisation_floor, rmse, tracking_metrics
-from viscoarm.experiments.run import Run
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.loop.metrics import quantisation_floor, rmse, tracking_metrics
+from viscoarm.loop.run import Run
 from viscoarm.dynamics import forward_kinematics
 from viscoarm.params import load_params
 
@@ -178,7 +178,7 @@ def test_quantisation_floor_values():
 
 
 def test_settling_time():
-    from viscoarm.experiments.metrics import settling_time
+    from viscoarm.loop.metrics import settling_time
     t = np.arange(0, 2.001, 0.01)
     e = np.column_stack([np.exp(-5 * t), np.where(t < 1.5, 1.0, 0.0)])
     st = settling_time(t, e, 0.5, [0.01, 0.01])

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
-from .io import atomic_write_json, atomic_write_text
+from ..fileio import atomic_write_json, atomic_write_text
 
 
 @dataclass
@@ -64,7 +64,7 @@ class Run:
         return rmse(self.ref, self.q)
 
     def metrics(self) -> dict:
-        """The standard metrics of :func:`viscoarm.experiments.metrics.tracking_metrics`."""
+        """The standard metrics of :func:`viscoarm.loop.metrics.tracking_metrics`."""
         from .metrics import tracking_metrics
         return tracking_metrics(self)
 

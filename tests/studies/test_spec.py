@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from viscoarm.experiments.spec import RunSpec, execute, scale_inertia
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.studies.spec import RunSpec, execute, scale_inertia
+from viscoarm.trajectories import default_trajectory
 from viscoarm.dynamics import mass_matrix
 from viscoarm.params import load_params
 

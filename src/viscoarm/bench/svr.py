@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from .svr import SVRFeedforward, from_dataset
-from .synthetic import synthetic_dataset
+from ..learning.svr import SVRFeedforward, from_dataset
+from ..learning.synthetic import synthetic_dataset
 
 
 def _per_call(fn, states, n_calls: int) -> float:

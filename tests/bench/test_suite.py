@@ -12,8 +12,8 @@ from viscoarm.bench.reproduce import bench_reproduce
 from viscoarm.cli.main import main
 from viscoarm.control.system import make_controller
 from viscoarm.errors import ParameterError
-from viscoarm.experiments.fastloop import fast_run
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.loop.fused import fast_run
+from viscoarm.trajectories import default_trajectory
 from viscoarm.params import load_params
 
 

@@ -1,7 +1,7 @@
 """One closed-loop experiment as data: :class:`RunSpec`, and :func:`execute` that runs it.
 
 A spec is picklable, so sweeps send specs to joblib workers or a Dask cluster
-(:func:`viscoarm.experiments.parallel.run_tasks`). The plant can differ from the controller's
+(:func:`viscoarm.studies.parallel.run_tasks`). The plant can differ from the controller's
 model (``plant_params``), which is how model mismatch is studied: the controller, its nominal
 model and the mechanical feedforward are always built from ``params``.
 """
@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from ..equipment.simulated import SimulatedArm
 from ..params import Params
-from .closedloop import run_closed_loop
+from ..loop.reference import run_closed_loop
 
 #: Operator design parameter k of the "proposed" control system. Assumed: the paper gives no
 #: value. 0.3 is about half the critical k = 0.68 of the default differentiation filter
@@ -61,7 +61,7 @@ class RunSpec:
     integrator : {"rk4", "ros2"}, optional
         Integrator of the simulated arm (default: the plant's ``equipment.integrator``): RK4,
         the reference, or ROS2 at ``max_step``, the fast path for the flexible arm
-        (:mod:`viscoarm.experiments.fastloop`).
+        (:mod:`viscoarm.loop.fused`).
     """
 
     params: Params
@@ -85,7 +85,7 @@ class RunSpec:
 def execute(spec: RunSpec, *, fast: bool = True):
     """Run ``spec`` on the simulated equipment and return the :class:`Run`.
 
-    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.experiments.fastloop.fast_run`,
+    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.loop.fused.fast_run`,
     the same numbers as the reference path to 1e-9 with either integrator, tested);
     ``fast=False`` the reference path: :func:`run_closed_loop` driving :class:`SimulatedArm`
     through the I/O protocol.
@@ -106,7 +106,7 @@ def execute(spec: RunSpec, *, fast: bool = True):
             "feedback": fb_desc() if callable(fb_desc) else type(ctrl.feedback).__name__,
             "gains_source": ctrl.meta.get("gains_source")}
     if fast:
-        from .fastloop import fast_run
+        from ..loop.fused import fast_run
         run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,
                        label=spec.label, meta=meta, describe=False)
         run.meta["params"] = spec.params.to_dict()

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from ..equipment.simulated import SimulatedArm
 from ..learning.dataset import DEFAULT_FC, Dataset, concat, dataset_from_arrays
-from .closedloop import run_closed_loop
+from ..loop.reference import run_closed_loop
 
 
 def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | None = None) -> Dataset:
-    """Turn a logged :class:`~viscoarm.experiments.run.Run` into a training :class:`Dataset`.
+    """Turn a logged :class:`~viscoarm.loop.run.Run` into a training :class:`Dataset`.
 
     The velocity is the encoder backward difference (link 2's through the RC filter of cutoff
     ``fc_link2`` [Hz]); the output is the commanded voltage [V] of every tick.

@@ -15,11 +15,11 @@ from viscoarm.control.velocity import VelocityEstimator
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.supervisor import SafetyLimits
 from viscoarm.errors import ParameterError, SafetyFault
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.realtime import (raise_if_faulted, replay_timing, run_on_device,
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.loop.realtime import (raise_if_faulted, replay_timing, run_on_device,
                                            run_realtime, timing_stats)
-from viscoarm.experiments.ticklog import read_ticklog
-from viscoarm.experiments.trajectories import Q_START, reach
+from viscoarm.loop.ticklog import read_ticklog
+from viscoarm.trajectories import Q_START, reach
 from viscoarm.params import load_params
 
 P = load_params("paper")
@@ -267,8 +267,8 @@ import sys
 import numpy as np
 from viscoarm.control.feedback import torque_to_volts
 from viscoarm.equipment.simulated import SimulatedArm
-from viscoarm.experiments.realtime import run_realtime
-from viscoarm.experiments.trajectories import Q_START, reach
+from viscoarm.loop.realtime import run_realtime
+from viscoarm.trajectories import Q_START, reach
 from viscoarm.params import load_params
 P = load_params("paper")
 traj = reach(P, Q_START, (0.05, 0.05), 20.0)

@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import make_smoothing_spline
 
-from ..dynamics.rigid import forward_kinematics, inverse_kinematics, jacobian
-from ..csvinput import numeric_columns
-from ..errors import InputFileError, ParameterError, expect
-from ..params import Params
+from .dynamics.rigid import forward_kinematics, inverse_kinematics, jacobian
+from .csvinput import numeric_columns
+from .errors import InputFileError, ParameterError, expect
+from .params import Params
 
 #: Default start posture (theta1, theta2) [rad] = (30 deg, 90 deg); assumed (REFERENCE.md s. 7).
 Q_START = (math.radians(30.0), math.radians(90.0))

@@ -1,11 +1,11 @@
-"""numba kernels of the fused closed loop (:mod:`viscoarm.experiments.fastloop`).
+"""numba kernels of the fused closed loop (:mod:`viscoarm.loop.fused`).
 
 One compiled function runs a whole closed-loop run: encoder read (pre-drawn noise), velocity
 estimator, 2x2 feedback, planned feedforward, operator loop, output clip, DA converter, buffer,
 dead zone, servo amplifier limit, torque constant, joint friction and the arm's integrator, tick
 after tick, with the arithmetic of the plain objects written out in the same order
 (:class:`~viscoarm.equipment.simulated.SimulatedArm`, :class:`~viscoarm.control.system.ControlSystem`,
-:mod:`viscoarm.control.operators`, :func:`~viscoarm.experiments.closedloop.run_closed_loop`).
+:mod:`viscoarm.control.operators`, :func:`~viscoarm.loop.reference.run_closed_loop`).
 
 Packed arrays (built in :mod:`.fastloop`):
 

@@ -5,8 +5,8 @@
 - :func:`feedforward_comparison`: Table 4 / Figures 11-13, none vs mechanical vs SVR.
 - :func:`choose_C`: the C per link with the smallest mean RMSE (the paper's rule).
 
-Every closed-loop run is a :class:`~viscoarm.experiments.spec.RunSpec` executed by
-:func:`~viscoarm.experiments.parallel.run_tasks` (serial, joblib or Dask).
+Every closed-loop run is a :class:`~viscoarm.studies.spec.RunSpec` executed by
+:func:`~viscoarm.studies.parallel.run_tasks` (serial, joblib or Dask).
 """
 from __future__ import annotations
 

@@ -163,7 +163,7 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
     Returns
     -------
     Run
-        The lead's :class:`~viscoarm.experiments.run.Run`, cut at the last tick executed if a
+        The lead's :class:`~viscoarm.loop.run.Run`, cut at the last tick executed if a
         fault ended the run. ``meta["realtime"]`` holds :func:`timing_stats`, ``meta["timing"]``
         the per-tick ``lateness``, ``busy`` and ``miss`` lists, ``faults`` the fault record and
         ``meta["exit_code"]`` is 3 after a safety fault, else 0.

@@ -14,10 +14,10 @@ from viscoarm.equipment.kernels import rk4_advance
 from viscoarm.equipment.ros2 import ros2_advance
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.errors import ParameterError
-from viscoarm.experiments import _fastkernel as K
-from viscoarm.experiments.closedloop import run_closed_loop
-from viscoarm.experiments.fastloop import fast_run, fast_run_many, pack_plant
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.loop import _kernel as K
+from viscoarm.loop.reference import run_closed_loop
+from viscoarm.loop.fused import fast_run, fast_run_many, pack_plant
+from viscoarm.trajectories import default_trajectory
 from viscoarm.params import load_params
 
 TOL = 1e-9

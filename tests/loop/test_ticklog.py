@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from viscoarm.errors import InputFileError, ParameterError
-from viscoarm.experiments.ticklog import TickLog, read_ticklog
+from viscoarm.loop.ticklog import TickLog, read_ticklog
 
 
 def test_roundtrip_with_numpy_and_non_finite(tmp_path):
@@ -109,7 +109,7 @@ def test_unserialisable_record_is_a_parameter_error(tmp_path):
 WRITER = textwrap.dedent("""
     import sys, time
     import numpy as np
-    from viscoarm.experiments.ticklog import TickLog
+    from viscoarm.loop.ticklog import TickLog
     log = TickLog(sys.argv[1], {"kind": "kill-test"})
     k = 0
     while True:

@@ -11,11 +11,11 @@
 import numpy as np
 import pytest
 
-from viscoarm.experiments.beyond import DEFAULT_LEARNER, generalisation, summarise_generalisation
-from viscoarm.experiments.operator_study import ablation, k_sweep
-from viscoarm.experiments.svr_study import PAPER_CS, c_sweep, feedforward_comparison
-from viscoarm.experiments.training import collect_training_data
-from viscoarm.experiments.trajectories import default_trajectory
+from viscoarm.studies.generalisation import DEFAULT_LEARNER, generalisation, summarise_generalisation
+from viscoarm.studies.operator import ablation, k_sweep
+from viscoarm.studies.paper_tables import PAPER_CS, c_sweep, feedforward_comparison
+from viscoarm.studies.training import collect_training_data
+from viscoarm.trajectories import default_trajectory
 from viscoarm.params import load_params
 
 SEEDS = (0, 1, 2)

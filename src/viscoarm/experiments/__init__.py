@@ -1,1 +1,0 @@
-"""Experiments: trajectories, closed-loop runner, sweeps, metrics."""
