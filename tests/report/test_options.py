@@ -15,7 +15,8 @@ import pytest
 
 from viscoarm.cli.main import main
 from viscoarm.loop.run import Run
-from viscoarm.studies.spec import DEFAULT_K, RunSpec, execute
+from viscoarm.control.system import DEFAULT_K
+from viscoarm.studies.spec import RunSpec, execute
 from viscoarm.trajectories import Q_START, load_trajectory_csv, reach
 from viscoarm.human import load_viscoelasticity, scale_to_robot
 from viscoarm.params import load_params

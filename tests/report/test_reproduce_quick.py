@@ -203,8 +203,7 @@ def test_failing_stage_is_reported_and_dependants_skipped(study_copy, monkeypatc
         p.unlink()
 
     def broken(ctx):
-        raise S.StageUnavailable("viscoarm.studies.paper_tables.c_sweep: expected a function, "
-                                 "got nothing")
+        raise RuntimeError("c_sweep: broken on purpose")
 
     stages = tuple(dataclasses.replace(s, compute=broken) if s.id == "c_sweep" else s
                    for s in S.STAGES)
@@ -216,7 +215,7 @@ def test_failing_stage_is_reported_and_dependants_skipped(study_copy, monkeypatc
     st = {s["id"]: s for s in res["stages"]}
     assert res["complete"] is False
     assert st["c_sweep"]["status"] == "failed" and st["training"]["status"] == "cached"
-    assert "StageUnavailable" in st["c_sweep"]["error"]
+    assert "RuntimeError" in st["c_sweep"]["error"]
     for dep in ("feedforward", "hand_path", "autotune", "refinement"):
         assert st[dep]["status"] == "skipped"
     assert st["operator"]["status"] == "cached" and res["table3"] == []

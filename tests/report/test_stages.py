@@ -7,7 +7,7 @@ import pytest
 from viscoarm.params import assumptions, load_params
 from viscoarm.report import paper
 from viscoarm.report.assumptions import collect_assumptions
-from viscoarm.report.stages import STAGES, _lipschitz_task, slug
+from viscoarm.report.stages import STAGES, slug
 
 
 def test_slug_has_no_dots_or_separators():
@@ -27,8 +27,8 @@ def test_stage_graph_is_ordered():
 def test_assumptions_cover_params_and_module_constants():
     from viscoarm.control.operators import FC_DIFF
     from viscoarm.control.velocity import FC_VELOCITY
-    from viscoarm.studies.spec import DEFAULT_K
-    from viscoarm.studies.paper_tables import DEFAULT_EPSILON
+    from viscoarm.control.system import DEFAULT_K
+    from viscoarm.learning.train import DEFAULT_EPSILON
     from viscoarm.learning.dataset import DEFAULT_FC
     p = load_params("paper")
     got = {a["name"]: a for a in collect_assumptions(p)}
@@ -43,17 +43,6 @@ def test_assumptions_cover_params_and_module_constants():
     assert got["trajectory.reach"]["value"] == [0.06, 0.06]
     assert got["trajectory.timing"]["value"] == [1.0, 1.5, 3.5]
     assert all(a["why"] and a["unit"] for a in got.values())
-
-
-def test_parallel_lipschitz_tasks_equal_the_k_sweep_estimates():
-    from viscoarm.studies.operator import k_sweep
-    from viscoarm.trajectories import default_trajectory
-    p = load_params("paper").replace(**{"arm.n_modes": 0})
-    ref = k_sweep(p, default_trajectory(p), ks=(0.3,), mismatches=(1.3,), seed=7)
-    mine = _lipschitz_task((p, 0.3, 1.3, 7))
-    assert mine["estimate"] == ref["rows"][0]["lipschitz"]
-    assert mine["robust"] == ref["rows"][0]["robust"]
-    assert mine["k_crit"] == ref["k_crit"]
 
 
 def test_paper_numbers_and_readings():

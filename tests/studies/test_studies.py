@@ -78,3 +78,19 @@ def test_default_learner_generalises_to_unseen_trajectories(setup):
     assert len(unseen) >= 3
     for r in unseen:
         assert np.all(np.asarray(r["rmse"]) < base[r["trajectory"]]), r
+
+
+def test_k_sweep_lipschitz_estimates_in_workers_equal_the_direct_estimate():
+    """The k sweep's Lipschitz estimates, spread over two workers, are the estimates of
+    lipschitz_estimate called directly (same seed, same signals)."""
+    from viscoarm.control.lipschitz import lipschitz_estimate
+    from viscoarm.studies.operator import k_sweep
+    from viscoarm.trajectories import default_trajectory
+    p = load_params("paper").replace(**{"arm.n_modes": 0})
+    res = k_sweep(p, default_trajectory(p), ks=(0.0, 0.3), mismatches=(1.3,), seed=7, n_jobs=2)
+    direct = lipschitz_estimate(p, 0.3, mismatch=1.3, plant="rigid", seed=7)
+    row0, row = res["rows"]
+    assert "lipschitz" not in row0                    # k = 0: no operator loop, no estimate
+    assert row["lipschitz"] == direct["estimate"] and row["robust"] == direct["robust"]
+    assert res["k_crit"] == direct["k_crit"]
+

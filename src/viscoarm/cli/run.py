@@ -109,7 +109,7 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     Prints {"rmse": [link1, link2], ...} in rad with --json.
     """
     from ..control.system import make_controller
-    from ..studies.spec import DEFAULT_K
+    from ..control.system import DEFAULT_K
     from ..params import load_params
 
     params = load_params(preset)

@@ -6,17 +6,17 @@
 - :mod:`.feedforward`: ``NoFeedforward``, ``MechanicalFeedforward(params, nominal=None)``.
 - :mod:`.operators`: ``CoprimeFactorisation``, ``OperatorCompensator`` (section 4.3,
   eq. 53-59; block diagram and the reading of eq. 54 in its docstring).
-- :mod:`.lipschitz`: ``lipschitz_estimate``, ``lipschitz_sweep`` (robust-stability condition).
+- :mod:`.lipschitz`: ``lipschitz_estimate`` (robust-stability condition).
 - :mod:`.system`: ``ControlSystem``, ``make_controller``.
 """
 from .feedback import PDFeedback, ViscoelasticFeedback, torque_to_volts, volts_to_torque
 from .feedforward import MechanicalFeedforward, NoFeedforward
-from .lipschitz import lipschitz_estimate, lipschitz_sweep
+from .lipschitz import lipschitz_estimate
 from .operators import CoprimeFactorisation, LTIOperator, OperatorCompensator
 from .system import ControlSystem, make_controller
 from .velocity import VelocityEstimator
 
 __all__ = ["PDFeedback", "ViscoelasticFeedback", "torque_to_volts", "volts_to_torque",
-           "MechanicalFeedforward", "NoFeedforward", "lipschitz_estimate", "lipschitz_sweep",
+           "MechanicalFeedforward", "NoFeedforward", "lipschitz_estimate",
            "CoprimeFactorisation", "LTIOperator", "OperatorCompensator", "ControlSystem",
            "make_controller", "VelocityEstimator"]

@@ -258,11 +258,6 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
             "fc_diff": fc_diff, "order": order}
 
 
-def lipschitz_sweep(params: Params, ks, **kwargs) -> list[dict]:
-    """:func:`lipschitz_estimate` for every k in ``ks`` (same seed, same signals)."""
-    return [lipschitz_estimate(params, float(k), **kwargs) for k in ks]
-
-
 def _butter_lp(fc, dt):
     from scipy.signal import butter
     return butter(2, min(fc, 0.49 / dt), fs=1.0 / dt)

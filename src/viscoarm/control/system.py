@@ -27,6 +27,12 @@ from .feedforward import MechanicalFeedforward, NoFeedforward
 from .operators import FC_DIFF, OperatorCompensator
 from .velocity import FC_VELOCITY, VelocityEstimator
 
+#: Operator design parameter k of the "proposed" control system. Assumed: the paper gives no
+#: value. 0.3 is about half the critical k = 0.68 of the default differentiation filter
+#: (:mod:`viscoarm.control.operators`) and keeps the loop stable with +-30 % inertia mismatch; the
+#: report's k sweep shows the rest of the range.
+DEFAULT_K = 0.3
+
 class ControlSystem:
     """Feedback + feedforward (+ operator design) controller for the I/O-protocol runner.
 

@@ -92,3 +92,20 @@ class SVRFeedforwardController:
         m = self.model
         return (f"SVRFeedforwardController(features={m.features!r}, C={m.C!r}, "
                 f"n_support={m.n_support_.tolist()})")
+
+
+class PerLinkFeedforward:
+    """Link j's voltage from feedforward member j (per-link hyperparameter rules; two members)."""
+
+    name = "svr"
+
+    def __init__(self, members):
+        self.members = members
+
+    def plan(self, traj):
+        plans = [m.plan(traj) for m in self.members]
+        return np.column_stack([plans[0][:, 0], plans[1][:, 1]])
+
+    def voltage(self, q, qd, qdd):
+        return np.array([self.members[0].voltage(q, qd, qdd)[0],
+                         self.members[1].voltage(q, qd, qdd)[1]])

@@ -16,11 +16,11 @@ from ..params import Params, assumptions
 
 
 def _module_constants(params: Params) -> list[dict]:
-    from ..control import operators, velocity
+    from ..control import operators, system, velocity
     from .. import trajectories
-    from ..studies import operator as operator_study, paper_tables as svr_study, spec
+    from ..studies import operator as operator_study, paper_tables as svr_study
     from ..human import library, scaling
-    from ..learning import dataset
+    from ..learning import dataset, train
 
     traj_defaults = {k: v.default for k, v in
                      inspect.signature(trajectories.default_trajectory).parameters.items()
@@ -28,11 +28,11 @@ def _module_constants(params: Params) -> list[dict]:
     traj_defaults.pop("dt", None)
     q0 = np.degrees(np.asarray(traj_defaults.pop("q_start"), float)).round(6).tolist()
     rows = [
-        ("control.k", spec.DEFAULT_K, "-", "viscoarm.studies.spec.DEFAULT_K",
+        ("control.k", system.DEFAULT_K, "-", "viscoarm.control.system.DEFAULT_K",
          "Operator design parameter k (paper eq. 58-59); the paper gives no value. About half "
          "the critical k of the discrete Bezout loop; the k sweep shows the whole range."),
-        ("svr.epsilon", svr_study.DEFAULT_EPSILON, "V",
-         "viscoarm.studies.paper_tables.DEFAULT_EPSILON",
+        ("svr.epsilon", train.DEFAULT_EPSILON, "V",
+         "viscoarm.learning.train.DEFAULT_EPSILON",
          "Width of the SVR's insensitive tube; the paper tunes only C."),
         ("svr.standardize", True, "-", "viscoarm.learning.svr.SVRFeedforward",
          "SVR inputs standardised (training mean and std) before the RBF kernel of width "

@@ -305,6 +305,6 @@ def refinement(rows: list, rows_no_operator: list | None = None, k: float | None
                 "gain above one, which would make the iteration drift (without the loop the "
                 "gain is one). Consistent with it, outside the report the drift grows with k (rigid arm, two seeds "
                 "each, four iterations: k = 0.1 ended at 33-54 % of its iteration-0 RMSE, "
-                "k = 0.3 at 129-143 %, k = 0.5 at 180 %; viscoarm.studies.generalisation."
+                "k = 0.3 at 129-143 %, k = 0.5 at 180 %; viscoarm.studies.refinement."
                 "refinement)."))
     return out

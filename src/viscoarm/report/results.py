@@ -65,7 +65,7 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
     total_wall_s : float
         Wall time of this invocation so far [s].
     """
-    from ..studies.spec import DEFAULT_K
+    from ..control.system import DEFAULT_K
 
     meta_keys = ("figures", "runs", "datasets", "models")
     d = {sid: {k: v for k, v in e.data.items() if k not in meta_keys}

@@ -29,7 +29,6 @@ stages' settings (:meth:`StudyConfig.inputs`), 7a's without the trajectory file.
 """
 from __future__ import annotations
 
-import inspect
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,17 +36,10 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import ViscoarmError
 from ..loop.run import Run
 from .cache import CacheEntry
 from .config import StudyConfig
 from . import figures as F
-
-
-class StageUnavailable(ViscoarmError):
-    """A building block a stage needs is not installed / not written yet."""
-
-    exit_code = 1
 
 
 # ------------------------------------------------------------------------------ context
@@ -136,27 +128,6 @@ def load_datasets(entry: CacheEntry) -> list:
     """Datasets of a cached stage in the order recorded (``Dataset.load``)."""
     from ..learning import load_dataset
     return [load_dataset(entry.path(d["file"])) for d in entry.data["datasets"].values()]
-
-
-def _beyond(name: str):
-    try:
-        from ..studies import generalisation as beyond
-    except ImportError as exc:
-        raise StageUnavailable(f"viscoarm.studies.generalisation: expected the module of the "
-                               f"beyond-the-paper studies, got ImportError ({exc})")
-    fn = getattr(beyond, name, None)
-    if fn is None:
-        raise StageUnavailable(f"viscoarm.studies.generalisation.{name}: expected a function, got "
-                               "nothing (not written yet)")
-    return fn
-
-
-def _call(fn, /, *args, **kwargs):
-    """Call ``fn`` with the keyword arguments its signature accepts."""
-    sig = inspect.signature(fn)
-    if not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-        kwargs = {k: v for k, v in kwargs.items() if k in sig.parameters}
-    return fn(*args, **kwargs)
 
 
 def _f(x):
@@ -269,8 +240,8 @@ def _training(ctx: StageContext) -> dict:
 
 # 3 -------------------------------------------------------------------------------------
 def _c_sweep_settings(cfg):
-    from ..studies.spec import DEFAULT_K
-    from ..studies.paper_tables import DEFAULT_EPSILON
+    from ..control.system import DEFAULT_K
+    from ..learning.train import DEFAULT_EPSILON
     return {**_base(cfg), "Cs": list(cfg.Cs), "seeds": list(cfg.noise_seeds), "k": DEFAULT_K,
             "epsilon": DEFAULT_EPSILON, "gamma": "paper", "features": "paper"}
 
@@ -304,14 +275,15 @@ def _c_sweep(ctx: StageContext) -> dict:
 
 # 4 -------------------------------------------------------------------------------------
 def _feedforward_settings(cfg):
-    from ..studies.spec import DEFAULT_K
-    from ..studies.paper_tables import DEFAULT_EPSILON
+    from ..control.system import DEFAULT_K
+    from ..learning.train import DEFAULT_EPSILON
     return {**_base(cfg), "seeds": list(cfg.noise_seeds), "k": DEFAULT_K,
             "epsilon": DEFAULT_EPSILON, "gamma": "paper", "features": "paper"}
 
 
 def _feedforward(ctx: StageContext) -> dict:
-    from ..studies.paper_tables import feedforward_comparison, train_feedforward
+    from ..learning.train import train_feedforward
+    from ..studies.paper_tables import feedforward_comparison
 
     datasets = load_datasets(ctx.inputs["training"])
     C = ctx.inputs["c_sweep"].data["chosen_C"]
@@ -374,16 +346,8 @@ def _hand_path(ctx: StageContext) -> dict:
 
 
 # 6 -------------------------------------------------------------------------------------
-def _lipschitz_task(task):
-    from ..control.lipschitz import lipschitz_estimate
-    params, k, m, seed = task
-    est = lipschitz_estimate(params, float(k), mismatch=float(m), plant="rigid", seed=seed)
-    return {"estimate": float(est["estimate"]), "robust": bool(est["robust"]),
-            "k_crit": float(est["k_crit"])}
-
-
 def _operator_settings(cfg):
-    from ..studies.spec import DEFAULT_K
+    from ..control.system import DEFAULT_K
     return {**_base(cfg), "ks": list(cfg.ks), "mismatches": list(cfg.mismatches),
             "seed": cfg.noise_seeds[0], "k": DEFAULT_K, "k_sweep_feedforward": "mechanical",
             "ablation_feedforwards": ["none", "mechanical"], "lipschitz_plant": "rigid"}
@@ -396,33 +360,18 @@ def _operator_units(cfg):
 
 def _operator(ctx: StageContext) -> dict:
     from ..studies.operator import UNSTABLE_RMSE, ablation, k_sweep
-    from ..studies.parallel import run_tasks
-    from ..studies.spec import DEFAULT_K
+    from ..control.system import DEFAULT_K
 
     cfg, s0 = ctx.cfg, ctx.cfg.noise_seeds[0]
-    # the k sweep's runs, then its Lipschitz estimates as tasks of their own (k_sweep computes
-    # them one after the other in this process; the same call, spread over the workers)
     ks = k_sweep(ctx.params, ctx.traj, ks=cfg.ks, mismatches=cfg.mismatches,
-                 feedforward="mechanical", seed=s0, lipschitz=False, n_jobs=ctx.n_jobs,
-                 scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
-    done = len(ks["rows"])
-    pairs = [(r["k"], r["mismatch"]) for r in ks["rows"] if r["k"] > 0]
-    lips = run_tasks(_lipschitz_task, [(ctx.params, k, m, s0) for k, m in pairs],
-                     n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
-                     progress=ctx.sub_progress(done))
-    done += len(pairs)
-    est = dict(zip(pairs, lips))
-    rows, k_crit = [], None
-    for r in ks["rows"]:
-        row = {"k": float(r["k"]), "mismatch": float(r["mismatch"]), "rmse": _flist(r["rmse"]),
-               "saturated_fraction": float(r["saturated_fraction"]), "stable": bool(r["stable"]),
-               "lipschitz": None, "robust": None}
-        e = est.get((r["k"], r["mismatch"]))
-        if e is not None:
-            row["lipschitz"] = _f(e["estimate"])
-            row["robust"] = e["robust"]
-            k_crit = e["k_crit"]
-        rows.append(row)
+                 feedforward="mechanical", seed=s0, n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
+                 progress=ctx.progress, **_gains(ctx))
+    done = len(ks["rows"]) + sum(1 for r in ks["rows"] if r["k"] > 0)
+    k_crit = ks["k_crit"]
+    rows = [{"k": float(r["k"]), "mismatch": float(r["mismatch"]), "rmse": _flist(r["rmse"]),
+             "saturated_fraction": float(r["saturated_fraction"]), "stable": bool(r["stable"]),
+             "lipschitz": _f(r["lipschitz"]) if "lipschitz" in r else None,
+             "robust": r.get("robust")} for r in ks["rows"]]
     for (k, m), run in ks["runs"].items():
         ctx.save_run(f"k{k:g}_x{m:g}", run, k=float(k), mismatch=float(m))
     ab = ablation(ctx.params, ctx.traj, k=DEFAULT_K, mismatches=cfg.mismatches,
@@ -459,7 +408,7 @@ def _beyond_params(cfg):
 
 def _beyond_settings(cfg):
     """Settings of 7b and 7c (on the target trajectory, with the study's gains)."""
-    from ..studies.spec import DEFAULT_K
+    from ..control.system import DEFAULT_K
     return {"params": _beyond_params(cfg).to_dict(), "seed": cfg.beyond_seeds[0],
             "quick": cfg.beyond_quick, "k": DEFAULT_K, **cfg.inputs()}
 
@@ -472,18 +421,14 @@ def _generalisation_settings(cfg):
 
 
 def _generalisation_units(cfg):
-    try:
-        from ..studies import generalisation as beyond
-        n_tests = len(beyond.test_trajectories(_beyond_params(cfg), quick=cfg.beyond_quick))
-        return n_tests * (2 + len(beyond.LEARNERS))
-    except Exception:       # the module may not exist yet: an indeterminate bar
-        return None
+    from ..studies.generalisation import LEARNERS, test_trajectories
+    return len(test_trajectories(_beyond_params(cfg), quick=cfg.beyond_quick)) * (2 + len(LEARNERS))
 
 
 def _generalisation(ctx: StageContext) -> dict:
-    fn = _beyond("generalisation")
+    from ..studies.generalisation import generalisation, summarise_generalisation
     p = _beyond_params(ctx.cfg)
-    res = _call(fn, p, seed=ctx.cfg.beyond_seeds[0], quick=ctx.cfg.beyond_quick,
+    res = generalisation(p, seed=ctx.cfg.beyond_seeds[0], quick=ctx.cfg.beyond_quick,
                 n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
     rows = [{"learner": str(r["learner"]), "features": str(r.get("features", "")),
              "training": str(r.get("training", "")), "gamma": str(r.get("gamma", "")),
@@ -492,14 +437,9 @@ def _generalisation(ctx: StageContext) -> dict:
     for key, run in res.get("runs", {}).items():
         name = "__".join(map(str, key)) if isinstance(key, tuple) else str(key)
         ctx.save_run(f"gen_{name}", run)
-    summary = []
-    try:
-        from ..studies.generalisation import summarise_generalisation
-        summary = [{"learner": s["learner"], "rmse_unseen_mean": _flist(s["rmse_unseen_mean"]),
-                    "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
-                   for s in summarise_generalisation(res)]
-    except ImportError:
-        pass
+    summary = [{"learner": s["learner"], "rmse_unseen_mean": _flist(s["rmse_unseen_mean"]),
+                "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
+               for s in summarise_generalisation(res)]
     tests = [str(t) for t in res.get("test_trajectories", [])]
     ctx.save_figure("fig_generalisation", F.fig_generalisation(rows, tests), paper_figure=None,
                     title="Generalisation to unseen trajectories",
@@ -518,7 +458,7 @@ def _autotune_settings(cfg):
 
 
 def _autotune(ctx: StageContext) -> dict:
-    fn = _beyond("autotune")
+    from ..studies.autotune import autotune
     p = _beyond_params(ctx.cfg)
     seeds = ctx.cfg.beyond_seeds
     if ctx.cfg.beyond_n_modes == ctx.cfg.n_modes:
@@ -526,7 +466,7 @@ def _autotune(ctx: StageContext) -> dict:
     else:                                     # train on data of the arm it is tested on
         from ..studies.training import collect_training_data
         datasets = [collect_training_data(p, ctx.traj, seed=s, **_gains(ctx)) for s in seeds]
-    res = _call(fn, p, ctx.traj, datasets, sweep_C=tuple(ctx.inputs["c_sweep"].data["chosen_C"]),
+    res = autotune(p, ctx.traj, datasets, sweep_C=tuple(ctx.inputs["c_sweep"].data["chosen_C"]),
                 seeds=seeds, quick=ctx.cfg.beyond_quick, n_jobs=ctx.n_jobs,
                 scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
     rows = [{"method": str(r["method"]), "C": _flist(r["C"]),
@@ -550,21 +490,20 @@ def _refinement_settings(cfg):
 
 
 def _refinement(ctx: StageContext) -> dict:
-    from ..studies.spec import DEFAULT_K
-    fn = _beyond("refinement")
+    from ..control.system import DEFAULT_K
+    from ..studies.refinement import refinement
     p = _beyond_params(ctx.cfg)
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
-    res = _call(fn, p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                seed=ctx.cfg.beyond_seeds[0], C=C, n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
-                progress=ctx.progress, **_gains(ctx))
+    res = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
+                     seed=ctx.cfg.beyond_seeds[0], C=C, progress=ctx.progress, **_gains(ctx))
     rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
     for it, run in res.get("runs", {}).items():
         ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
     # the same retraining without the operator loop: the loop's 1/(1 - k) gain acts on the
     # learned part of the logged voltage, and this arm shows the learning without it
-    plain = _call(fn, p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                  seed=ctx.cfg.beyond_seeds[0], C=C, k=None, progress=ctx.progress,
-                  **_gains(ctx))
+    plain = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
+                       seed=ctx.cfg.beyond_seeds[0], C=C, k=None,
+                       progress=ctx.sub_progress(len(rows)), **_gains(ctx))
     rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
                   for r in plain["rows"]]
     ctx.save_figure("fig_refinement", F.fig_refinement(rows, rows_plain, k=DEFAULT_K),

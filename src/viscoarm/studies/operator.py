@@ -14,7 +14,8 @@ import numpy as np
 
 from ..control.lipschitz import lipschitz_estimate
 from .parallel import run_tasks
-from .spec import DEFAULT_K, RunSpec, execute, scale_inertia
+from ..control.system import DEFAULT_K
+from .spec import RunSpec, execute, scale_inertia
 
 #: RMSE [rad] beyond which a run is called unstable (about 5x the PD-only RMSE).
 UNSTABLE_RMSE = 0.1
@@ -39,7 +40,8 @@ def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="me
     "lipschitz", "robust"}], "k_crit": float, "runs": {(k, mismatch): Run}}``; k = 0 is the
     loop without operator compensation. ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the
     viscoelastic feedback gains of every run (``None``: :func:`viscoarm.human.default_gains`);
-    the Lipschitz estimate does not depend on them (it bounds the operator loop alone).
+    the Lipschitz estimate does not depend on them (it bounds the operator loop alone). The
+    Lipschitz estimates run as tasks of their own after the runs (``progress`` counts both).
     """
     specs = []
     for m in mismatches:
@@ -51,20 +53,31 @@ def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="me
                                  label=f"k={k:g}, x{m:g}",
                                  tags={"stage": "k_sweep", "k": k, "mismatch": m}))
     runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
+    pairs = [(spec.tags["k"], spec.tags["mismatch"]) for spec in specs
+             if lipschitz and spec.tags["k"] > 0]
+    shifted = (lambda done: progress(len(specs) + done)) if progress else None
+    ests = run_tasks(_lipschitz_task, [(params, k, m, seed) for k, m in pairs], n_jobs=n_jobs,
+                     scheduler=scheduler, progress=shifted)
+    est = dict(zip(pairs, ests))
     rows, out_runs, k_crit = [], {}, None
     da = params.equipment.da_range
     for spec, run in zip(specs, runs):
         k, m = spec.tags["k"], spec.tags["mismatch"]
         row = {"k": float(k), "mismatch": float(m), **run_verdict(run, da)}
-        if lipschitz and k > 0:
-            est = lipschitz_estimate(params, float(k), mismatch=float(m), plant="rigid",
-                                     seed=seed)
-            row["lipschitz"] = float(est["estimate"])
-            row["robust"] = bool(est["robust"])
-            k_crit = float(est["k_crit"])
+        e = est.get((k, m))
+        if e is not None:
+            row["lipschitz"] = float(e["estimate"])
+            row["robust"] = bool(e["robust"])
+            k_crit = float(e["k_crit"])
         rows.append(row)
         out_runs[(k, m)] = run
     return {"rows": rows, "k_crit": k_crit, "runs": out_runs}
+
+
+def _lipschitz_task(task):
+    """Worker: the Lipschitz estimate of one (k, mismatch) on the rigid arm (picklable)."""
+    params, k, m, seed = task
+    return lipschitz_estimate(params, float(k), mismatch=float(m), plant="rigid", seed=seed)
 
 
 def ablation(params, traj, *, k=DEFAULT_K, mismatches=MISMATCHES, feedforwards=("none", "mechanical"),

@@ -1,6 +1,5 @@
 """The SVR studies of the paper (section 5.2-5.3) and beyond it, as plain functions.
 
-- :func:`train_feedforward`: fit the SVR feedforward on a dataset (paper section 4.2).
 - :func:`c_sweep`: Table 3 / Figure 10, RMSE per link for every C, over several noise seeds.
 - :func:`feedforward_comparison`: Table 4 / Figures 11-13, none vs mechanical vs SVR.
 - :func:`choose_C`: the C per link with the smallest mean RMSE (the paper's rule).
@@ -12,31 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..learning.feedforward import SVRFeedforwardController
-from ..learning.svr import SVRFeedforward, from_dataset
+from ..control.system import DEFAULT_K
+from ..learning.train import DEFAULT_EPSILON, train_feedforward
 from .parallel import run_tasks
-from .spec import DEFAULT_K, RunSpec, execute
+from .spec import RunSpec, execute
 
 #: The paper's C values (section 5.2), in the order of its Table 3.
 PAPER_CS = (100.0, 10.0, 7.0, 1.0, 0.1, 0.05, 0.01)
-#: SVR epsilon [V]. Assumed (REFERENCE.md section 7): the paper tunes only C.
-DEFAULT_EPSILON = 0.01
-
-
-def train_feedforward(ds, *, C=0.1, features: str = "paper", epsilon=DEFAULT_EPSILON,
-                      gamma="paper", residual_params=None):
-    """Fit :class:`SVRFeedforward` on dataset ``ds`` and wrap it as a feedforward member.
-
-    With ``residual_params`` (a Params) the SVR learns the residual over the mechanical model
-    (:mod:`viscoarm.learning.residual`, beyond the paper) instead of the whole voltage.
-    """
-    if residual_params is not None:
-        from ..learning.residual import fit_residual
-        return fit_residual(ds, residual_params, features=features, C=C, epsilon=epsilon,
-                            gamma=gamma)
-    X, y = from_dataset(ds)
-    model = SVRFeedforward(features=features, C=C, epsilon=epsilon, gamma=gamma).fit(X, y)
-    return SVRFeedforwardController(model)
 
 
 def _svr_task(task):

@@ -12,13 +12,8 @@ from dataclasses import dataclass, field
 
 from ..equipment.simulated import SimulatedArm
 from ..params import Params
+from ..control.system import DEFAULT_K
 from ..loop.reference import run_closed_loop
-
-#: Operator design parameter k of the "proposed" control system. Assumed: the paper gives no
-#: value. 0.3 is about half the critical k = 0.68 of the default differentiation filter
-#: (viscoarm.control.operators) and keeps the loop stable with +-30 % inertia mismatch; the
-#: report's k sweep shows the rest of the range.
-DEFAULT_K = 0.3
 
 INERTIAL_FIELDS = ("rho1", "rho2", "m_e", "I_e", "I_s", "J_m", "J_L", "tip_mass")
 
@@ -114,8 +109,3 @@ def execute(spec: RunSpec, *, fast: bool = True):
     dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
     return run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
                            label=spec.label, meta=meta)
-
-
-def execute_rmse(spec: RunSpec) -> list:
-    """RMSE per link [rad] of ``spec`` (a light result for large sweeps)."""
-    return execute(spec).rmse().tolist()
