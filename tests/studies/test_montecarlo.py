@@ -12,7 +12,7 @@ from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.errors import InputFileError, ParameterError
 from viscoarm.loop.reference import run_closed_loop
 from viscoarm.loop.fused import fast_run
-from viscoarm.studies.montecarlo import (StudyConfig, Uncertainty, build_controller,
+from viscoarm.studies.montecarlo import (MonteCarloConfig, Uncertainty, build_controller,
                                              config_from_dict, load_config, parse_controller,
                                              run_study, sample_plant)
 from viscoarm.trajectories import default_trajectory
@@ -154,7 +154,7 @@ def test_summary_and_failures(config, short):
     base = run_study(10, "pd", config=config, seed=0, traj=short)
     worst = base.max_error.max(axis=1)
     limit = float(np.median(worst))                     # about half the runs "diverge"
-    cfg = StudyConfig(**{**config.__dict__, "divergence": limit})
+    cfg = MonteCarloConfig(**{**config.__dict__, "divergence": limit})
     r = run_study(10, "pd", config=cfg, seed=0, traj=short)
     s = r.summary()
     ok = r.outcome == 0
@@ -166,7 +166,7 @@ def test_summary_and_failures(config, short):
     assert len(r.runs()) == 10 and r.runs()[0]["outcome"] in ("ok", "diverged")
     # the integrator used is named, also when the config leaves it to the preset
     assert s["integrator"] == (config.integrator or "rk4")
-    s2 = run_study(2, "pd", config=StudyConfig(**{**config.__dict__, "integrator": None}),
+    s2 = run_study(2, "pd", config=MonteCarloConfig(**{**config.__dict__, "integrator": None}),
                    seed=0, traj=short).summary()
     assert s2["integrator"] == "rk4"
 

@@ -18,7 +18,7 @@ from ..params import Params, assumptions
 def _module_constants(params: Params) -> list[dict]:
     from ..control import operators, system, velocity
     from .. import trajectories
-    from ..studies import operator as operator_study, paper_tables as svr_study
+    from ..studies import operator as operator_study
     from ..human import library, scaling
     from ..learning import dataset, train
 

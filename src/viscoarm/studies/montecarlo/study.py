@@ -1,0 +1,301 @@
+"""The Monte Carlo study: one controller, N drawn plants, the fused loop over chunks of runs."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import ParameterError
+from ...fileio import atomic_write_json, atomic_write_text
+from ...loop.fused import OUTCOMES, ControllerPack, fast_run_many, pack_controller
+from ...params import Params, load_params
+from .config import FEEDBACKS, FEEDFORWARDS, PERCENTILES, MonteCarloConfig, load_config
+from .sampling import sample_plant
+
+# ------------------------------------------------------------------------------- controllers
+def parse_controller(name: str) -> dict:
+    """``"viscoelastic+svr+operator"`` -> ``{"feedback", "feedforward", "operator"}``.
+
+    Syntax: ``FEEDBACK[+FEEDFORWARD][+operator]`` with FEEDBACK in ``pd``, ``viscoelastic`` and
+    FEEDFORWARD in ``mechanical``, ``svr``; ``full`` is ``viscoelastic+svr+operator``.
+    """
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"--controller: expected e.g. 'pd' or 'viscoelastic+mechanical', "
+                             f"got {name!r}")
+    if name == "full":
+        name = "viscoelastic+svr+operator"
+    tokens = name.split("+")
+    if tokens[0] not in FEEDBACKS:
+        raise ParameterError(f"--controller: expected it to start with {' or '.join(FEEDBACKS)}, "
+                             f"got {name!r}")
+    spec = {"feedback": tokens[0], "feedforward": "none", "operator": False}
+    for t in tokens[1:]:
+        if t in FEEDFORWARDS and spec["feedforward"] == "none":
+            spec["feedforward"] = t
+        elif t == "operator" and not spec["operator"]:
+            spec["operator"] = True
+        else:
+            raise ParameterError(f"--controller: expected FEEDBACK[+mechanical|+svr][+operator], "
+                                 f"got {name!r} (token {t!r})")
+    return spec
+
+
+def build_controller(name: str, params: Params, traj, config: MonteCarloConfig | None = None,
+                     model=None):
+    """The :class:`~viscoarm.control.system.ControlSystem` named ``name`` on the nominal
+    ``params`` (:func:`parse_controller`); ``model`` is an SVR model file path or a fitted
+    ``SVRFeedforward`` (needed by ``+svr``)."""
+    from ...control.system import make_controller
+
+    spec = parse_controller(name)
+    config = config or MonteCarloConfig()
+    ff = spec["feedforward"]
+    if ff == "svr":
+        if model is None:
+            raise ParameterError(f"--model: expected an SVR model file for controller {name!r}, "
+                                 "got none")
+        from ...learning.feedforward import SVRFeedforwardController
+        if isinstance(model, (str, Path)):
+            from ...learning.modelfile import load_model
+            model = load_model(model)
+        ff = SVRFeedforwardController(model)
+    kw = {}
+    if spec["operator"]:
+        kw = {"k": float(config.controller["k"]), "structure": config.controller["structure"]}
+        if "fc_diff" in config.controller:
+            kw["fc_diff"] = config.controller["fc_diff"]
+    cs = make_controller(params, traj, feedback=spec["feedback"], feedforward=ff, **kw)
+    cs.label = name
+    return cs
+
+
+# ------------------------------------------------------------------------------- the study
+@dataclass
+class MonteCarloResult:
+    """Per-run results and summary of a study.
+
+    Attributes
+    ----------
+    n : int
+    controller : str
+    seed : int
+    config : MonteCarloConfig
+    columns : list of str
+        Names of the drawn parameters.
+    values : ndarray (n, n_columns)
+        Drawn parameter values (units of each field).
+    noise_seeds : ndarray of int64 (n,)
+    rmse : ndarray (n, 2)
+        RMSE per link [rad] (NaN for blown-up runs).
+    outcome : ndarray of int64 (n,)
+        0 ok, 1 nan, 2 diverged, 3 fault (:data:`~viscoarm.loop.fused.OUTCOMES`).
+    max_error : ndarray (n, 2)
+        max |e| [rad].
+    saturated : ndarray (n,)
+        Fraction of ticks at a current or DA limit [-].
+    nominal_rmse : ndarray (2,)
+        RMSE of the same controller on the nominal plant (seed 0 noise) [rad].
+    wall_time_s : float
+    backend : str
+    integrator : str
+        The simulated arm's integrator actually used (the config's, else the preset's).
+    """
+
+    n: int
+    controller: str
+    seed: int
+    config: MonteCarloConfig
+    columns: list
+    values: np.ndarray
+    noise_seeds: np.ndarray
+    rmse: np.ndarray
+    outcome: np.ndarray
+    max_error: np.ndarray
+    saturated: np.ndarray
+    nominal_rmse: np.ndarray
+    wall_time_s: float = 0.0
+    backend: str = "serial"
+    integrator: str = "rk4"
+
+    def summary(self) -> dict:
+        """RMSE statistics per link over the ok runs [rad], failure counts and rates."""
+        ok = self.outcome == 0
+        r = self.rmse[ok]
+        stats = {}
+        for j in range(2):
+            x = r[:, j]
+            if x.size:
+                s = {"mean": float(np.mean(x)), "std": float(np.std(x, ddof=1)) if x.size > 1
+                     else 0.0, "min": float(np.min(x))}
+                s.update({f"p{p}": float(v) for p, v in zip(PERCENTILES,
+                                                           np.percentile(x, PERCENTILES))})
+                s["max"] = float(np.max(x))
+            else:
+                s = {k: None for k in ("mean", "std", "min", *[f"p{p}" for p in PERCENTILES], "max")}
+            stats[f"link{j + 1}"] = s
+        fails = {OUTCOMES[c]: int(np.sum(self.outcome == c)) for c in OUTCOMES if c != 0}
+        return {"n": int(self.n), "n_ok": int(ok.sum()), "controller": self.controller,
+                "seed": int(self.seed), "preset": self.config.preset,
+                "n_modes": self.config.n_modes, "integrator": self.integrator,
+                "config": self.config.source, "rmse_rad": stats,
+                "nominal_rmse_rad": self.nominal_rmse.tolist(), "failures": fails,
+                "failure_rate": float(1.0 - ok.mean()) if self.n else 0.0,
+                "saturated_mean": float(np.mean(self.saturated)) if self.n else 0.0,
+                "wall_time_s": float(self.wall_time_s),
+                "runs_per_s": float(self.n / self.wall_time_s) if self.wall_time_s > 0 else None,
+                "backend": self.backend}
+
+    def runs(self) -> list[dict]:
+        """One dict per run: index, noise seed, drawn values, RMSE, max error, outcome."""
+        out = []
+        for i in range(self.n):
+            d = {"index": i, "noise_seed": int(self.noise_seeds[i])}
+            d.update({c: float(v) for c, v in zip(self.columns, self.values[i])})
+            d.update({"rmse1": float(self.rmse[i, 0]), "rmse2": float(self.rmse[i, 1]),
+                      "max_error1": float(self.max_error[i, 0]),
+                      "max_error2": float(self.max_error[i, 1]),
+                      "saturated": float(self.saturated[i]),
+                      "outcome": OUTCOMES[int(self.outcome[i])]})
+            out.append(d)
+        return out
+
+    def save(self, path) -> Path:
+        """Write the study atomically: ``.json`` (summary + runs) or ``.csv`` (one row per run,
+        with a ``NAME.summary.json`` beside it)."""
+        path = Path(path)
+        if path.suffix == ".csv":
+            rows = self.runs()
+            keys = list(rows[0]) if rows else ["index"]
+            lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
+            atomic_write_text(path, "\n".join(lines) + "\n")
+            atomic_write_json(path.with_suffix(".summary.json"), self.summary())
+        elif path.suffix == ".json":
+            atomic_write_json(path, {"summary": self.summary(), "runs": self.runs()})
+        else:
+            raise ParameterError(f"--out: expected a .json or .csv file name, got {str(path)!r}")
+        return path
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    nominal: Params
+    config: MonteCarloConfig
+    seed: int
+    start: int
+    stop: int
+    controller: ControllerPack
+    traj: object
+
+
+def _run_chunk(chunk: _Chunk):
+    """Worker task: sample runs ``start..stop-1`` and run them in one compiled batch."""
+    drawn = [sample_plant(chunk.nominal, chunk.config, chunk.seed, i)
+             for i in range(chunk.start, chunk.stop)]
+    plants = [d[0] for d in drawn]
+    seeds = [d[1] for d in drawn]
+    res = fast_run_many(plants, chunk.controller, chunk.traj, seeds, n_modes=chunk.config.n_modes,
+                        integrator=chunk.config.integrator, divergence=chunk.config.divergence)
+    values = (np.stack([d[2] for d in drawn]) if drawn
+              else np.zeros((0, len(chunk.config.columns()))))
+    return chunk.start, values, np.asarray(seeds, np.int64), res
+
+
+def _chunks(n: int, workers: int, chunk_size: int | None) -> list[tuple[int, int]]:
+    if chunk_size is None:
+        chunk_size = max(1, min(250, math.ceil(n / max(1, 4 * workers))))
+    return [(s, min(n, s + chunk_size)) for s in range(0, n, chunk_size)]
+
+
+def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloConfig | str | None = None,
+              seed: int = 0, workers: int = 1, scheduler=None, model=None,
+              chunk_size: int | None = None, progress=None, traj=None) -> MonteCarloResult:
+    """Run a Monte Carlo robustness study.
+
+    Parameters
+    ----------
+    n : int
+        Number of runs (>= 1).
+    controller : str
+        :func:`parse_controller` syntax (``pd``, ``viscoelastic``, ``viscoelastic+mechanical``,
+        ``viscoelastic+operator``, ``viscoelastic+svr+operator`` = ``full``, ...).
+    config : MonteCarloConfig or path, optional
+        Distributions and study settings (default: the shipped file).
+    seed : int
+        Study seed (>= 0).
+    workers : int
+        Local worker processes (joblib) when no scheduler is given; 1 = in this process.
+    scheduler : str or distributed.Client, optional
+        Dask scheduler address (``tcp://host:8786``) or client: chunks go to that cluster.
+    model : path or SVRFeedforward, optional
+        SVR model for ``+svr`` controllers.
+    chunk_size : int, optional
+        Runs per task (default: about four tasks per worker, at most 250).
+    progress : callable, optional
+        ``progress(done_runs, n)`` after each finished chunk.
+    traj : Trajectory, optional
+        Reference (default ``default_trajectory`` of the nominal parameters).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ParameterError(f"--n: expected a number of runs >= 1, got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"--seed: expected an integer >= 0, got {seed!r}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ParameterError(f"--workers: expected an integer >= 1, got {workers!r}")
+    if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+        raise ParameterError(f"chunk_size: expected an integer >= 1, got {chunk_size!r}")
+    if not isinstance(config, MonteCarloConfig):
+        config = load_config(config)
+    nominal = load_params(config.preset)
+    if traj is None:
+        from ...trajectories import default_trajectory
+        traj = default_trajectory(nominal)
+    cs = build_controller(controller, nominal, traj, config, model)
+    pack = pack_controller(cs, traj, describe=False)
+    t0 = time.perf_counter()
+    bounds = _chunks(int(n), int(workers), chunk_size)
+    tasks = [_Chunk(nominal, config, int(seed), a, b, pack, traj) for a, b in bounds]
+    done = [0]
+
+    def tick(k_runs):
+        done[0] += k_runs
+        if progress:
+            progress(done[0], int(n))
+
+    if scheduler is not None:
+        from ..parallel import run_tasks
+        size = bounds[0][1] - bounds[0][0]
+
+        def dask_progress(i):          # i tasks finished (in completion order)
+            tick(min(int(n), i * size) - done[0])
+        results = run_tasks(_run_chunk, tasks, scheduler=scheduler, progress=dask_progress)
+        backend = "dask"
+    elif workers == 1:
+        results = []
+        for t in tasks:
+            results.append(_run_chunk(t))
+            tick(t.stop - t.start)
+        backend = "serial"
+    else:
+        from joblib import Parallel, delayed
+        results = []
+        for r in Parallel(n_jobs=int(workers), return_as="generator")(
+                delayed(_run_chunk)(t) for t in tasks):
+            results.append(r)
+            tick(len(r[2]))
+        backend = f"joblib ({workers} workers)"
+    results.sort(key=lambda r: r[0])
+    wall = time.perf_counter() - t0
+    values = np.concatenate([r[1] for r in results])
+    seeds = np.concatenate([r[2] for r in results])
+    cat = lambda name: np.concatenate([getattr(r[3], name) for r in results])  # noqa: E731
+    nom = fast_run_many([nominal], pack, traj, [0], n_modes=config.n_modes,
+                        integrator=config.integrator, divergence=config.divergence)
+    return MonteCarloResult(n=int(n), controller=controller, seed=int(seed), config=config,
+                            columns=config.columns(), values=values, noise_seeds=seeds,
+                            rmse=cat("rmse"), outcome=cat("outcome"), max_error=cat("max_error"),
+                            saturated=cat("saturated"), nominal_rmse=nom.rmse[0],
+                            wall_time_s=wall, backend=backend,
+                            integrator=config.integrator or nominal.equipment.integrator)
