@@ -1271,7 +1271,7 @@ def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, se
                                                                   version, magic):
     """Packets with a valid CRC but any header and field values (random bytes rarely get past
     the CRC, these do): decode exactly the fields, or raise PacketError (one line)."""
-    udp = importlib.import_module("viscoarm.equipment.udp")
+    udp = importlib.import_module("viscoarm.equipment.packets")
     req = _crc_packet("<4sBBHIIdd", magic, version, typ, flags, seq, arg, x0, x1)
     t = x0
     rep = _crc_packet("<4sBBHIIdii", magic, version, typ, flags, seq, arg, t, *c)
@@ -1317,7 +1317,7 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
     """Garbage, unknown types, NaN/inf/huge values, requests from a second host, in any order:
     ``handle`` answers or drops, never raises, and every answer is encodable; afterwards the
     device still says HELLO and accepts a RESET."""
-    udp = importlib.import_module("viscoarm.equipment.udp")
+    udp = importlib.import_module("viscoarm.equipment.packets")
     for i, op in enumerate(ops):
         if op[0] == "raw":
             data, addr = op[1], ("127.0.0.1", 5000)
@@ -1339,7 +1339,8 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
 def test_garbage_datagrams_do_not_stop_a_serving_device():
     """Over a real loopback socket: 300 malformed datagrams, then a client still connects."""
     ds = importlib.import_module("viscoarm.equipment.device_server")
-    udp = importlib.import_module("viscoarm.equipment.udp")
+    udp = importlib.import_module("viscoarm.equipment.packets")
+    client = importlib.import_module("viscoarm.equipment.udp")
     from viscoarm.equipment.simulated import SimulatedArm
     arm = SimulatedArm(P.replace(**{"arm.n_modes": 0}), seed=0)
     server = ds.DeviceServer(arm, host="127.0.0.1", port=0, clock="lockstep").start()
@@ -1350,7 +1351,7 @@ def test_garbage_datagrams_do_not_stop_a_serving_device():
                 n = int(rng.integers(0, 80)) if k % 3 else udp.PACKET_SIZE
                 s.sendto(rng.integers(0, 256, n, dtype=np.uint8).tobytes(),
                          ("127.0.0.1", server.port))
-        dev = udp.UdpEquipment(server.url, timeout=0.2, retries=3,
+        dev = client.UdpEquipment(server.url, timeout=0.2, retries=3,
                                counts_per_rev=P.equipment.encoder_counts)
         try:
             reading = dev.reset(q0=(0.5, 1.5), seed=1)

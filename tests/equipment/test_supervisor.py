@@ -7,7 +7,8 @@ import pytest
 from viscoarm.equipment.protocol import STATUS_CURRENT_LIMIT, STATUS_DEVICE_FAULT, Reading
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.supervisor import SafetyLimits, SafetySupervisor
-from viscoarm.equipment.udp import STATUS_NOT_HOMED, STATUS_WATCHDOG, LinkTimeout
+from viscoarm.equipment.protocol import STATUS_NOT_HOMED, STATUS_WATCHDOG
+from viscoarm.equipment.udp import LinkTimeout
 from viscoarm.errors import ParameterError, SafetyFault
 from viscoarm.loop.reference import run_closed_loop
 from viscoarm.trajectories import default_trajectory

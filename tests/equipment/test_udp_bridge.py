@@ -11,11 +11,12 @@ from hypothesis import strategies as st
 
 from viscoarm.equipment.device_server import DeviceServer
 from viscoarm.equipment.simulated import SimulatedArm
-from viscoarm.equipment.udp import (ERR_BAD_VALUE, ERR_NOT_OWNER, ERR_NOT_RESET, ERR_UNSUPPORTED,
-                                    REP_ERROR, REP_HELLO, REQ_ADVANCE, REQ_HELLO,
-                                    REQ_READ, REQ_RESET, REQ_WRITE, STATUS_WATCHDOG, DeviceError,
-                                    LinkError, LinkTimeout, Reply, Request, UdpEquipment,
-                                    decode_reply, encode_reply, encode_request)
+from viscoarm.equipment.packets import (ERR_BAD_VALUE, ERR_NOT_OWNER, ERR_NOT_RESET,
+                                        ERR_UNSUPPORTED, REP_ERROR, REP_HELLO, REQ_ADVANCE,
+                                        REQ_HELLO, REQ_READ, REQ_RESET, REQ_WRITE, Reply, Request,
+                                        decode_reply, encode_reply, encode_request)
+from viscoarm.equipment.protocol import STATUS_WATCHDOG
+from viscoarm.equipment.udp import DeviceError, LinkError, LinkTimeout, UdpEquipment
 from viscoarm.errors import ParameterError
 from viscoarm.loop.reference import run_closed_loop
 from viscoarm.trajectories import Q_START, reach
@@ -233,7 +234,7 @@ class GarbageDevice:
                 data, addr = self.sock.recvfrom(512)
             except (socket.timeout, OSError):
                 continue
-            from viscoarm.equipment.udp import decode_request
+            from viscoarm.equipment.packets import decode_request
             req = decode_request(data)
             for g in self.garbage:
                 self.sock.sendto(g, addr)

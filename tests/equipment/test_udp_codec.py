@@ -7,10 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from viscoarm.equipment import udp
-from viscoarm.equipment.udp import (PACKET_SIZE, REP_STATE, REQ_HELLO, REQ_WRITE, PacketError,
-                                    Reply, Request, decode_reply, decode_request, encode_reply,
-                                    encode_request, parse_device_url)
+from viscoarm.equipment import packets as udp
+from viscoarm.equipment.packets import (PACKET_SIZE, REP_STATE, REQ_HELLO, REQ_WRITE, PacketError,
+                                        Reply, Request, decode_reply, decode_request,
+                                        encode_reply, encode_request)
+from viscoarm.equipment.udp import parse_device_url
 from viscoarm.errors import ParameterError, ViscoarmError
 
 

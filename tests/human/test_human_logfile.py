@@ -107,7 +107,6 @@ def test_parse_inertia():
 def test_save_is_atomic_on_failure(tmp_path, log, monkeypatch):
     path = tmp_path / "run.csv"
     path.write_text("old\n")
-    import viscoarm.human.logfile as lf
 
     def boom(src, dst):
         raise OSError("disk full")

@@ -37,11 +37,12 @@ import numpy as np
 
 from ..errors import ParameterError, ViscoarmError
 from .faults import FaultyEquipment, TransportFaults, split_faults
-from .udp import (CAP_LOCKSTEP, ERR_BAD_VALUE, ERR_DEVICE, ERR_NOT_OWNER, ERR_NOT_RESET,
-                  ERR_UNSUPPORTED, FLAG_Q0, FLAG_SEED, I32_MAX, I32_MIN, REP_ACK, REP_ERROR,
-                  REP_HELLO, REP_STATE, REQ_ADVANCE, REQ_HELLO, REQ_READ, REQ_RESET, REQ_WRITE,
-                  STATUS_NOT_HOMED, STATUS_WATCHDOG, PacketError, Reply, decode_request,
-                  encode_reply, is_loopback)
+from .packets import (CAP_LOCKSTEP, ERR_BAD_VALUE, ERR_DEVICE, ERR_NOT_OWNER, ERR_NOT_RESET,
+                      ERR_UNSUPPORTED, FLAG_Q0, FLAG_SEED, I32_MAX, I32_MIN, REP_ACK, REP_ERROR,
+                      REP_HELLO, REP_STATE, REQ_ADVANCE, REQ_HELLO, REQ_READ, REQ_RESET,
+                      REQ_WRITE, PacketError, Reply, decode_request, encode_reply)
+from .protocol import STATUS_NOT_HOMED, STATUS_WATCHDOG
+from .udp import is_loopback
 
 CLOCKS = ("wall", "lockstep")
 

@@ -28,6 +28,8 @@ STATUS_OK = 0
 STATUS_CURRENT_LIMIT = 1 << 0   # servo amplifier at its current limit
 STATUS_DA_SATURATED = 1 << 1    # command beyond the DA range
 STATUS_DEVICE_FAULT = 1 << 2    # device-side fault (e.g. emergency stop)
+STATUS_WATCHDOG = 1 << 3        # device watchdog zeroed the outputs (latched until RESET)
+STATUS_NOT_HOMED = 1 << 4       # no RESET yet: outputs disabled, counts meaningless
 
 
 @dataclass

@@ -44,8 +44,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import ParameterError, SafetyFault
-from .protocol import STATUS_CURRENT_LIMIT, STATUS_DEVICE_FAULT, counts_to_angle
-from .udp import STATUS_NOT_HOMED, STATUS_WATCHDOG, LinkError
+from .protocol import (STATUS_CURRENT_LIMIT, STATUS_DEVICE_FAULT, STATUS_NOT_HOMED,
+                       STATUS_WATCHDOG, counts_to_angle)
+from .udp import LinkError
 # link events that end a run at once (kind -> fault kind)
 _LINK_FAULTS = {"duplicate": "duplicate", "out_of_order": "out_of_order", "unexpected": "link",
                 "malformed": "link", "retransmit": "link"}

@@ -72,7 +72,7 @@ def plot_stiffness_ellipses(q_path, R, params, ax=None, n: int = 7, scale: float
     if show_arm:
         a = params_lengths(params)
         for i, style in ((0, "-"), (len(q_path) - 1, "--")):
-            t1, t12 = q_path[i, 0], q_path[i, 0] + q_path[i, 1]
+            t1 = q_path[i, 0]
             elbow = (a[0] * np.cos(t1), a[0] * np.sin(t1))
             ax.plot([0, elbow[0], hand[i, 0]], [0, elbow[1], hand[i, 1]], style, color="0.6",
                     lw=2, label="arm (start)" if i == 0 else "arm (end)")
