@@ -85,7 +85,9 @@ class Reached(Exception):
 
 #: (module, attribute) of the expensive steps every command reaches only after validation:
 #: simulations, training, serving, the Monte Carlo runs, each benchmark, the reproduce stages.
-EXPENSIVE = [("viscoarm.loop.reference", "run_closed_loop"),
+EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
+             ("viscoarm.loop.fused", "fast_run"),
+             ("viscoarm.loop.reference", "run_closed_loop"),
              ("viscoarm.studies.training", "collect_training_data"),
              ("viscoarm.loop.realtime", "run_realtime"),
              ("viscoarm.human", "simulate_perturbation"),
@@ -942,7 +944,7 @@ def test_trajectory_csv_fuzz(capfd, tripwire, tmp_path, case):
     if traj is None:
         assert_error(code, out, err, "trajectory")
     else:
-        assert code == "reached viscoarm.loop.reference.run_closed_loop", (code, err)
+        assert code == "reached viscoarm.loop.engine.simulate", (code, err)
 
 
 @FAST
@@ -1080,7 +1082,7 @@ def test_parameter_file_fuzz(capfd, tripwire, tmp_path, changes, with_base):
     code, out, err = call(capfd, ["run", "--preset", f])
     if params is None:
         assert_error(code, out, err, "p.toml")
-    elif code != "reached viscoarm.loop.reference.run_closed_loop":
+    elif code != "reached viscoarm.loop.engine.simulate":
         assert_error(code, out, err)     # e.g. the default reach outside the file's limits
 
 

@@ -41,40 +41,6 @@ def _k(text: str):
     return k
 
 
-def _blow_up(params, tick: int | None, dt: float) -> ParameterError:
-    where = "during the run" if tick is None else f"at tick {tick} (t = {tick * dt:.3f} s)"
-    return ParameterError(f"--preset {params.name}: expected an arm the simulation can "
-                          f"integrate, got a state that blew up (non-finite or |x| > 1e6) "
-                          f"{where}; nothing written")
-
-
-def _simulate(params, ctrl, traj, seed, modes, integrator):
-    """The simulated run (reference path for rk4, fused loop for ros2); a blown-up simulated
-    state (extreme but individually valid preset values) is a one-line error, exit 2."""
-    from ..equipment.simulated import SimulatedArm
-    from ..loop.reference import run_closed_loop
-
-    dt = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else params.sample_time
-    if integrator == "ros2":
-        from ..loop.fused import fast_run
-        run = fast_run(params, ctrl, traj, seed=seed, n_modes=modes, integrator="ros2",
-                       label=ctrl.label)
-        for f in run.faults:
-            if f["kind"] == "state blow-up":
-                raise _blow_up(params, f["tick"], dt)
-        return run
-    try:
-        with np.errstate(all="ignore"):      # judged below from the state itself
-            run = run_closed_loop(SimulatedArm(params, seed=seed, n_modes=modes), ctrl, traj,
-                                  params=params, seed=seed, label=ctrl.label)
-    except (ZeroDivisionError, FloatingPointError, OverflowError):
-        raise _blow_up(params, None, dt) from None
-    bad = ~(np.abs(run.q_true) < 1e6).all(axis=1)
-    if bad.any():
-        raise _blow_up(params, int(np.argmax(bad)), dt)
-    return run
-
-
 @cli.command("run")
 @click.option("--feedforward", type=click.Choice(["none", "mechanical", "svr"]), default="none",
               show_default=True, help="Feedforward member (svr needs --model).")
@@ -93,9 +59,9 @@ def _simulate(params, ctrl, traj, seed, modes, integrator):
               help="Assumed modes of link 2 (default: the preset's).")
 @click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
               help="Simulated arm's integrator (default: the preset's equipment.integrator, "
-                   "rk4 in the shipped ones). rk4: the reference path (runner + SimulatedArm); "
-                   "ros2: the fused compiled loop with ROS2 at max_step, the fast path for the "
-                   "flexible arm (n_modes >= 1; its accuracy: viscoarm.loop.fused).")
+                   "rk4 in the shipped ones): rk4, the reference, or ros2, the fast one for the "
+                   "flexible arm (n_modes >= 1; its accuracy: viscoarm.loop.fused). The run "
+                   "goes through viscoarm.simulate (the fused compiled loop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
@@ -139,10 +105,13 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
                           else "run.ticks.jsonl")
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
     else:
+        from ..loop.engine import SimulationBlowUp, simulate
         integrator = integrator or params.equipment.integrator
-        # the simulated arm (and the run's record of its parameters) use that integrator
-        plant = params.replace(**{"equipment.integrator": integrator})
-        run = _simulate(plant, ctrl, traj, seed, modes, integrator)
+        try:
+            run = simulate(params, ctrl, traj, integrator=integrator, seed=seed, n_modes=modes,
+                           label=ctrl.label)
+        except SimulationBlowUp as exc:     # extreme but individually valid preset values
+            raise ParameterError(f"--{exc}") from None
     if out_path is not None:
         run.save(out_path)
     result = {"rmse": run.rmse().tolist(), "metrics": run.metrics(), "controller": ctrl.label,

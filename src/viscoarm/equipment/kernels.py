@@ -138,7 +138,7 @@ def _deriv_into(x, tau_m, fric, c, dof, out, B, rhs, L, y):
 
 
 @njit(cache=True)
-def _rk4_inplace(y, tau_m, fric, c, h, nsub, tmp, k1, k2, k3, k4, B, rhs, L, wk, limit):
+def rk4_inplace(y, tau_m, fric, c, h, nsub, tmp, k1, k2, k3, k4, B, rhs, L, wk, limit):
     """``nsub`` classical RK4 steps of ``h`` [s] on ``y`` in place, workspace given.
 
     Stops early (returns False) when a state component leaves |x| < ``limit`` (``np.inf``:
@@ -174,7 +174,7 @@ def rk4_advance(x, tau_m, fric, c, h, nsub):
     m = x.shape[0]
     dof = m // 2
     y = x.copy()
-    _rk4_inplace(y, tau_m, fric, c, h, nsub, np.empty(m), np.empty(m), np.empty(m), np.empty(m),
+    rk4_inplace(y, tau_m, fric, c, h, nsub, np.empty(m), np.empty(m), np.empty(m), np.empty(m),
                  np.empty(m), np.zeros((dof, dof)), np.zeros(dof), np.zeros((dof, dof)),
                  np.zeros(dof), np.inf)
     return y

@@ -231,7 +231,8 @@ class MujocoArm:
         return Reading(t=self.t, counts=counts, status=self.status, info=info)
 
     def close(self) -> None:
-        """Nothing to release (the model is freed with the object)."""
+        """Zero the outputs (the model is freed with the object)."""
+        self.write(np.zeros(2))
 
     # -- diagnostics ---------------------------------------------------------------------------
     @property

@@ -102,4 +102,5 @@ class NominalPlantEquipment:
                              "tau": self._tau.copy()})
 
     def close(self) -> None:
-        """Nothing to release."""
+        """Zero the outputs (nothing to release)."""
+        self.write(np.zeros(2))

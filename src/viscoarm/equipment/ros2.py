@@ -17,10 +17,10 @@ from numba import njit
 from .kernels import _deriv_into
 
 # gamma = 1 + 1/sqrt(2): the L-stable choice of ROS2
-_ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 
 # a run is stopped (and flagged) when a state component exceeds this magnitude
-_BLOWUP = 1e6
+BLOWUP = 1e6
 
 
 # ----------------------------------------------------------------------------------- linear algebra
@@ -71,7 +71,7 @@ def lu_solve(A, piv, b):
 
 
 @njit(cache=True)
-def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, piv, B, rhs, L, wk):
+def ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, piv, B, rhs, L, wk):
     """``nsub`` steps of ``h`` of the ROS2 Rosenbrock-W method in place (any number of modes).
 
     ``W = I - gamma h J`` with ``J`` the finite-difference Jacobian at the start of the call of
@@ -84,7 +84,7 @@ def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, pi
     """
     m = y.shape[0]
     dof = m // 2
-    g = _ROS2_GAMMA
+    g = ROS2_GAMMA
     _deriv_into(y, tau_m, fric_j, c, dof, f0, B, rhs, L, wk)
     for j in range(m):
         d = 1e-7 * (1.0 + abs(y[j]))
@@ -108,7 +108,7 @@ def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, pi
         ok = True
         for i in range(m):
             y[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
-            if not abs(y[i]) < _BLOWUP:
+            if not abs(y[i]) < BLOWUP:
                 ok = False
         if not ok:
             return False
@@ -117,11 +117,11 @@ def _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, tmp, f0, f1, k1, k2, W, pi
 
 @njit(cache=True)
 def ros2_advance(x, tau_m, fric, fric_j, c, h, nsub):
-    """Allocating wrapper of :func:`_ros2_inplace` (tests): new state after ``nsub`` steps."""
+    """Allocating wrapper of :func:`ros2_inplace` (tests): new state after ``nsub`` steps."""
     m = x.shape[0]
     dof = m // 2
     y = x.copy()
-    _ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, np.empty(m), np.empty(m), np.empty(m),
+    ros2_inplace(y, tau_m, fric, fric_j, c, h, nsub, np.empty(m), np.empty(m), np.empty(m),
                   np.empty(m), np.empty(m), np.empty((m, m)), np.empty(m, np.int64),
                   np.zeros((dof, dof)), np.zeros(dof), np.zeros((dof, dof)), np.zeros(dof))
     return y

@@ -32,7 +32,7 @@ from ..errors import ParameterError
 from ..params import INTEGRATORS, Params
 from . import chain
 from .kernels import rk4_advance
-from .ros2 import _ROS2_GAMMA, ros2_advance
+from .ros2 import ROS2_GAMMA, ros2_advance
 from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading, check_q0
 
 
@@ -195,7 +195,8 @@ class SimulatedArm:
         return Reading(t=self.t, counts=counts, status=self.status, info=info)
 
     def close(self) -> None:
-        """Nothing to release for the simulation."""
+        """Zero the outputs, as a real device does when its host lets go (nothing to release)."""
+        self.write(np.zeros(2))
 
     # -- reference integrator -----------------------------------------------------------------
     def _deriv_reference(self, x, coulomb: bool = True):
@@ -218,7 +219,7 @@ class SimulatedArm:
             xp = x.copy()
             xp[j] += d
             J[:, j] = (self._deriv_reference(xp, coulomb=False) - f0) / d
-        W = np.eye(m) - _ROS2_GAMMA * h * J
+        W = np.eye(m) - ROS2_GAMMA * h * J
         y = x.copy()
         for _ in range(nsub):
             k1 = np.linalg.solve(W, self._deriv_reference(y))

@@ -27,8 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ..equipment.kernels import _rk4_inplace
-from ..equipment.ros2 import _BLOWUP, _ROS2_GAMMA, _ros2_inplace
+from ..equipment.kernels import rk4_inplace
+from ..equipment.ros2 import BLOWUP, ROS2_GAMMA, ros2_inplace
 
 INTEGRATOR_CODES = {"rk4": 0, "ros2": 1}
 OPERATOR_CODES = {None: 0, "coprime": 1, "observer": 2, "both": 3}
@@ -55,7 +55,7 @@ def _rigid_accel(th2, t1d, t2d, tau0, tau1, a11, b11, J2a, LS):
 @njit(cache=True)
 def _rk4_rigid_inplace(y, tau_m, fric, c, h, nsub):
     """``nsub`` RK4 steps of the rigid arm (dof 2) in place, scalar code: the same numbers as
-    :func:`_rk4_inplace` (bit for bit, tested) at a third of the cost."""
+    :func:`rk4_inplace` (bit for bit, tested) at a third of the cost."""
     hub1, J2a, m2L1sq, L1, S2 = c[1], c[2], c[3], c[4], c[5]
     a11 = hub1 + J2a + m2L1sq
     b11 = 2.0 * L1 * S2
@@ -146,7 +146,7 @@ def _flex1_accel(th2, dl, t1d, t2d, dld, T0, T1, c):
 @njit(cache=True)
 def _rk4_flex1_inplace(y, tau_m, fric, c, h, nsub):
     """``nsub`` RK4 steps of the one-mode arm (dof 3) in place, scalar code: the same numbers
-    as :func:`_rk4_inplace` (bit for bit, tested) at about a quarter of the cost. Returns False
+    as :func:`rk4_inplace` (bit for bit, tested) at about a quarter of the cost. Returns False
     (stopped) when a state component leaves |x| < 1e6."""
     B1, B2, F1, F2, vc = fric[0], fric[1], fric[2], fric[3], fric[4]
     T0, T1 = tau_m[0], tau_m[1]
@@ -186,8 +186,8 @@ def _rk4_flex1_inplace(y, tau_m, fric, c, h, nsub):
         x3 = x3 + (h / 6.0) * (k13 + 2.0 * k23 + 2.0 * k33 + k43)
         x4 = x4 + (h / 6.0) * (k14 + 2.0 * k24 + 2.0 * k34 + k44)
         x5 = x5 + (h / 6.0) * (k15 + 2.0 * k25 + 2.0 * k35 + k45)
-        if not (abs(x0) < _BLOWUP and abs(x1) < _BLOWUP and abs(x2) < _BLOWUP
-                and abs(x3) < _BLOWUP and abs(x4) < _BLOWUP and abs(x5) < _BLOWUP):
+        if not (abs(x0) < BLOWUP and abs(x1) < BLOWUP and abs(x2) < BLOWUP
+                and abs(x3) < BLOWUP and abs(x4) < BLOWUP and abs(x5) < BLOWUP):
             ok = False
             break
     y[0] = x0
@@ -209,17 +209,17 @@ def _flex1_accel_f(th2, dl, w1, w2, wd, T0, T1, fr, c):
 
 @njit(cache=True)
 def _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, nsub):
-    """:func:`_ros2_inplace` for the one-mode arm (dof 3), scalar code with the structure of the
+    """:func:`ros2_inplace` for the one-mode arm (dof 3), scalar code with the structure of the
     Jacobian used: ``J = [[0, I], [Aq, Av]]`` (the kinematic rows are exact, and the dynamics do
     not depend on theta1, so ``Aq[:, 0] = 0``), so that ``W k = f`` reduces to the 3x3 system
     ``(I - g h Av - (g h)^2 Aq) k_v = f_v + g h Aq f_q``, ``k_q = f_q + g h k_v``.
 
-    Acceleration columns of J by the same finite differences as :func:`_ros2_inplace` (5 instead
+    Acceleration columns of J by the same finite differences as :func:`ros2_inplace` (5 instead
     of 6 evaluations); equal to it up to the finite-difference rounding of the generic kernel's
     kinematic rows (~2e-12 at h = 1 ms, ~2e-9 for one 10 ms step; tests). Returns False
     (stopped) when a state component leaves |x| < 1e6.
     """
-    gh = _ROS2_GAMMA * h
+    gh = ROS2_GAMMA * h
     T0, T1 = tau_m[0], tau_m[1]
     x0, x1, x2, x3, x4, x5 = y[0], y[1], y[2], y[3], y[4], y[5]
     # ---- Jacobian of the accelerations (viscous friction only) at the start of the call ----
@@ -301,8 +301,8 @@ def _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, nsub):
         x3 = x3 + 1.5 * h * k13 + 0.5 * h * k23
         x4 = x4 + 1.5 * h * k14 + 0.5 * h * k24
         x5 = x5 + 1.5 * h * k15 + 0.5 * h * k25
-        if not (abs(x0) < _BLOWUP and abs(x1) < _BLOWUP and abs(x2) < _BLOWUP
-                and abs(x3) < _BLOWUP and abs(x4) < _BLOWUP and abs(x5) < _BLOWUP):
+        if not (abs(x0) < BLOWUP and abs(x1) < BLOWUP and abs(x2) < BLOWUP
+                and abs(x3) < BLOWUP and abs(x4) < BLOWUP and abs(x5) < BLOWUP):
             ok = False
             break
     y[0] = x0
@@ -517,18 +517,18 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
             elif integ == 0 and dof == 3:
                 _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
             elif integ == 0:
-                _rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk,
-                             _BLOWUP)
+                rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk,
+                             BLOWUP)
             elif dof == 3:
                 _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, ns)
             else:
-                _ros2_inplace(y, tau_m, fric, fric_j, c, h, ns, tmp, k1, k2, k3, k4, W, piv,
+                ros2_inplace(y, tau_m, fric, fric_j, c, h, ns, tmp, k1, k2, k3, k4, W, piv,
                               B, rhs, L, wk)
             t_dev = t_next
         done = k + 1
         bad = False
         for i in range(m):
-            if not (abs(y[i]) < _BLOWUP):
+            if not (abs(y[i]) < BLOWUP):
                 bad = True
         if bad:
             flag = 1

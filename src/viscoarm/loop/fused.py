@@ -67,16 +67,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from .. import __version__
 from ..control.feedback import ViscoelasticFeedback, chain_gain
 from ..control.operators import OperatorCompensator
 from ..control.velocity import VelocityEstimator
-from ..dynamics.rigid import forward_kinematics
 from ..equipment.protocol import check_q0
 from ..equipment.simulated import SimulatedArm, check_integrator
 from ..errors import ParameterError
 from ..params import INTEGRATORS, Params  # noqa: F401 (INTEGRATORS: re-exported)
 from . import _kernel as K
+from .recorder import Recorder, run_meta, runner_dt
 from .run import Run
 
 assert set(K.INTEGRATOR_CODES) == set(INTEGRATORS)      # one kernel code per integrator
@@ -205,6 +204,27 @@ class ControllerPack:
     description: dict | None
 
 
+def unsupported(controller) -> str | None:
+    """Why the fused loop cannot run ``controller`` (a one-line reason), or None if it can:
+    a :class:`~viscoarm.control.system.ControlSystem` with a 2x2 feedback, the plain velocity
+    estimator and no operator or the :class:`OperatorCompensator` (module docstring)."""
+    for attr in ("params", "feedback", "feedforward", "velocity", "volt_limit"):
+        if not hasattr(controller, attr):
+            return ("controller: expected a viscoarm.control.system.ControlSystem, "
+                    f"got {type(controller).__name__} (no attribute {attr!r})")
+    fb, vel, op = controller.feedback, controller.velocity, getattr(controller, "operator", None)
+    if not isinstance(fb, ViscoelasticFeedback):
+        return ("controller.feedback: expected ViscoelasticFeedback or PDFeedback for the fused "
+                f"loop, got {type(fb).__name__}")
+    if type(vel) is not VelocityEstimator:
+        return ("controller.velocity: expected VelocityEstimator for the fused loop, "
+                f"got {type(vel).__name__}")
+    if op is not None and type(op) is not OperatorCompensator:
+        return ("controller.operator: expected None or OperatorCompensator for the fused loop, "
+                f"got {type(op).__name__}")
+    return None
+
+
 def pack_controller(controller, traj, *, describe: bool = True) -> ControllerPack:
     """Pack ``controller`` (a ControlSystem) for ``traj``: gains, estimator, operator filters and
     the feedforward plan ``controller.feedforward.plan(traj)`` [V] (n, 2).
@@ -216,20 +236,10 @@ def pack_controller(controller, traj, *, describe: bool = True) -> ControllerPac
             raise ParameterError(f"controller: expected a pack for {len(traj.t)} ticks, got one "
                                  f"for {controller.plan.shape[0]}")
         return controller
-    for attr in ("params", "feedback", "feedforward", "velocity", "volt_limit"):
-        if not hasattr(controller, attr):
-            raise ParameterError("controller: expected a viscoarm.control.system.ControlSystem, "
-                                 f"got {type(controller).__name__} (no attribute {attr!r})")
+    reason = unsupported(controller)
+    if reason is not None:
+        raise ParameterError(reason)
     fb, vel, op = controller.feedback, controller.velocity, getattr(controller, "operator", None)
-    if not isinstance(fb, ViscoelasticFeedback):
-        raise ParameterError("controller.feedback: expected ViscoelasticFeedback or PDFeedback "
-                             f"for the fused loop, got {type(fb).__name__}")
-    if type(vel) is not VelocityEstimator:
-        raise ParameterError("controller.velocity: expected VelocityEstimator for the fused loop, "
-                             f"got {type(vel).__name__}")
-    if op is not None and type(op) is not OperatorCompensator:
-        raise ParameterError("controller.operator: expected None or OperatorCompensator for the "
-                             f"fused loop, got {type(op).__name__}")
     params = controller.params
     n = len(traj.t)
     plan = np.ascontiguousarray(controller.feedforward.plan(traj), dtype=float)
@@ -268,11 +278,6 @@ def _initial_state(traj, q0, dof) -> tuple[np.ndarray, np.ndarray]:
     return q0, x0
 
 
-def _runner_dt(traj) -> float:
-    n = len(traj.t)
-    return float(traj.t[1] - traj.t[0]) if n > 1 else 0.01
-
-
 # ------------------------------------------------------------------------------------ one run
 def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes: int | None = None,
              q0=None, integrator: str | None = None, implicit_step: float | None = None,
@@ -306,56 +311,46 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
         skips it: the operator's description bisects for its critical k, ~30 ms).
     """
     n = len(traj.t)
-    dt = _runner_dt(traj)
+    dt = runner_dt(traj)
     plant = pack_plant(params, n_modes=n_modes, integrator=integrator,
                        implicit_step=implicit_step, dt=dt)
     cp = pack_controller(controller, traj, describe=describe)
     q0, x0 = _initial_state(traj, q0, plant.dof)
-    seed_ = 0 if seed is None else seed
-    noise = plant.noise(seed_, n)
+    noise = plant.noise(0 if seed is None else seed, n)
     nsub = plant.nsub(n, dt)
     ref_q = np.ascontiguousarray(traj.q, dtype=float)
     ref_qd = np.ascontiguousarray(traj.qd, dtype=float)
-    logs = {nm: np.full((n, 2), np.nan) for nm in ("q", "q_true", "qd_est", "volts", "v_fb",
-                                                  "v_op", "tau")}
-    status = np.zeros(n, dtype=np.int64)
+    rec = Recorder(traj)
+    v_fb = rec.part("feedback")                  # the parts in the reference runner's order
+    rec.part("feedforward")
+    v_op = rec.part("operator")
     t0 = time.perf_counter()
     try:
         done, flag = K.closed_loop(x0, plant.consts, plant.fric, plant.fric_j, plant.eqp, nsub,
                                    cp.ctl, ref_q, ref_qd, cp.plan, noise, cp.Sb, cp.Sa, cp.SPb,
-                                   cp.SPa, cp.u_limit, logs["q"], logs["q_true"], logs["qd_est"],
-                                   logs["volts"], logs["v_fb"], logs["v_op"], logs["tau"], status)
+                                   cp.SPa, cp.u_limit, rec.q, rec.q_true, rec.qd_est,
+                                   rec.volts, v_fb, v_op, rec.tau, rec.status)
     except (ZeroDivisionError, ValueError):      # a blown-up state reached a singular solve
-        done, flag = int(np.sum(np.isfinite(logs["volts"][:, 0]))), 1
+        done, flag = int(np.sum(np.isfinite(rec.volts[:, 0]))), 1
     wall = time.perf_counter() - t0
+    rec.done = int(done)
+    rec.parts["feedforward"][:done] = cp.plan[:done]      # a feedforward sees only the reference
     kin = cp.params if cp.params is not None else params
-    parts = {"feedback": logs["v_fb"], "feedforward": cp.plan.copy(), "operator": logs["v_op"]}
     faults = []
     if flag:
         tick = int(max(done - 1, 0))
         faults.append({"tick": tick, "t": tick * dt, "kind": "state blow-up",     # the keys of
-                       "reason": f"non-finite or |x| > {K._BLOWUP:g} state; run stopped"})  # a
+                       "reason": f"non-finite or |x| > {K.BLOWUP:g} state; run stopped"})  # a
         # supervisor's FaultRecord (viscoarm.equipment.supervisor), so readers treat both alike
-        for arr in (parts["feedforward"],):
-            arr[done:] = np.nan
-    m = {"version": __version__, "seed": seed, "dt": dt, "n_steps": n,
-         "trajectory": getattr(traj, "name", "trajectory"), "counts_per_rev": list(plant.counts_per_rev),
-         "wall_time_s": wall, "label": label or cp.label, "device": "SimulatedArm",
-         "engine": f"fastloop ({plant.integrator})", "integrator": plant.integrator}
-    tmeta = getattr(traj, "meta", None) or {}
-    if "t_move" in tmeta:
-        m["t_move"] = list(tmeta["t_move"])
-    m["params"] = kin.to_dict()
+    m = run_meta(traj, params=kin, seed=seed, dt=dt, counts_per_rev=plant.counts_per_rev,
+                 label=label or cp.label, device="SimulatedArm")
+    m.update(wall_time_s=wall, engine=f"fastloop ({plant.integrator})",
+             integrator=plant.integrator)
     if cp.description is not None:
         m["controller"] = cp.description
     if meta:
         m.update(meta)
-    hand_ref = (traj.hand if getattr(traj, "hand", None) is not None
-                else forward_kinematics(traj.q, kin))
-    return Run(t=np.asarray(traj.t, float), ref=ref_q.copy(), ref_qd=ref_qd.copy(), q=logs["q"],
-               q_true=logs["q_true"], qd_est=logs["qd_est"], volts=logs["volts"], parts=parts,
-               tau=logs["tau"], hand=forward_kinematics(logs["q"], kin), hand_ref=hand_ref,
-               status=status, faults=faults, meta=m)
+    return rec.finish(params=kin, meta=m, faults=faults)
 
 
 # ------------------------------------------------------------------------------------ many runs
@@ -420,7 +415,7 @@ def fast_run_many(param_sets, controller, traj, seeds, *, n_modes: int | None = 
         raise ParameterError(f"divergence: expected a positive angle [rad], got {divergence!r}")
     N = len(param_sets)
     n = len(traj.t)
-    dt = _runner_dt(traj)
+    dt = runner_dt(traj)
     cp = pack_controller(controller, traj, describe=False)
     if N == 0:
         z = np.zeros((0, 2))

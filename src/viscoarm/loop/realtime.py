@@ -36,12 +36,11 @@ import time
 
 import numpy as np
 
-from .. import __version__
-from ..dynamics.rigid import forward_kinematics
 from ..equipment.protocol import counts_to_angle
 from ..equipment.supervisor import SafetyLimits, SafetySupervisor
 from ..equipment.udp import LinkError, UdpEquipment, pace_until
 from ..errors import ParameterError, SafetyFault
+from .recorder import Recorder, run_meta
 from .run import Run
 from .ticklog import TickLog
 
@@ -189,29 +188,18 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
         sup = SafetySupervisor(equipment, lim, clock=clock)
     n = len(traj.t)
     cpr = sup.counts_per_rev
-    header = {"version": __version__, "kind": "realtime", "period_s": dt, "n_steps": n,
-              "miss_policy": miss_policy, "seed": seed, "device": _describe(sup.inner),
-              "trajectory": getattr(traj, "name", "trajectory"), "counts_per_rev": list(cpr),
-              "limits": {k: (list(v) if isinstance(v, tuple) else v)
-                         for k, v in sup.limits.__dict__.items()},
-              "label": getattr(controller, "label", "realtime")}
-    if params is not None:
-        header["params"] = params.to_dict()
-    describe = getattr(controller, "describe", None)
-    if callable(describe):
-        header["controller"] = describe()
+    header = run_meta(traj, params=params, controller=controller, seed=seed, dt=dt,
+                      counts_per_rev=cpr, label=getattr(controller, "label", "realtime"),
+                      device=_describe(sup.inner))
+    header.update(kind="realtime", period_s=dt, miss_policy=miss_policy,
+                  limits={k: (list(v) if isinstance(v, tuple) else v)
+                          for k, v in sup.limits.__dict__.items()})
     if meta:
         header.update(meta)
     own_log = log is not None and not isinstance(log, TickLog)
     tlog = TickLog(log, header, fsync=fsync) if own_log else log
 
-    q = np.full((n, 2), np.nan)
-    q_true = np.full((n, 2), np.nan)
-    qd_est = np.full((n, 2), np.nan)
-    volts = np.full((n, 2), np.nan)
-    tau = np.full((n, 2), np.nan)
-    status = np.zeros(n, dtype=np.int64)
-    parts: dict[str, np.ndarray] = {}
+    rec = Recorder(traj)
     lateness, busy, miss = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
     t_applied = np.full(n, np.nan)     # device time at which each command was applied [s]
     t_read_dev = np.full(n, np.nan)    # device time of each reading [s]
@@ -237,23 +225,12 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
                 reading = sup.read()
             t_read = clock()
             qk = counts_to_angle(reading.counts, cpr)
-            q[k], status[k], t_read_dev[k] = qk, reading.status, reading.t
+            rec.reading(k, qk, reading)
+            t_read_dev[k] = reading.t
             info = reading.info if isinstance(reading.info, dict) else {}
-            if "q_true" in info:
-                q_true[k] = info["q_true"]
-            if k > 0 and "tau" in info:
-                tau[k - 1] = info["tau"]
             u, p = controller.step(k, qk)
             u = np.asarray(u, float)
             t_step = clock()
-            for name, val in p.items():
-                if name in ("q_est", "qd_est"):
-                    continue
-                if name not in parts:
-                    parts[name] = np.full((n, 2), np.nan)
-                parts[name][k] = val
-            if "qd_est" in p:
-                qd_est[k] = p["qd_est"]
             late_fault = None
             if t_step > sched + dt:
                 miss[k] = True
@@ -264,13 +241,13 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
                                                       f"{(t_step - sched) * 1e3:.2f} ms after its "
                                                       f"start (period {dt * 1e3:.1f} ms)")
                     held = np.zeros(2)     # the supervisor has just commanded zero
-                volts[k] = held            # otherwise nothing written: the device holds the last
+                # otherwise nothing written: the device holds the last command
             else:
                 consecutive = 0
                 sup.write(u)
                 held = sup.last_command.copy()
-                volts[k] = held
                 t_applied[k] = getattr(sup.inner, "t", math.nan)
+            rec.step(k, held, p)
             t_end = clock()
             busy[k] = t_end - start
             done = k + 1
@@ -280,16 +257,14 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
                            "write_s": t_end - t_step, "busy": busy[k], "miss": bool(miss[k]),
                            "device_t": float(reading.t), "device_t_write": t_applied[k],
                            "counts": [int(c) for c in reading.counts],
-                           "q": qk, "ref": traj.q[k], "u": u, "volts": volts[k],
+                           "q": qk, "ref": traj.q[k], "u": u, "volts": held,
                            "status": int(reading.status), "rtt": info.get("rtt"),
                            "parts": {kk: vv for kk, vv in p.items()}})
             if late_fault is not None:
                 raise late_fault
             sup.wait_until((k + 1) * dt)
         try:
-            last = sup.read()
-            if "tau" in last.info:
-                tau[n - 1] = last.info["tau"]
+            rec.last_reading(sup.read())
         except SafetyFault as exc:
             fault_exc = exc
     except SafetyFault as exc:
@@ -315,11 +290,6 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
         raise error
     if fault_exc is not None and done == 0:
         raise fault_exc                  # not a single tick ran: there is no run to return
-    sl = slice(0, done)
-    q_, qt_, qd_, v_, tau_ = q[sl], q_true[sl], qd_est[sl], volts[sl], tau[sl]
-    hand = forward_kinematics(q_, params) if params is not None else np.full((done, 2), np.nan)
-    hand_ref = np.asarray(traj.hand, float)[sl] if getattr(traj, "hand", None) is not None \
-        else np.full((done, 2), np.nan)
     m = {k: v for k, v in header.items() if k != "limits"}
     m.update(dt=dt, wall_time_s=t_stop - t0, realtime=stats,
              timing={"lateness": lateness[:done].tolist(), "busy": busy[:done].tolist(),
@@ -327,15 +297,10 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
                      "device_t_write": t_applied[:done].tolist()},
              exit_code=fault_exc.exit_code if fault_exc is not None else 0,
              device=_describe(sup.inner))
-    tmeta = getattr(traj, "meta", None) or {}
-    if "t_move" in tmeta:
-        m["t_move"] = list(tmeta["t_move"])
     if tlog is not None:
         m["log"] = str(tlog.path)
-    return Run(t=np.asarray(traj.t, float)[sl], ref=np.asarray(traj.q, float)[sl],
-               ref_qd=np.asarray(traj.qd, float)[sl], q=q_, q_true=qt_, qd_est=qd_,
-               volts=v_, parts={k: v[sl] for k, v in parts.items()}, tau=tau_, hand=hand,
-               hand_ref=hand_ref, status=status[sl], faults=[record] if record else [], meta=m)
+    rec.done = done
+    return rec.finish(params=params, meta=m, faults=[record] if record else [], cut=True)
 
 
 def replay_timing(run: Run, equipment, controller, traj, *, seed: int | None = 0):

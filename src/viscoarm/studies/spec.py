@@ -10,10 +10,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from ..equipment.simulated import SimulatedArm
 from ..params import Params
 from ..control.system import DEFAULT_K
-from ..loop.reference import run_closed_loop
+from ..loop.engine import simulate
 
 INERTIAL_FIELDS = ("rho1", "rho2", "m_e", "I_e", "I_s", "J_m", "J_L", "tip_mass")
 
@@ -80,10 +79,10 @@ class RunSpec:
 def execute(spec: RunSpec, *, fast: bool = True):
     """Run ``spec`` on the simulated equipment and return the :class:`Run`.
 
-    ``fast=True`` uses the fused compiled loop (:func:`viscoarm.loop.fused.fast_run`,
-    the same numbers as the reference path to 1e-9 with either integrator, tested);
-    ``fast=False`` the reference path: :func:`run_closed_loop` driving :class:`SimulatedArm`
-    through the I/O protocol.
+    Through :func:`viscoarm.loop.engine.simulate`: ``fast=True`` the fused compiled loop (the
+    same numbers as the reference engine to 1e-9 with either integrator, tested), ``fast=False``
+    the reference engine (the runner driving a ``SimulatedArm`` through the I/O protocol). A
+    blown-up state is recorded in ``run.faults``, not raised (a sweep goes on).
     ``run.meta["feedback"]`` records the feedback gains used ([N m/rad], [N m s/rad]) and
     ``run.meta["gains_source"]`` where they came from (default gains or ``"user"``).
     """
@@ -100,12 +99,8 @@ def execute(spec: RunSpec, *, fast: bool = True):
             "path": "fast" if fast else "reference",
             "feedback": fb_desc() if callable(fb_desc) else type(ctrl.feedback).__name__,
             "gains_source": ctrl.meta.get("gains_source")}
-    if fast:
-        from ..loop.fused import fast_run
-        run = fast_run(plant, ctrl, spec.traj, seed=spec.seed, n_modes=spec.n_modes,
-                       label=spec.label, meta=meta, describe=False)
-        run.meta["params"] = spec.params.to_dict()
-        return run
-    dev = SimulatedArm(plant, seed=spec.seed, n_modes=spec.n_modes)
-    return run_closed_loop(dev, ctrl, spec.traj, params=spec.params, seed=spec.seed,
-                           label=spec.label, meta=meta)
+    run = simulate(plant, ctrl, spec.traj, engine="fused" if fast else "reference",
+                   seed=spec.seed, n_modes=spec.n_modes, label=spec.label, meta=meta,
+                   describe=False, on_blowup="record")
+    run.meta["params"] = spec.params.to_dict()
+    return run

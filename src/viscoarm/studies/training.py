@@ -8,9 +8,8 @@ excitation trajectories can be logged the same way and joined (``learning.datase
 from __future__ import annotations
 
 
-from ..equipment.simulated import SimulatedArm
 from ..learning.dataset import DEFAULT_FC, Dataset, concat, dataset_from_arrays
-from ..loop.reference import run_closed_loop
+from ..loop.engine import simulate
 
 
 def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | None = None) -> Dataset:
@@ -55,8 +54,8 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
     for i, traj in enumerate(trajs):
         ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
                                R=R, D=D)
-        dev = SimulatedArm(params, seed=seed + i, n_modes=n_modes)
-        run = run_closed_loop(dev, ctrl, traj, params=params, seed=seed + i, label="PD (training)")
+        run = simulate(params, ctrl, traj, engine="reference", seed=seed + i, n_modes=n_modes,
+                       label="PD (training)")
         runs.append(run)
         datasets.append(dataset_from_run(run, fc_link2=fc_link2,
                                          meta={"params": params.name, "controller": "pd"}))
