@@ -17,7 +17,7 @@ Usage::
     python benchmarks/bench_realtime.py --rt-priority 50    # SCHED_FIFO (Linux, root)
     python benchmarks/bench_realtime.py --relaxed          # whole distribution, loaded host
 
-Aim (issue 8): p99 lateness < 1 ms and no misses on an idle machine.
+Aim: p99 lateness < 1 ms and no misses on an idle machine.
 """
 from __future__ import annotations
 

@@ -3,9 +3,8 @@
 Run ``python benchmarks/bench_reproduce.py [--json] [--quick | --full] [--jobs N]``. Each
 measurement is a fresh Python process (imports and loading the compiled kernels included), in a
 temporary folder: first cold, then again on the same folder (every stage from the cache). Prints
-the wall time end to end, the time recorded in results.json and each stage's time. Aims (issue
-6): the full study under 60 s cold and under 30 s warm on the 2-core reference machine. The
-measurement lives in :func:`viscoarm.bench.report_stages.bench_reproduce` so that ``viscoarm bench``
+the wall time end to end, the time recorded in results.json and each stage's time. Aims: the full study under 60 s cold and under 30 s warm on the 2-core reference machine. The
+measurement lives in :func:`viscoarm.bench.reproduce.bench_reproduce` so that ``viscoarm bench``
 can call it too.
 """
 from __future__ import annotations
@@ -14,7 +13,7 @@ import argparse
 import json
 import sys
 
-from viscoarm.bench.report_stages import bench_reproduce, format_bench
+from viscoarm.bench.reproduce import bench_reproduce, format_bench
 
 __all__ = ["bench_reproduce", "main"]
 

@@ -1,4 +1,4 @@
-"""Bad input everywhere (issue 8): malformed input at every user-facing entry point.
+"""Bad input everywhere: malformed input at every user-facing entry point.
 
 Every CLI command and option, parameter and preset files, viscoelasticity files, trajectory,
 voltage-profile, perturbation-log and dataset CSVs, model files, Monte Carlo configurations,
@@ -65,7 +65,7 @@ def _commands(group=_group, prefix=()):
 
 
 COMMANDS = dict(_commands())
-#: Commands the issues promise; a missing one fails the test that needs it.
+#: The commands users rely on; a missing one fails the test that needs it.
 EXPECTED = [("run",), ("train",), ("simulate",), ("viscoelasticity", "list"),
             ("viscoelasticity", "show"), ("viscoelasticity", "scale"),
             ("viscoelasticity", "estimate"), ("viscoelasticity", "simulate-perturbation"),

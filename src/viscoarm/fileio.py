@@ -34,6 +34,63 @@ def require_file(path, what: str, kind: str, error=InputFileError) -> Path:
     return path
 
 
+def read_toml_source(name_or_path, *, package: str, folder: str, what: str, file_what: str,
+                     error=InputFileError) -> tuple[dict, str, Path | None]:
+    """The TOML table of a shipped entry (``<package>/<folder>/<name>.toml``) or of a user file.
+
+    A shipped name wins over a same-named file in the working directory; anything ending in
+    ``.toml``, or naming an existing path that is not a shipped name, is a user file.
+
+    Parameters
+    ----------
+    name_or_path : str or os.PathLike
+    package, folder : str
+        Where the shipped entries live (``importlib.resources``).
+    what, file_what : str
+        How the errors name a shipped entry and a user file (``"preset"``, ``"parameter file"``).
+    error : type
+        The exception raised (one line: what was expected, what was received).
+
+    Returns
+    -------
+    (data, origin, path)
+        The parsed table, its name for messages (``name.toml``), and the user file's path (None
+        for a shipped entry).
+    """
+    import tomllib
+    from importlib import resources
+
+    shipped_dir = resources.files(package).joinpath(folder)
+    names = sorted(p.name[:-5] for p in shipped_dir.iterdir() if p.name.endswith(".toml"))
+    text_name = str(name_or_path)
+    path = Path(text_name)
+    try:
+        is_file = text_name.endswith(".toml") or (text_name not in names and path.exists())
+    except (OSError, ValueError) as exc:     # e.g. a name too long for the file system
+        raise error(f"{what}: expected one of {', '.join(names)} or a .toml file path, got "
+                    f"{text_name[:80]!r} ({exc.__class__.__name__})")
+    if is_file:
+        require_file(path, file_what, ".toml", error)
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise error(f"{file_what} {text_name}: expected a readable UTF-8 TOML file, got "
+                        f"{exc.__class__.__name__}")
+        origin = path.name
+    else:
+        if text_name not in names:
+            raise error(f"{what}: expected one of {', '.join(names)} or a .toml file path, got "
+                        f"{text_name!r}")
+        text = shipped_dir.joinpath(f"{text_name}.toml").read_text()
+        origin = f"{text_name}.toml"
+        path = None
+    try:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
+        raise error(f"{origin}: expected a valid TOML file, got a syntax error ({exc})")
+    return data, origin, path
+
+
 def atomic_write_bytes(path, data: bytes, *, make_parents: bool = True) -> Path:
     """Write ``data`` to ``path`` atomically; returns the path.
 
@@ -73,7 +130,7 @@ def atomic_write_text(path, text: str, *, make_parents: bool = True) -> Path:
 
 def atomic_write_json(path, obj) -> Path:
     """JSON (indent 2) written atomically; numpy arrays and scalars become lists and numbers."""
-    return atomic_write_text(path, json.dumps(obj, indent=2, default=_jsonable) + "\n")
+    return atomic_write_text(path, json.dumps(obj, indent=2, default=jsonable) + "\n")
 
 
 def finite(obj):
@@ -93,14 +150,19 @@ def finite(obj):
     return obj
 
 
-def _jsonable(o):
+def jsonable(o):
+    """The ``default`` of :func:`json.dumps` for viscoarm's values: numpy arrays become lists,
+    numpy scalars Python numbers, paths strings, dataclasses dicts; anything else is a
+    TypeError naming its type."""
+    import dataclasses
+
     import numpy as np
     if isinstance(o, np.ndarray):
         return o.tolist()
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.integer):
-        return int(o)
+    if isinstance(o, np.generic):
+        return o.item()
     if isinstance(o, Path):
         return str(o)
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return dataclasses.asdict(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -282,6 +282,16 @@ def default_trajectory(params: Params, *, q_start=Q_START, dx: float = 0.06, dy:
     in 1.5 s after a 1 s hold, then holds 3.5 s: 6 s in all, 601 samples at 0.01 s. The end
     posture is (0.7329, 0.9152) rad. See :func:`reach` for the parameters (lengths in m,
     times in s, angles in rad).
+
+    Examples
+    --------
+    >>> from viscoarm.params import load_params
+    >>> from viscoarm.trajectories import default_trajectory
+    >>> traj = default_trajectory(load_params("paper"))
+    >>> traj.q.shape, round(float(traj.t[-1]), 2)          # rad, s
+    ((601, 2), 6.0)
+    >>> traj.q[-1].round(4).tolist()
+    [0.7329, 0.9152]
     """
     return reach(params, q_start, (dx, dy), t_move, t_hold_before=t_hold_before,
                  t_hold_after=t_hold_after, dt=dt, name="default")

@@ -8,7 +8,6 @@ import pytest
 
 from viscoarm.bench import BENCHMARKS, aims, format_report, run_benchmarks
 from viscoarm.bench.reference import refined_replay, tight_reference
-from viscoarm.bench.reproduce import bench_reproduce
 from viscoarm.cli.main import main
 from viscoarm.control.system import make_controller
 from viscoarm.errors import ParameterError
@@ -29,10 +28,19 @@ def short(params):
 
 @pytest.fixture(scope="module")
 def results(short):
-    return run_benchmarks(quick=True, repeats=1, traj=short, mc_sizes=(3, 6), mc_parallel_n=6,
-                          svr_kwargs={"n_train": 100, "n_calls": 20, "n_sklearn_calls": 5,
-                                      "features": ("paper",)},
-                          reproduce_args=("--version",))
+    import viscoarm.bench.reproduce as R
+    real = R._once
+
+    def once(out, args, timeout):        # the study itself is benchmarks/bench_reproduce.py
+        return {"wall_s": 1.0, "returncode": 0}
+    R._once = once
+    try:
+        return run_benchmarks(quick=True, repeats=1, traj=short, mc_sizes=(3, 6),
+                              mc_parallel_n=6, svr_kwargs={"n_train": 100, "n_calls": 20,
+                                                           "n_sklearn_calls": 5,
+                                                           "features": ("paper",)})
+    finally:
+        R._once = real
 
 
 def test_all_benchmarks_run(results):
@@ -48,7 +56,7 @@ def test_all_benchmarks_run(results):
     svr = results["results"]["svr"]["results"]["paper"]
     assert svr["max_abs_diff_V"] <= 1e-9
     rep = results["results"]["reproduce"]
-    assert rep["returncode"] == 0 and rep["wall_s"] > 0
+    assert rep["quick"] and rep["cold"]["returncode"] == 0 and rep["warm"]["wall_s"] > 0
     json.dumps(results)                       # JSON-serialisable as --json prints it
 
 
@@ -139,15 +147,6 @@ def test_tight_reference_agrees_with_fine_rk4(params, short):
         x = rk4_advance(x, run.tau[k], arm._fric, arm._consts, 0.01 / 200, 200)
         fine.append(x[:2].copy())
     assert np.max(np.abs(np.array(fine) - ref)) < 1e-8 < err
-
-
-def test_reproduce_skipped_when_missing(monkeypatch):
-    import viscoarm.bench.reproduce as r
-    monkeypatch.setattr(r, "reproduce_available", lambda: False)
-    out = bench_reproduce()
-    assert "skipped" in out
-    out = bench_reproduce(("--help",), check_command=True)
-    assert out["returncode"] == 0
 
 
 def test_cli_bench(capsys):

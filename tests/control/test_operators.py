@@ -4,8 +4,9 @@ import pytest
 from scipy.signal import cont2discrete, lfilter
 
 from viscoarm.control.operators import (CoprimeFactorisation, LTIOperator, OperatorCompensator,
-                                        diff_filter, nominal_plant_operator, zoh_phi)
+                                        diff_filter, nominal_plant_operator)
 from viscoarm.dynamics import nominal_model
+from viscoarm.dynamics.nominal import zoh_phi
 from viscoarm.errors import ParameterError
 from viscoarm.params import load_params
 

@@ -10,11 +10,11 @@ from viscoarm.errors import ParameterError
 
 def test_coefficient():
     tau = 1 / (2 * math.pi * 10.0)
-    assert rc_coefficient(0.01, 10.0) == pytest.approx(0.01 / (tau + 0.01))
-    assert rc_coefficient(0.01, 10.0) == pytest.approx(0.38586, abs=1e-5)
-    assert rc_coefficient(0.01, math.inf) == 1.0
+    assert rc_coefficient(10.0, 0.01) == pytest.approx(0.01 / (tau + 0.01))
+    assert rc_coefficient(10.0, 0.01) == pytest.approx(0.38586, abs=1e-5)
+    assert rc_coefficient(math.inf, 0.01) == 1.0
     with pytest.raises(ParameterError, match="fc"):
-        rc_coefficient(0.01, 0.0)
+        rc_coefficient(0.0, 0.01)
 
 
 def test_ramp_response_closed_form():

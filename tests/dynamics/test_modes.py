@@ -2,7 +2,7 @@
 
 Independent truths used here: the tabulated Euler-Bernoulli roots (Blevins, "Formulas for natural
 frequency and mode shape", table 8-1: 1.87510, 4.69409, 7.85476, 10.99554; clamped beam with tip
-mass ratio 1: 1.24792), the frequencies 591.6 Hz and 3707 Hz quoted by the issue at EI = 359 N m^2,
+mass ratio 1: 1.24792), the frequencies 591.6 Hz and 3707 Hz of the clamped link at EI = 359 N m^2,
 a finite-element beam (Hermite cubic elements, written here) and the own mode shapes and
 quadrature of ``arm_sympy``.
 """

@@ -70,9 +70,11 @@ def test_rc_gain_at_cutoff_is_minus_3db():
 
 def test_rc_constant_passes_unchanged_and_bad_cutoff():
     np.testing.assert_array_equal(rc_filter(np.full(50, 0.3), 10.0, 0.01), np.full(50, 0.3))
-    for bad in (0.0, -1.0, float("nan"), float("inf")):
+    for bad in (0.0, -1.0, float("nan"), float("-inf")):
         with pytest.raises(ParameterError, match="fc"):
             rc_filter(np.ones(5), bad, 0.01)
+    x = np.sin(np.arange(20.0))                   # an infinite cut-off does not filter
+    np.testing.assert_array_equal(rc_filter(x, float("inf"), 0.01), x)
     with pytest.raises(ParameterError, match="dt"):
         rc_filter(np.ones(5), 10.0, 0.0)
 

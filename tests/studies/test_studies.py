@@ -1,11 +1,11 @@
 """The studies' claims, checked on numbers (rigid arm, fast path; dead zone and noise present).
 
-- Table 4 (issue 5): the SVR feedforward at its chosen C beats no feedforward and the
+- Table 4: the SVR feedforward at its chosen C beats no feedforward and the
   mechanical-model feedforward on both links.
 - Table 3 shape: the largest C (100) and the smallest (0.01) are both worse than the chosen C.
-- Operator design (issue 4): with +-30 % inertia mismatch the loop with k = 0.3 lowers the RMSE
+- Operator design: with +-30 % inertia mismatch the loop with k = 0.3 lowers the RMSE
   against the same loop without it; the k sweep finds k = 0.8 unstable and k = 0.3 stable.
-- Generalisation (issue 5): ``viscoarm train``'s default learner, trained without the test
+- Generalisation: ``viscoarm train``'s default learner, trained without the test
   trajectories, beats no feedforward on both links on every unseen trajectory.
 """
 import numpy as np

@@ -1,4 +1,4 @@
-"""Benchmarks of issue 7 (``viscoarm bench``; ``benchmarks/bench_*.py`` are thin wrappers).
+"""The benchmarks (``viscoarm bench``; ``benchmarks/bench_*.py`` are thin wrappers).
 
 Modules: :mod:`.closedloop` (1 full-controller run, 2 MuJoCo vs the compiled path),
 :mod:`.montecarlo` (4 Monte Carlo throughput), :mod:`.reproduce` (5 end to end),

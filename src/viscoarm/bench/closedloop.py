@@ -1,4 +1,4 @@
-"""Benchmarks 1 and 2 of issue 7: one closed-loop run, and MuJoCo against the compiled path.
+"""Benchmarks 1 and 2: one closed-loop run, and MuJoCo against the compiled path.
 
 1. :func:`bench_full_controller`: one 6 s run of the full controller (viscoelastic feedback, SVR
    feedforward trained here on PD data, operator design) on the ``paper`` preset with the flexible

@@ -1,4 +1,4 @@
-"""Benchmark 4 of issue 7: Monte Carlo runs per second on one worker and the speed-up of two.
+"""Benchmark 4: Monte Carlo runs per second on one worker and the speed-up of two.
 
 Runs :func:`viscoarm.studies.montecarlo.run_study` (default configuration: the rigid arm,
 the parameter distributions of ``montecarlo_default.toml``) at several N on one worker (in this

@@ -1,61 +1,92 @@
-"""Benchmark 5 of issue 7: ``viscoarm reproduce --quick`` end to end, in a subprocess.
+"""Benchmark 5: the wall time of ``viscoarm reproduce``, cold (a fresh output folder) and warm
+(the same folder again, every stage from the cache), each in a fresh Python process so that
+imports and the loading of the compiled kernels count as a user would see them.
 
-For the default command the measurement of the report layer is used when it exists
-(:func:`viscoarm.bench.report_stages.bench_reproduce`: a cold run into a fresh folder, then a warm run
-from its cache, each in a fresh process); otherwise, and for any other arguments, the command is
-timed once here in a temporary working directory. Skipped (with a note) when the ``reproduce``
-command is not registered in this installation.
+Aims of the full study: under 60 s cold and under 30 s warm on the project's 2-core machine.
+Used by ``viscoarm bench`` and ``benchmarks/bench_reproduce.py``.
 """
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
+AIM_COLD_S = 60.0
+AIM_WARM_S = 30.0
 _CLI = "import sys; from viscoarm.cli.main import main; sys.exit(main())"
 
 
-def reproduce_available() -> bool:
-    """True if ``viscoarm reproduce`` exists in this installation."""
-    from ..cli.main import _register, cli
-    _register()
-    return "reproduce" in cli.commands
+def _once(out: Path, args: list, timeout: float) -> dict:
+    cmd = [sys.executable, "-c", _CLI, "reproduce", "--out", str(out), *args]
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - t0
+    rec = {"wall_s": wall, "returncode": p.returncode}
+    res_path = out / "results.json"
+    if res_path.is_file():
+        res = json.loads(res_path.read_text())
+        rec["reported_wall_s"] = res["wall_time_s"]
+        rec["stages"] = {s["id"]: {"status": s["status"], "wall_s": s["wall_s"]}
+                         for s in res["stages"]}
+        rec["complete"] = res["complete"]
+    else:
+        rec["stderr_tail"] = p.stderr.strip().splitlines()[-3:]
+    return rec
 
 
-def bench_reproduce(args=("reproduce", "--quick"), *, timeout: float = 1800.0,
-                    check_command: bool = True) -> dict:
-    """Time ``viscoarm ARGS`` end to end (process start included).
+def bench_reproduce(quick: bool = True, *, preset: str = "paper", seed: int = 0,
+                    n_jobs: int | None = None, timeout: float = 1800.0) -> dict:
+    """Time the reproduce study cold, then warm, in a temporary folder.
+
+    Parameters
+    ----------
+    quick : bool
+        The reduced study (``--quick``) or the full one.
+    preset, seed, n_jobs
+        Passed to ``viscoarm reproduce``.
+    timeout : float
+        Per run [s].
 
     Returns
     -------
     dict
-        ``{"command", "wall_s", "returncode", "stderr_tail"}``; for the default command with the
-        report layer's measurement also ``"warm_wall_s"``, ``"warm_returncode"`` and its full
-        result under ``"report_bench"``; or ``{"command", "skipped": reason}``.
+        ``{"command", "quick", "cold": {"wall_s" (process start to exit), "reported_wall_s"
+        (recorded in results.json), "stages": {id: {"status", "wall_s"}}, "returncode",
+        "complete"}, "warm": {...}, "aims": {"cold": {"aim_s", "met"}, "warm": {...}}}``.
     """
-    args = tuple(args)
-    if check_command and args and args[0] == "reproduce" and not reproduce_available():
-        return {"command": "viscoarm " + " ".join(args),
-                "skipped": "the 'reproduce' command is not registered in this installation"}
-    if args == ("reproduce", "--quick"):
-        try:
-            from .report_stages import bench_reproduce as report_bench
-        except ImportError:
-            report_bench = None
-        if report_bench is not None:
-            r = report_bench(quick=True, timeout=timeout)
-            return {"command": r["command"], "wall_s": r["cold"]["wall_s"],
-                    "returncode": r["cold"]["returncode"], "warm_wall_s": r["warm"]["wall_s"],
-                    "warm_returncode": r["warm"]["returncode"], "report_bench": r}
-    cmd = [sys.executable, "-c", _CLI, *args]
-    with tempfile.TemporaryDirectory(prefix="viscoarm-bench-") as tmp:
-        t0 = time.perf_counter()
-        try:
-            p = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return {"command": "viscoarm " + " ".join(args), "wall_s": time.perf_counter() - t0,
-                    "returncode": None, "skipped": f"timed out after {timeout:g} s"}
-        wall = time.perf_counter() - t0
-    return {"command": "viscoarm " + " ".join(args), "wall_s": wall, "returncode": p.returncode,
-            "stderr_tail": p.stderr.strip().splitlines()[-3:]}
+    args = ["--preset", preset, "--seed", str(seed)] + (["--quick"] if quick else [])
+    if n_jobs is not None:
+        args += ["--jobs", str(n_jobs)]
+    with tempfile.TemporaryDirectory(prefix="viscoarm-bench-reproduce-") as tmp:
+        out = Path(tmp) / "out"
+        cold = _once(out, args, timeout)
+        warm = _once(out, args, timeout)
+    res = {"command": "viscoarm reproduce " + " ".join(args), "quick": quick, "cold": cold,
+           "warm": warm}
+    if not quick:
+        res["aims"] = {"cold": {"aim_s": AIM_COLD_S, "met": cold["wall_s"] <= AIM_COLD_S},
+                       "warm": {"aim_s": AIM_WARM_S, "met": warm["wall_s"] <= AIM_WARM_S}}
+    return res
+
+
+def format_bench(results: list) -> str:
+    """Plain-text lines for a list of :func:`bench_reproduce` results."""
+    lines = []
+    for r in results:
+        lines.append(r["command"])
+        for phase in ("cold", "warm"):
+            x = r[phase]
+            line = (f"  {phase}: {x['wall_s']:.1f} s end to end"
+                    + (f", {x['reported_wall_s']:.1f} s in reproduce" if "reported_wall_s" in x
+                       else "") + f", exit code {x['returncode']}")
+            if "aims" in r:
+                a = r["aims"][phase]
+                line += f" (aim < {a['aim_s']:g} s: {'met' if a['met'] else 'NOT met'})"
+            lines.append(line)
+            if "stages" in x:
+                lines.append("    " + ", ".join(f"{k} {v['wall_s']:.1f}" for k, v in
+                                                x["stages"].items()))
+    return "\n".join(lines)

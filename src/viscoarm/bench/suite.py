@@ -1,7 +1,7 @@
-"""The benchmark suite of issue 7 (``viscoarm bench``): all five measured in one run.
+"""The benchmark suite (``viscoarm bench``): all five measured in one run.
 
 Each benchmark times its methods side by side (interleaved repetitions, medians) on this
-machine and reports ratios; :func:`aims` compares the numbers with the issue's aims. Numbers are
+machine and reports ratios; :func:`aims` compares the numbers with the performance aims. Numbers are
 what they are: nothing is tuned to pass.
 """
 from __future__ import annotations
@@ -14,14 +14,14 @@ from .timing import machine
 
 BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce")
 
-#: the issue's aims
+#: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
         "mc_1000_s": 2.0, "mc_two_worker_speedup": 1.6}
 
 
 def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None,
                    traj=None, mc_sizes=None, mc_parallel_n=None, svr_kwargs=None,
-                   reproduce_args=("reproduce", "--quick"), progress=None) -> dict:
+                   reproduce_quick: bool = True, progress=None) -> dict:
     """Run the selected benchmarks and return one JSON-serialisable dict.
 
     Parameters
@@ -38,8 +38,8 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
         Monte Carlo sizes (default (10, 100, 1000), quick (10, 100)) and parallel N.
     svr_kwargs : dict, optional
         Extra arguments of :func:`viscoarm.bench.svr.bench_svr`.
-    reproduce_args : sequence of str
-        Arguments of the end-to-end command.
+    reproduce_quick : bool
+        Time ``viscoarm reproduce --quick`` (True) or the full study, cold then warm.
     progress : callable, optional
         ``progress(name)`` before each benchmark.
     """
@@ -83,7 +83,7 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             r = bench_montecarlo(sizes, max(1, rep if not quick else 1), parallel_n=pn)
         else:
             from .reproduce import bench_reproduce
-            r = bench_reproduce(tuple(reproduce_args))
+            r = bench_reproduce(quick=reproduce_quick)
         out["results"][name] = r
         out["elapsed_s"][name] = time.perf_counter() - t0
     out["aims"] = aims(out["results"])
@@ -91,7 +91,7 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
 
 
 def aims(results: dict) -> dict:
-    """Each aim of the issue with the measured value and whether it is met (None: not run)."""
+    """Each performance aim with the measured value and whether it is met (None: not run)."""
     a = {}
     full = results.get("full")
     if full and "variants" in full:
@@ -229,17 +229,9 @@ def format_report(res: dict) -> str:
             L.append(f"   N = {p['n']} on {p['workers']} workers: {p['median_s']:.3f} s vs "
                      f"{p['one_worker_s']:.3f} s: speed-up {p['speedup']:.2f}x")
     if "reproduce" in r:
-        x = r["reproduce"]
+        from .reproduce import format_bench as format_reproduce
         L.append("")
-        if "skipped" in x:
-            L.append(f"5. {x['command']}: skipped ({x['skipped']})")
-        else:
-            line = (f"5. {x['command']}: {x['wall_s']:.1f} s end to end, exit code "
-                    f"{x['returncode']}")
-            if "warm_wall_s" in x:
-                line += (f" (cold, fresh folder); warm from its cache {x['warm_wall_s']:.1f} s, "
-                         f"exit code {x['warm_returncode']}")
-            L.append(line)
+        L.append("5. " + format_reproduce([r["reproduce"]]).replace("\n", "\n   "))
     L.append("")
     L.append("aims:")
     for name, v in res["aims"].items():

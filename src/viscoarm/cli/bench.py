@@ -1,9 +1,9 @@
-"""``viscoarm bench``: the benchmarks of issue 7, measured side by side in one run.
+"""``viscoarm bench``: the benchmarks, measured side by side in one run.
 
 1 full-controller 6 s run (flexible paper arm); 2 MuJoCo vs the compiled path (rigid PD loop,
 with the error of both against a tight reference); 3 SVR fast path vs ``SVR.predict``; 4 Monte
 Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end.
-Prints ratios (medians over interleaved repetitions) and the issue's aims, met or not.
+Prints ratios (medians over interleaved repetitions) and the performance aims, met or not.
 """
 from __future__ import annotations
 

@@ -26,6 +26,15 @@ def parse_pair(text: str, what: str, *, positive: bool = False) -> tuple[float, 
     return vals[0], vals[1]
 
 
+def load_preset(preset):
+    """``--preset``: a shipped preset or a TOML file, its numbers validated
+    (:func:`viscoarm.params.load_params`) and its models buildable
+    (:func:`viscoarm.dynamics.validation.check_arm`); a one-line error otherwise."""
+    from ..dynamics.validation import check_arm
+    from ..params import load_params
+    return check_arm(load_params(preset))
+
+
 def load_trajectory(path, params):
     """The default reach, or a validated trajectory CSV (columns t, theta1, theta2)."""
     from ..trajectories import default_trajectory, load_trajectory_csv

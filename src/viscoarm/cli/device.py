@@ -46,7 +46,7 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
     from ..equipment.faults import parse_fault
     from ..equipment.simulated import SimulatedArm
     from ..loop.realtime import set_rt_priority
-    from ..params import load_params
+    from .common import load_preset
 
     from ..equipment.udp import is_loopback
     if not is_loopback(host):
@@ -57,7 +57,7 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
     if duration is not None and (not math.isfinite(duration) or duration <= 0):
         raise ParameterError(f"--duration: expected a positive number of seconds, got {duration!r}")
     specs = [parse_fault(f) for f in faults]
-    params = load_params(preset)
+    params = load_preset(preset)
     arm = SimulatedArm(params, seed=seed)      # DeviceServer warms its integrator up
     server = DeviceServer(arm, host=host, port=port, clock=clock, watchdog=watchdog_ms * 1e-3,
                           faults=specs, seed=seed)

@@ -1,4 +1,4 @@
-"""``viscoarm reproduce``: the paper's whole study in one command (issue 6).
+"""``viscoarm reproduce``: the paper's whole study in one command.
 
 Writes DIR (default ``./viscoarm-results``): results.json, report.html, figures/, runs/,
 datasets/, models/ and the stage cache (see :mod:`viscoarm.report.reproduce`). Run again with

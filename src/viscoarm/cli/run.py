@@ -5,8 +5,8 @@ import click
 import numpy as np
 
 from ..errors import ParameterError
-from ..params import INTEGRATORS
-from .common import check_out_file, echo_json, load_trajectory
+from ..params import INTEGRATORS, MAX_MODES
+from .common import check_out_file, echo_json, load_preset, load_trajectory
 from .main import cli
 
 
@@ -55,7 +55,7 @@ def _k(text: str):
               help="Operator design parameter k in [0, 1), or 'none' (default 0.3, assumed).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Sensor-noise seed.")
-@click.option("--modes", type=click.IntRange(0, 8), default=None,
+@click.option("--modes", type=click.IntRange(0, MAX_MODES), default=None,
               help="Assumed modes of link 2 (default: the preset's).")
 @click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
               help="Simulated arm's integrator (default: the preset's equipment.integrator, "
@@ -76,9 +76,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     """
     from ..control.system import make_controller
     from ..control.system import DEFAULT_K
-    from ..params import load_params
 
-    params = load_params(preset)
+    params = load_preset(preset)
     out_path = check_out_file(out)
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..csvinput import numeric_columns
 from ..errors import InputFileError, ParameterError, expect
+from ..params import MAX_MODES
 from .common import check_out_file
 from .main import cli
 
@@ -155,54 +156,6 @@ class VoltagePlayback:
         return {"kind": "voltage-playback", "n_steps": int(len(self.volts))}
 
 
-class PDController:
-    """Plain joint PD (no feedforward, no dead-zone compensation) on a trajectory.
-
-    Parameters
-    ----------
-    params : Params
-        For the known chain gain ``Kt servo_gain buffer_gain`` [N m/V] and the sample time.
-    traj : Trajectory
-        Reference; ``traj.q[k]``, ``traj.qd[k]`` [rad, rad/s] at tick k.
-    kp, kd : array_like (2,)
-        Stiffness [N m/rad] and damping [N m s/rad] per joint.
-    fc : float
-        Cut-off of the RC filter on the encoder difference [Hz] (assumed 10 Hz, REFERENCE.md
-        section 7).
-    """
-
-    label = "pd"
-
-    def __init__(self, params, traj, kp, kd, fc: float = 10.0):
-        eq = params.equipment
-        self.params = params
-        self.traj = traj
-        self.kp = np.asarray(kp, float)
-        self.kd = np.asarray(kd, float)
-        self.fc = float(fc)
-        self.dt = float(traj.t[1] - traj.t[0])
-        self.chain_gain = np.array(eq.Kt) * np.array(eq.servo_gain) * np.array(eq.buffer_gain)
-        self.alpha = self.dt / (1.0 / (2.0 * math.pi * self.fc) + self.dt)
-        self.reset(traj.q[0])
-
-    def reset(self, q0) -> None:
-        """Start at rest at ``q0`` [rad]."""
-        self.q_prev = np.asarray(q0, float).copy()
-        self.qd_est = np.zeros(2)
-
-    def step(self, k: int, q_meas):
-        """Volts (2,) [V] and parts ``feedback`` [V], ``qd_est`` [rad/s] for tick ``k``."""
-        q = np.asarray(q_meas, float)
-        self.qd_est = self.qd_est + self.alpha * ((q - self.q_prev) / self.dt - self.qd_est)
-        self.q_prev = q
-        tau = self.kp * (self.traj.q[k] - q) + self.kd * (self.traj.qd[k] - self.qd_est)
-        v = tau / self.chain_gain
-        return v, {"feedback": v, "qd_est": self.qd_est.copy()}
-
-    def describe(self) -> dict:
-        return {"kind": "pd", "kp": self.kp.tolist(), "kd": self.kd.tolist(), "fc": self.fc}
-
-
 def default_pd_gains(params) -> tuple[np.ndarray, np.ndarray]:
     """KP = m_hat w^2, KD = 2 zeta w m_hat per joint on the nominal inertias (paper eq. 57),
     w = 2 pi ``PD_BANDWIDTH_HZ``, zeta = ``PD_DAMPING`` (assumed design) [N m/rad, N m s/rad]."""
@@ -238,7 +191,7 @@ def _pair(name: str, value, lo: float = 0.0) -> np.ndarray:
               help="Parameter preset name or .toml file.")
 @click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
               help="Seed of the encoder noise.")
-@click.option("--modes", type=click.IntRange(0, 8), default=None,
+@click.option("--modes", type=click.IntRange(0, MAX_MODES), default=None,
               help="Assumed modes of link 2 (0 = rigid; default: the preset's).")
 @click.option("--dt", type=float, default=None,
               help="Open loop: command update period [s] (default: the preset's sample time).")
@@ -251,7 +204,8 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
     from ..equipment.simulated import SimulatedArm
     from ..loop.reference import run_closed_loop
     from ..trajectories import Q_START, default_trajectory, load_trajectory_csv
-    from ..params import load_params, params_from_dict
+    from ..params import params_from_dict
+    from .common import load_preset
 
     if (voltages is None) == (not use_pd):
         got = "both" if voltages is not None else "neither"
@@ -275,7 +229,7 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
     except ParameterError as exc:
         raise ParameterError(f"--out: expected a writable file stem, got {str(out)[:200]!r} "
                              f"({str(exc).rsplit('(', 1)[-1]}") from None
-    params = load_params(preset)
+    params = load_preset(preset)
     if modes is not None:
         # re-validate: e.g. clamped-mass shapes need a tip mass as soon as modes are retained
         params = params_from_dict(params.replace(**{"arm.n_modes": modes}).to_dict(),
@@ -307,7 +261,13 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
         kp = kp0 if kp is None else _pair("--kp", kp)
         kd = kd0 if kd is None else _pair("--kd", kd)
         q_start = traj.q[0] if q0 is None else _pair("--q0", q0, lo=-math.inf)
-        controller = PDController(params, traj, kp, kd, fc=fc)
+        from ..control.feedback import PDFeedback
+        from ..control.system import make_controller
+        controller = make_controller(params, traj, feedback=PDFeedback(kp, kd), k=None,
+                                     fc_velocity=fc)
+        controller.label = "pd"            # OUT.json keeps its controller keys
+        controller.meta.update(kind="pd", kp=np.asarray(kp, float).tolist(),
+                               kd=np.asarray(kd, float).tolist(), fc=float(fc))
         meta.update(mode="pd", trajectory_file=None if trajectory is None else str(trajectory),
                     q0=np.asarray(q_start).tolist())
     arm = SimulatedArm(params, seed=seed)

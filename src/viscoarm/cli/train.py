@@ -6,7 +6,7 @@ import math
 import click
 
 from ..errors import ParameterError
-from .common import check_out_file, echo_json, load_trajectory, parse_pair
+from .common import check_out_file, echo_json, load_preset, load_trajectory, parse_pair
 from .main import cli
 
 
@@ -52,9 +52,8 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, prese
     from ..learning.modelfile import save_model
     from ..learning.svr import SVRFeedforward, from_dataset
     from ..learning.residual import residual_targets
-    from ..params import load_params
 
-    params = load_params(preset)
+    params = load_preset(preset)
     out_path = check_out_file(out)
     ds_path = check_out_file(dataset_out, "--dataset-out") if dataset_out else None
     if not math.isfinite(fc):

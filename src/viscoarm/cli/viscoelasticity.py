@@ -128,10 +128,10 @@ def scale_cmd(name: str, preset: str, q_robot: str, err: float, as_json: bool) -
     S = diag(sqrt(M_robot,ii / M_human,ii)), keeping each joint's natural frequency and
     damping ratio; prints both sets, the modes before/after and the drive effort."""
     from ..human import feedback_effort, load_viscoelasticity, scale_to_robot
-    from ..params import load_params
+    from .common import load_preset
     if not (np.isfinite(err) and err > 0):
         raise ParameterError(f"--error: expected a positive joint error bound [rad], got {err!r}")
-    params = load_params(preset)
+    params = load_preset(preset)
     ve = load_viscoelasticity(name)
     sc = scale_to_robot(ve, params, _parse_pair_deg(q_robot, "--q-robot"))
     eff = feedback_effort(sc.R, params, error=err)

@@ -96,7 +96,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter
 
-from ..dynamics.nominal import NominalModel, nominal_model
+from ..dynamics.nominal import NominalModel, nominal_model, zoh_phi
 from ..errors import ParameterError, expect
 from ..params import Params
 
@@ -224,32 +224,6 @@ def gain(c) -> LTIOperator:
 
 
 # --------------------------------------------------------------------------- the nominal plant
-def zoh_phi(a, h) -> tuple[np.ndarray, np.ndarray]:
-    """phi1 = int_0^h e^{-a s} ds and phi2 = int_0^h phi1(s) ds of ``x'' + a x' = u``.
-
-    Parameters
-    ----------
-    a : array_like
-        B / m [1/s], >= 0.
-    h : float or array_like
-        Time step [s].
-
-    Returns
-    -------
-    phi1 [s], phi2 [s^2] : ndarray
-        With a series for ``a h < 1e-4`` (no cancellation).
-    """
-    a = np.asarray(a, float)
-    h = np.asarray(h, float)
-    x = a * h
-    small = x < 1e-4
-    xs = np.where(small, 1.0, x)
-    as_ = np.where(small, 1.0, a)
-    phi1 = np.where(small, h * (1 - x / 2 + x**2 / 6 - x**3 / 24), -np.expm1(-xs) / as_)
-    phi2 = np.where(small, h**2 * (0.5 - x / 6 + x**2 / 24 - x**3 / 120), (h - phi1) / as_)
-    return phi1, phi2
-
-
 def nominal_plant_operator(model: NominalModel, dt: float) -> LTIOperator:
     """``P_hat = N_hat`` (eq. 53, 55) discretised exactly for a zero-order-held torque.
 

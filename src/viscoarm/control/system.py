@@ -177,6 +177,21 @@ def make_controller(params: Params, traj, *, feedforward="none", feedback="visco
         Model used by the operator (default ``nominal_model(params)``).
     volt_limit : float, optional
         Output clip [V] (default DA range).
+
+    Examples
+    --------
+    >>> from viscoarm.control.system import make_controller
+    >>> from viscoarm.params import load_params
+    >>> from viscoarm.trajectories import default_trajectory
+    >>> p = load_params("paper")
+    >>> traj = default_trajectory(p)
+    >>> ctrl = make_controller(p, traj, feedforward="mechanical", k=0.3)
+    >>> ctrl.label
+    'viscoelastic+ff:mechanical+op:coprime(k=0.3)'
+    >>> ctrl.reset(traj.q[0])
+    >>> volts, parts = ctrl.step(0, traj.q[0])               # V, and the parts in V
+    >>> sorted(parts)
+    ['feedback', 'feedforward', 'operator', 'q_est', 'qd_est']
     """
     gains_source = "user"
     if R is None or D is None:

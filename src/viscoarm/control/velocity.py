@@ -16,20 +16,36 @@ import math
 import numpy as np
 from scipy.signal import lfilter
 
-from ..errors import expect, ParameterError
+from ..errors import ParameterError
 
 #: Default RC cut-off [Hz]; assumed (REFERENCE.md section 7, the paper gives none).
 FC_VELOCITY = 10.0
 
 
-def rc_coefficient(dt: float, fc: float) -> float:
-    """a = dt / (tau + dt) with tau = 1 / (2 pi fc) (dt [s], fc [Hz]); fc = inf gives a = 1."""
-    expect(dt > 0 and math.isfinite(dt), "dt", "a positive sample time [s]", dt, ParameterError)
-    expect(fc > 0, "fc", "a positive cut-off frequency [Hz]", fc, ParameterError)
+def rc_coefficient(fc: float, dt: float) -> float:
+    """Smoothing coefficient ``a = Ts / (tau + Ts)`` of the RC low-pass with ``tau = 1 / (2 pi fc)``
+    (paper section 4.2, REFERENCE.md section 5): ``y_k = y_k-1 + a (x_k - y_k-1)``.
+
+    Parameters
+    ----------
+    fc : float
+        Cut-off frequency [Hz], > 0; ``inf`` gives ``a = 1`` (no filtering).
+    dt : float
+        Sample time Ts [s], > 0.
+
+    Returns
+    -------
+    float
+        ``a`` in (0, 1].
+    """
+    for name, v, inf_ok in (("fc", fc, True), ("dt", dt, False)):
+        number = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+        if not (number and v > 0 and (math.isfinite(v) or (inf_ok and math.isinf(v)))):
+            raise ParameterError(f"{name}: expected a positive number, got {v!r}")
     if math.isinf(fc):
         return 1.0
-    tau = 1.0 / (2.0 * math.pi * fc)
-    return dt / (tau + dt)
+    tau = 1.0 / (2.0 * math.pi * float(fc))
+    return float(dt) / (tau + float(dt))
 
 
 class VelocityEstimator:
@@ -46,7 +62,7 @@ class VelocityEstimator:
     def __init__(self, dt: float, fc: float = FC_VELOCITY):
         self.dt = float(dt)
         self.fc = float(fc)
-        self.a = rc_coefficient(self.dt, self.fc)
+        self.a = rc_coefficient(self.fc, self.dt)
         self.reset(np.zeros(2))
 
     def reset(self, q0, qd0=None) -> None:

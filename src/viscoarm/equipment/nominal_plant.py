@@ -16,8 +16,7 @@ import math
 
 import numpy as np
 
-from ..control.operators import zoh_phi
-from ..dynamics.nominal import NominalModel, nominal_model
+from ..dynamics.nominal import NominalModel, nominal_model, zoh_phi
 from ..errors import ParameterError, expect
 from ..params import Params
 from .protocol import STATUS_DA_SATURATED, STATUS_OK, Reading, angle_to_counts

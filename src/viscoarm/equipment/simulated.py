@@ -61,6 +61,20 @@ class SimulatedArm:
         Integrator implementation (see module docstring).
     integrator : {"rk4", "ros2"}, optional
         Overrides ``params.equipment.integrator``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from viscoarm.equipment.simulated import SimulatedArm
+    >>> from viscoarm.params import load_params
+    >>> arm = SimulatedArm(load_params("paper"), seed=0, n_modes=0)
+    >>> arm.reset(q0=(0.5, 1.5)).counts.tolist()           # 16384 and 4096 counts/rev
+    [1304, 978]
+    >>> arm.write(np.array([2.0, 1.0]))                      # V, held (zero-order hold)
+    >>> arm.wait_until(0.1)                                  # s of device time
+    >>> r = arm.read()                # joint 2 is pulled back by joint 1's acceleration
+    >>> r.t, r.counts.tolist()
+    (0.1, [1391, 967])
     """
 
     def __init__(self, params: Params, *, seed: int = 0, n_modes: int | None = None,

@@ -33,7 +33,6 @@ definite; otherwise :class:`~viscoarm.errors.ParameterError` names the matrix, t
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -41,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
+from ..fileio import read_toml_source
 from .segments import ArmSegments
 
 DEFAULT_ENTRY = "shadmehr1994"
@@ -297,41 +297,11 @@ def load_viscoelasticity(name_or_path: str | Path = DEFAULT_ENTRY) -> Viscoelast
         Unknown entry, unreadable file, TOML syntax error, missing table, wrong unit, or a
         matrix that is not 2x2 / finite / symmetric / positive definite (with eigenvalues).
     """
-    text_name = str(name_or_path)
-    path = Path(text_name)
-    try:
-        is_file_arg, found = text_name.endswith(".toml") or path.exists(), path.is_file()
-    except (OSError, ValueError) as exc:     # e.g. a name too long for the file system
-        raise ParameterError(f"viscoelasticity entry: expected one of {', '.join(list_entries())} "
-                             f"or a .toml file path, got {text_name[:80]!r} "
-                             f"({exc.__class__.__name__})")
-    if is_file_arg:
-        if not found:
-            raise ParameterError(f"viscoelasticity file: expected an existing .toml file, got "
-                                 f"{text_name!r}")
-        try:
-            text = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"viscoelasticity file {text_name}: expected a readable UTF-8 "
-                                 f"TOML file, got {exc.__class__.__name__}")
-        origin = path.name
-    else:
-        res = resources.files(__package__).joinpath("data", f"{text_name}.toml")
-        try:
-            shipped = res.is_file()
-        except (OSError, ValueError):
-            shipped = False
-        if not shipped:
-            raise ParameterError(f"viscoelasticity entry: expected one of "
-                                 f"{', '.join(list_entries())} or a .toml file path, got {text_name!r}")
-        text = res.read_text()
-        origin = f"{text_name}.toml"
-    try:
-        data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
-        raise ParameterError(f"{origin}: expected a valid TOML file, got a syntax error ({exc})")
+    data, origin, path = read_toml_source(name_or_path, package=__package__, folder="data",
+                                          what="viscoelasticity entry",
+                                          file_what="viscoelasticity file", error=ParameterError)
     ve = viscoelasticity_from_dict(data, origin)
     if "name" not in data:
-        ve = Viscoelasticity(**{**ve.__dict__, "name": path.stem})
+        ve = Viscoelasticity(**{**ve.__dict__, "name": Path(origin).stem})
     return ve
 

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import lfilter
 
+from ..control.velocity import rc_coefficient
 from ..errors import InputFileError, ParameterError
-from ..fileio import is_existing_file, require_file
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, is_existing_file, jsonable, require_file
 from .features import STATE_COLUMNS
 
 #: Columns of a dataset CSV file, in the order they are written.
@@ -154,29 +154,6 @@ class Dataset:
 # ---------------------------------------------------------------------------------------------
 # signal processing
 # ---------------------------------------------------------------------------------------------
-def rc_coefficient(fc: float, dt: float) -> float:
-    """Smoothing coefficient ``a = Ts / (tau + Ts)`` with ``tau = 1 / (2 pi fc)``.
-
-    Parameters
-    ----------
-    fc : float
-        Cutoff frequency [Hz], > 0.
-    dt : float
-        Sample time Ts [s], > 0.
-
-    Returns
-    -------
-    float
-        ``a`` in (0, 1).
-    """
-    for name, v in (("fc", fc), ("dt", dt)):
-        number = isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-        if not (number and math.isfinite(v) and v > 0):
-            raise ParameterError(f"{name}: expected a positive number, got {v!r}")
-    tau = 1.0 / (2.0 * math.pi * float(fc))
-    return float(dt) / (tau + float(dt))
-
-
 def rc_filter(x, fc: float = DEFAULT_FC, dt: float = 0.01, *, axis: int = 0, y0=None) -> np.ndarray:
     """Discrete first-order RC low-pass filter (REFERENCE.md section 5).
 
@@ -360,20 +337,10 @@ def sidecar_path(path) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(type(obj).__name__)
-
-
 def to_json(obj, what: str) -> str:
     """JSON text of ``obj`` (numpy scalars/arrays and paths converted); ParameterError if not."""
     try:
-        return json.dumps(obj, default=_json_default, indent=1, sort_keys=True, allow_nan=False)
+        return json.dumps(obj, default=jsonable, indent=1, sort_keys=True, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"{what}: expected JSON-serialisable values, got {exc}")
 

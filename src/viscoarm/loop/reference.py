@@ -45,6 +45,19 @@ def run_closed_loop(device, controller, traj, *, params=None, seed: int | None =
         The run's label (default ``controller.label``) and extra metadata.
     describe : bool
         Record ``controller.describe()`` in ``meta["controller"]``.
+
+    Examples
+    --------
+    >>> from viscoarm.control.system import make_controller
+    >>> from viscoarm.equipment.simulated import SimulatedArm
+    >>> from viscoarm.loop.reference import run_closed_loop
+    >>> from viscoarm.params import load_params
+    >>> from viscoarm.trajectories import default_trajectory
+    >>> p = load_params("paper").replace(**{"arm.n_modes": 0})
+    >>> traj = default_trajectory(p)
+    >>> run = run_closed_loop(SimulatedArm(p, seed=0), make_controller(p, traj), traj)
+    >>> run.meta["device"], run.volts.shape
+    ('SimulatedArm', (601, 2))
     """
     params = params if params is not None else getattr(controller, "params", None)
     n = len(traj.t)

@@ -35,6 +35,22 @@ class Run:
     volts : (n, 2) [V] commanded; parts : dict of (n, 2) [V] per controller component;
     tau : (n, 2) [N m] motor torque; hand, hand_ref : (n, 2) [m]; status : (n,) device flags;
     faults : list of dict; meta : dict; counts : (n, 2) int64 raw encoder counts, or None.
+
+    Examples
+    --------
+    >>> import viscoarm as va
+    >>> p = va.load_params("paper").replace(**{"arm.n_modes": 0})
+    >>> traj = va.default_trajectory(p)
+    >>> run = va.simulate(p, va.make_controller(p, traj, feedforward="mechanical"), traj)
+    >>> run.t.shape, run.q.shape, sorted(run.parts)
+    ((601,), (601, 2), ['feedback', 'feedforward', 'operator'])
+    >>> bool(run.rmse().max() < 0.02)                        # rad per link, paper eq. 60
+    True
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> csv_path, json_path = run.save(folder / "run")
+    >>> bool((va.Run.load(csv_path).q == run.q).all())
+    True
     """
 
     t: np.ndarray

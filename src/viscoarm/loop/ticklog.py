@@ -35,29 +35,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError, ParameterError
+from ..fileio import jsonable
 
 FORMAT = "viscoarm-ticklog"
 VERSION = 1
 
 
-def _plain(o):
-    """numpy -> plain Python for json (fast path for the arrays of a tick)."""
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, dict):
-        return {str(k): _plain(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
-    if isinstance(o, Path):
-        return str(o)
-    return o
-
-
 def _line(obj) -> bytes:
     try:
-        return (json.dumps(_plain(obj), separators=(",", ":")) + "\n").encode()
+        return (json.dumps(obj, separators=(",", ":"), default=jsonable) + "\n").encode()
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"tick log record: expected JSON-serialisable values, got {exc}")
 

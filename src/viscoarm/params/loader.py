@@ -10,12 +10,11 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 
 from ..errors import ParameterError
-from ..fileio import require_file
+from ..fileio import read_toml_source
 from .model import ArmParams, EquipmentParams, Params
 
 PRESETS = ("paper", "flexible")
@@ -36,25 +35,6 @@ def list_presets() -> list[str]:
     """Names of the shipped presets."""
     return sorted(p.name[:-5] for p in resources.files(__package__).joinpath("presets").iterdir()
                   if p.name.endswith(".toml"))
-
-
-def _read_toml(text: str, origin: str) -> dict:
-    try:
-        return tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
-        raise ParameterError(f"{origin}: expected a valid TOML file, got a syntax error ({exc})")
-
-
-def _preset_text(name: str) -> str:
-    path = resources.files(__package__).joinpath("presets", f"{name}.toml")
-    try:
-        shipped = path.is_file()
-    except (OSError, ValueError):
-        shipped = False
-    if not shipped:
-        raise ParameterError(
-            f"preset: expected one of {', '.join(list_presets())} or a .toml file path, got {name!r}")
-    return path.read_text()
 
 
 def _check_value(where: str, f: dataclasses.Field, value):
@@ -174,7 +154,6 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
         raise ParameterError(f"{origin}: arm.n_modes: expected an integer in [0, {MAX_MODES}], got "
                              f"{sections['arm'].n_modes!r}")
     p = Params(name=name, sample_time=sample_time, **sections)
-    eq = p.equipment
     for j in range(2):
         if p.arm.q_min[j] >= p.arm.q_max[j]:
             raise ParameterError(f"{origin}: arm.q_min[{j}]: expected < q_max[{j}] = "
@@ -182,33 +161,7 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
     if p.arm.mode_shape == "clamped-mass" and p.arm.tip_mass <= 0 and p.arm.n_modes > 0:
         raise ParameterError(f"{origin}: arm.tip_mass: expected > 0 with mode_shape "
                              f"'clamped-mass', got {p.arm.tip_mass}")
-    del eq
     return p
-
-
-def _check_models(p: Params, origin: str) -> None:
-    """Each number of a user file can be valid while together they describe an arm no model can
-    represent (a 1e10 m link, a 1e94 kg m^2 rotor): build the flexible model once and refuse the
-    file, naming it, if that fails numerically (instead of a traceback later)."""
-    import numpy as np
-
-    from ..dynamics.flexible import FlexibleModel   # lazy: the models import this package
-    from ..dynamics.rigid import mass_matrix
-    try:
-        with np.errstate(over="raise", invalid="raise"):
-            model = FlexibleModel(p)
-            model.pack()
-            w = model.highest_frequency()
-            M = mass_matrix(np.array([0.5, 1.5]), p)
-            Minv = np.linalg.solve(M, np.eye(2))
-        if not (math.isfinite(w) and np.all(np.isfinite(Minv))):
-            raise FloatingPointError(f"highest modal frequency {w!r}, inverse inertia {Minv!r}")
-    except ParameterError:
-        raise
-    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-        raise ParameterError(f"{origin}: [arm]: expected values of a physically possible arm, got "
-                             f"values the arm models cannot be built from "
-                             f"({exc.__class__.__name__}: {exc})") from None
 
 
 def load_params(name_or_path: str | Path = "paper") -> Params:
@@ -223,27 +176,23 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
     ------
     ParameterError
         With a one-line message naming the field, the expected and the received value.
+
+    Examples
+    --------
+    >>> from viscoarm.params import load_params
+    >>> p = load_params("paper")
+    >>> p.arm.EI2, p.sample_time                 # N m^2 (paper Table 2), s
+    (359.0, 0.01)
+    >>> load_params("paper").replace(**{"arm.EI2": 0.359}).arm.EI2
+    0.359
     """
     text_name = str(name_or_path)
-    path = Path(text_name)
-    # a preset name wins over a same-named file or folder in the working directory
-    try:
-        is_file = text_name.endswith(".toml") or (text_name not in list_presets() and path.exists())
-    except (OSError, ValueError) as exc:     # e.g. a name too long for the file system
-        raise ParameterError(f"preset: expected one of {', '.join(list_presets())} or a .toml "
-                             f"file path, got {text_name[:80]!r} ({exc.__class__.__name__})")
-    if is_file:
-        require_file(path, "parameter file", ".toml", ParameterError)
-        try:
-            text = path.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"parameter file {text_name}: expected a readable UTF-8 TOML file, "
-                                 f"got {exc.__class__.__name__}")
-        origin = path.name
-    else:
-        text = _preset_text(text_name)
+    data, origin, path = read_toml_source(text_name, package=__package__, folder="presets",
+                                          what="preset", file_what="parameter file",
+                                          error=ParameterError)
+    is_file = path is not None
+    if not is_file:
         origin = text_name
-    data = _read_toml(text, origin)
     base = None
     if "base" in data:
         b = data["base"]
@@ -255,8 +204,6 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
                                  f"got {b!r}")
         base = load_params(b)
     params = params_from_dict(data, origin=origin, base=base)
-    if is_file:
-        _check_models(params, origin)
     if "name" not in data:
         params = dataclasses.replace(params, name=origin if base is None else text_name)
     return params

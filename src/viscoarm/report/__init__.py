@@ -1,4 +1,4 @@
-"""Report: the reproduce study (issue 6), its results.json, figures and self-contained report.html.
+"""Report: the reproduce study, its results.json, figures and self-contained report.html.
 
 - :func:`reproduce` (:mod:`.reproduce`): run or reuse every stage, write the output folder.
 - :mod:`.stages`: the stages (viscoelasticity ... refinement) and what each computes.
@@ -7,7 +7,6 @@
 - :mod:`.results`, :mod:`.schema`: results.json and its schema + validator.
 - :mod:`.compare`, :mod:`.paper`: the paper's numbers and the findings in words.
 - :mod:`.figures`, :mod:`.html`, :mod:`.terminal`: figures, report page, terminal output.
-- :mod:`.bench`: :func:`bench_reproduce` (cold and warm wall times).
 """
 from .config import StudyConfig, make_config
 from .reproduce import reproduce, run_stages
@@ -15,11 +14,5 @@ from .schema import SCHEMA, validate
 from .stages import STAGE_IDS, STAGES
 
 __all__ = ["StudyConfig", "make_config", "reproduce", "run_stages", "SCHEMA", "validate",
-           "STAGE_IDS", "STAGES", "bench_reproduce"]
+           "STAGE_IDS", "STAGES"]
 
-
-def bench_reproduce(quick: bool = True, **kwargs) -> dict:
-    """Cold and warm wall time of the reproduce study
-    (:func:`viscoarm.bench.report_stages.bench_reproduce`)."""
-    from ..bench.report_stages import bench_reproduce as _b
-    return _b(quick=quick, **kwargs)

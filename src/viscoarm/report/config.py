@@ -39,7 +39,6 @@ test run never sees its training run's noise. Every random number of the study c
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import json
@@ -49,7 +48,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ParameterError, expect
-from ..fileio import is_existing_file
+from ..fileio import is_existing_file, jsonable
+from ..dynamics.validation import check_arm
 from ..params import INTEGRATORS, Params, load_params
 
 #: Bumped when the stage code changes what it stores (invalidates every cache entry).
@@ -330,7 +330,7 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
            ParameterError)
     expect(integrator is None or integrator in INTEGRATORS, "integrator",
            f"one of {', '.join(INTEGRATORS)}", integrator, ParameterError)
-    params = load_params(preset)
+    params = check_arm(load_params(preset))
     if integrator is not None:
         params = params.replace(**{"equipment.integrator": integrator})
     if quick:
@@ -357,20 +357,7 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
 
 def canonical_json(obj) -> str:
     """Deterministic JSON text (sorted keys, no spaces) used for cache keys."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_plain)
-
-
-def _plain(o):
-    import numpy as np
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    if dataclasses.is_dataclass(o):
-        return dataclasses.asdict(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=jsonable)
 
 
 #: Source files that cannot change a stage's numbers or figures (command line, benchmarks,

@@ -1,4 +1,4 @@
-"""``reproduce``: the paper's whole study in one call (issue 6).
+"""``reproduce``: the paper's whole study in one call.
 
 Runs the stages of :mod:`viscoarm.report.stages` in order, each taken from the stage cache
 (``DIR/cache``) when a valid entry with the same configuration key exists, else computed and
@@ -240,6 +240,16 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     ParameterError, InputFileError
         Bad preset, seed, job count, viscoelasticity, trajectory file, output folder or
         unreachable scheduler (before any stage runs).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import viscoarm as va
+    >>> res = va.reproduce(tempfile.mkdtemp(), quick=True, only=["c_sweep"])
+    >>> [(s["id"], s["status"]) for s in res["stages"] if s["status"] != "not requested"]
+    [('training', 'computed'), ('c_sweep', 'computed')]
+    >>> [r["C"] for r in res["table3"]]                      # the quick C-sweep
+    [100.0, 1.0, 0.1, 0.01]
     """
     from .html import render
     from .results import build_results

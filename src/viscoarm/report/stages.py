@@ -1,4 +1,4 @@
-"""The stages of the reproduce study (issue 6), each a cached, self-describing computation.
+"""The stages of the reproduce study, each a cached, self-describing computation.
 
 =====  =================  ===============================================  ==================
  no.   id                 what                                             paper

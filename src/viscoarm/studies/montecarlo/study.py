@@ -11,6 +11,7 @@ import numpy as np
 from ...errors import ParameterError
 from ...fileio import atomic_write_json, atomic_write_text
 from ...loop.fused import OUTCOMES, ControllerPack, fast_run_many, pack_controller
+from ...dynamics.validation import check_arm
 from ...params import Params, load_params
 from .config import FEEDBACKS, FEEDFORWARDS, PERCENTILES, MonteCarloConfig, load_config
 from .sampling import sample_plant
@@ -248,7 +249,7 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
         raise ParameterError(f"chunk_size: expected an integer >= 1, got {chunk_size!r}")
     if not isinstance(config, MonteCarloConfig):
         config = load_config(config)
-    nominal = load_params(config.preset)
+    nominal = check_arm(load_params(config.preset))
     if traj is None:
         from ...trajectories import default_trajectory
         traj = default_trajectory(nominal)

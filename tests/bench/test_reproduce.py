@@ -1,8 +1,8 @@
 """bench_reproduce's bookkeeping (the real measurement is benchmarks/bench_reproduce.py)."""
 from __future__ import annotations
 
-import viscoarm.bench.report_stages as B
-from viscoarm.report import bench_reproduce
+import viscoarm.bench.reproduce as B
+from viscoarm.bench.reproduce import bench_reproduce
 
 
 def test_cold_then_warm_on_the_same_folder_and_aims(monkeypatch):
