@@ -81,3 +81,23 @@ def test_ellipse_known_cases():
 def test_singular_posture_is_an_error(ve):
     with pytest.raises(ParameterError, match="singularity"):
         hand_stiffness([0.5, 0.0], ve.R, ve.arm)
+
+
+def test_ellipses_along_path_are_the_hand_stiffness_at_evenly_spaced_postures():
+    from viscoarm.dynamics.rigid import forward_kinematics
+    from viscoarm.human.handspace import ellipses_along_path
+    from viscoarm.params import load_params
+    from viscoarm.trajectories import default_trajectory
+    p = load_params("paper")
+    traj = default_trajectory(p)
+    R = np.array([[0.49, 0.093], [0.093, 0.117]])
+    D = 0.1 * R
+    ell = ellipses_along_path(traj.t, traj.q, traj.hand, R, D, p, n=7)
+    assert len(ell) == 7 and ell[0]["t"] == 0.0           # the first sample starts the path
+    for e in ell:
+        np.testing.assert_allclose(e["K_hand"], hand_stiffness(np.array(e["q"]), R, p))
+        np.testing.assert_allclose(e["hand"], forward_kinematics(np.array(e["q"]), p),
+                                   atol=1e-12)
+        assert e["major"] >= e["minor"] > 0
+    arcs = np.linalg.norm(np.diff([e["hand"] for e in ell], axis=0), axis=1)
+    assert arcs.max() < 1.2 * arcs.min()                  # evenly spaced along a straight path

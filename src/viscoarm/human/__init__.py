@@ -13,7 +13,7 @@ Paper sections 3.1 and 4.1, Figures 6 and 7 (``C(e) = D e_dot + R e``, eq. 51-52
 - :mod:`.estimation`, :mod:`.kalman`: least squares, conventional and UD Kalman filters.
 """
 from .estimation import (Estimate, estimate, estimate_kalman, estimate_ls, regressors)
-from .handspace import ellipse, hand_stiffness, hand_viscosity
+from .handspace import ellipse, ellipses_along_path, hand_stiffness, hand_viscosity
 from .kalman import (KalmanFilter, UDKalmanFilter, bierman_update, kalman_predict,
                      kalman_update, thornton_update, ud_factorize, ud_to_cov)
 from .library import (DEFAULT_ENTRY, Viscoelasticity, check_matrix, list_entries,
@@ -30,7 +30,7 @@ __all__ = [
     "viscoelasticity_from_matrices", "ArmSegments", "human_mass_matrix",
     "DEFAULT_ROBOT_POSTURE", "LoopModes", "ScaledViscoelasticity", "FeedbackEffort",
     "loop_modes", "scale_to_robot", "default_gains", "feedback_effort",
-    "hand_stiffness", "hand_viscosity", "ellipse",
+    "hand_stiffness", "hand_viscosity", "ellipse", "ellipses_along_path",
     "plot_stiffness_ellipses", "plot_viscoelasticity",
     "COLUMNS", "PerturbationLog", "read_log", "PerturbationDesign", "SensorNoise",
     "simulate_perturbation",

@@ -109,3 +109,39 @@ def ellipse(K):
     if K.ndim == 2:
         return float(major), float(minor), float(angle)
     return major, minor, angle
+
+
+def ellipses_along_path(t, q, hand, R, D, params, *, n: int = 7) -> list[dict]:
+    """Hand stiffness and viscosity ellipses at ``n`` postures evenly spaced in arc length
+    along a hand path (as the paper's Figure 7 draws them).
+
+    Parameters
+    ----------
+    t : array_like, shape (m,)
+        Time [s] of the path samples.
+    q : array_like, shape (m, 2)
+        Joint angles [rad].
+    hand : array_like, shape (m, 2)
+        Hand positions [m] (``forward_kinematics(q)``).
+    R, D : array_like, shape (2, 2)
+        Joint stiffness [N m/rad] and viscosity [N m s/rad].
+    params : Params
+    n : int
+        Number of postures.
+
+    Returns
+    -------
+    list of dict
+        Per posture: ``t`` [s], ``q`` [rad], ``hand`` [m], ``K_hand`` [N/m], ``B_hand``
+        [N s/m], ``major``, ``minor`` [N/m] and ``angle_deg`` [deg] of the stiffness ellipse.
+    """
+    t, q, hand = (np.asarray(a, float) for a in (t, q, hand))
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(hand, axis=0), axis=1))])
+    idx = np.unique(np.searchsorted(arc, np.linspace(0.0, arc[-1], n)).clip(0, len(q) - 1))
+    K = hand_stiffness(q[idx], R, params)
+    B = hand_viscosity(q[idx], D, params)
+    major, minor, angle = ellipse(K)
+    return [{"t": float(t[i]), "q": q[i].tolist(), "hand": hand[i].tolist(),
+             "K_hand": K[k].tolist(), "B_hand": B[k].tolist(), "major": float(major[k]),
+             "minor": float(minor[k]), "angle_deg": float(np.degrees(angle[k]))}
+            for k, i in enumerate(idx)]

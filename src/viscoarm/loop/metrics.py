@@ -64,3 +64,16 @@ def tracking_metrics(run) -> dict:
             band = 2 * 2 * np.pi / np.asarray(cpr, float)
             out["settling_time"] = settling_time(run.t, e, tm[1], band).tolist()
     return out
+
+
+def hand_errors(run) -> dict:
+    """Hand-path tracking of a run [m]: ``hand_rmse_m`` (whole run), ``hand_max_m``,
+    ``hand_rmse_move_m`` (during the movement window ``meta["t_move"]``, default the whole run)
+    and ``hand_final_m`` (mean over the last 0.5 s) of ``|hand - hand_ref|``."""
+    e = np.linalg.norm(run.hand - run.hand_ref, axis=1)
+    tm = run.meta.get("t_move", [run.t[0], run.t[-1]])
+    last = run.t >= run.t[-1] - 0.5
+    move = (run.t >= tm[0]) & (run.t <= tm[1])
+    return {"hand_rmse_m": float(np.sqrt(np.mean(e**2))), "hand_max_m": float(np.max(e)),
+            "hand_rmse_move_m": float(np.sqrt(np.mean(e[move]**2))),
+            "hand_final_m": float(np.mean(e[last]))}

@@ -169,25 +169,15 @@ def _gains(ctx: "StageContext") -> dict:
 
 # 1 -------------------------------------------------------------------------------------
 def _viscoelasticity(ctx: StageContext) -> dict:
-    from ..human import ellipse, hand_stiffness, hand_viscosity, load_viscoelasticity
-    from ..human import DEFAULT_ENTRY, scale_to_robot
+    from ..human import (DEFAULT_ENTRY, ellipses_along_path, load_viscoelasticity,
+                         scale_to_robot)
 
     human = ctx.cfg.human if ctx.cfg.human is not None else load_viscoelasticity(DEFAULT_ENTRY)
     sc = scale_to_robot(human, ctx.params)
     chosen = ctx.cfg.viscoelasticity is not None
     why = (f"chosen with --viscoelasticity {ctx.cfg.viscoelasticity}" if chosen else
            "our stand-in for the paper's Figure 6, whose numbers are not in the text")
-    q, hand = ctx.traj.q, ctx.traj.hand
-    # seven postures evenly spaced in arc length along the hand path (as Figure 7 draws them)
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(hand, axis=0), axis=1))])
-    idx = np.unique(np.searchsorted(arc, np.linspace(0.0, arc[-1], 7)).clip(0, len(q) - 1))
-    K = hand_stiffness(q[idx], sc.R, ctx.params)
-    B = hand_viscosity(q[idx], sc.D, ctx.params)
-    major, minor, angle = ellipse(K)
-    ell = [{"t": float(ctx.traj.t[i]), "q": q[i].tolist(), "hand": ctx.traj.hand[i].tolist(),
-            "K_hand": K[n].tolist(), "B_hand": B[n].tolist(), "major": float(major[n]),
-            "minor": float(minor[n]), "angle_deg": float(np.degrees(angle[n]))}
-           for n, i in enumerate(idx)]
+    ell = ellipses_along_path(ctx.traj.t, ctx.traj.q, ctx.traj.hand, sc.R, sc.D, ctx.params)
     ctx.progress(1)
     ctx.save_figure("fig06_viscoelasticity", F.fig6_viscoelasticity(human, sc), paper_figure=6,
                     title="Multi-joint arm stiffness and viscosity",
@@ -195,7 +185,8 @@ def _viscoelasticity(ctx: StageContext) -> dict:
                             f"of the human arm ({human.name}, {human.citation}) and the values "
                             f"scaled to the robot at the start posture, used by the feedback "
                             f"controller (log scale); {why}.")
-    ctx.save_figure("fig07_ellipses", F.fig7_ellipses(q, sc.R, ctx.params), paper_figure=7,
+    ctx.save_figure("fig07_ellipses", F.fig7_ellipses(ctx.traj.q, sc.R, ctx.params),
+                    paper_figure=7,
                     title="Multi-joint viscoelasticity along the path",
                     caption="Figure 7: hand stiffness ellipses K = J^-T R J^-1 [N/m] of the "
                             "scaled stiffness at seven postures along the target hand path "
@@ -323,18 +314,11 @@ def _feedforward(ctx: StageContext) -> dict:
 
 # 5 -------------------------------------------------------------------------------------
 def _hand_path(ctx: StageContext) -> dict:
+    from ..loop.metrics import hand_errors
     runs = load_runs(ctx.inputs["feedforward"], ["ff_none", "ff_mechanical", "ff_svr"])
     runs = {k[3:]: r for k, r in runs.items()}
-    rows = []
-    for kind, r in runs.items():
-        e = np.linalg.norm(r.hand - r.hand_ref, axis=1)
-        tm = r.meta.get("t_move", [r.t[0], r.t[-1]])
-        last = r.t >= r.t[-1] - 0.5
-        move = (r.t >= tm[0]) & (r.t <= tm[1])
-        rows.append({"feedforward": kind, "hand_rmse_m": _f(np.sqrt(np.mean(e**2))),
-                     "hand_max_m": _f(np.max(e)),
-                     "hand_rmse_move_m": _f(np.sqrt(np.mean(e[move]**2))),
-                     "hand_final_m": _f(np.mean(e[last]))})
+    rows = [{"feedforward": kind, **{k: _f(v) for k, v in hand_errors(r).items()}}
+            for kind, r in runs.items()]
     ctx.progress(1)
     ctx.save_figure("fig14_hand_path", F.fig14_hand(runs), paper_figure=14,
                     title="Multi-joint arm movement trajectory",
