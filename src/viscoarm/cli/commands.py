@@ -1,5 +1,6 @@
 """Registers every subcommand module on the ``cli`` group (one import line each)."""
 from .main import cli  # noqa: F401
+from . import analyze  # noqa: F401
 from . import bench  # noqa: F401
 from . import device  # noqa: F401
 from . import montecarlo  # noqa: F401
