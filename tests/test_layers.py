@@ -1,7 +1,7 @@
 """The one-way data flow: every import inside viscoarm goes down the layers, never up.
 
-params -> dynamics -> human / equipment -> control -> learning -> trajectories -> loop ->
-studies -> report / bench -> cli. A module may import its own layer and any layer below it;
+params -> dynamics -> human / equipment -> control -> learning -> trajectories / analysis ->
+loop -> studies -> report / bench / envs -> cli. A module may import its own layer and any layer below it;
 the utilities (errors, file I/O, CSV parsing) sit under everything, and the package root only
 holds the lazy top-level names. The test reads every ``from ... import`` and ``import``
 statement (those inside functions too) and fails on any arrow running back up; it has no list
@@ -22,10 +22,10 @@ LAYERS = {
     "human": 3, "equipment": 3,
     "control": 4,
     "learning": 5,
-    "trajectories": 6,
+    "trajectories": 6, "analysis": 6,
     "loop": 7,
     "studies": 8,
-    "report": 9, "bench": 9,
+    "report": 9, "bench": 9, "envs": 9,
     "cli": 10,
 }
 

@@ -60,3 +60,58 @@ def __getattr__(name: str):
 
 def __dir__():
     return sorted(set(globals()) | set(_API))
+
+
+# ---- Gymnasium environments: registered without importing Gymnasium -------------------------
+# ``gymnasium.make("viscoarm/Reach-v0")`` works after ``import viscoarm``: if Gymnasium is
+# loaded already the environments are registered now, else right after Gymnasium finishes
+# loading (a one-shot import hook; Gymnasium >= 1.0 has no plugin entry points). The
+# registration module imports nothing of viscoarm (viscoarm.envs.registration).
+def _register_envs() -> None:
+    _importlib.import_module("viscoarm.envs.registration").register_envs()
+
+
+class _RegisterAfterGymnasium:
+    """Meta-path finder that lets the real finders load ``gymnasium`` and registers the
+    environments once that module has executed; removes itself on first use."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "gymnasium":
+            return None
+        import sys
+        from importlib.util import find_spec
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        spec = find_spec(name)
+        if spec is None or spec.loader is None:
+            return spec
+        spec.loader = _ThenRegister(spec.loader)
+        return spec
+
+
+class _ThenRegister:
+    """Loader wrapper: the real loader's module, then :func:`_register_envs`."""
+
+    def __init__(self, loader):
+        self._loader = loader
+
+    def create_module(self, spec):
+        return self._loader.create_module(spec)
+
+    def exec_module(self, module):
+        self._loader.exec_module(module)
+        _register_envs()
+
+    def __getattr__(self, name):
+        return getattr(self._loader, name)
+
+
+def _hook_gymnasium() -> None:
+    import sys
+    if "gymnasium.envs.registration" in sys.modules:
+        _register_envs()
+    elif "gymnasium" not in sys.modules:
+        sys.meta_path.insert(0, _RegisterAfterGymnasium())
+
+
+_hook_gymnasium()
