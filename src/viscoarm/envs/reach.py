@@ -64,8 +64,9 @@ class ReachEnv(gym.Env):
         return self.task.observations()[0], info
 
     def step(self, action):
-        reward, terminated, truncated = self.task.step(np.asarray(action)[None])
-        b = self.task.batch
+        t = self.task
+        t.step(action)
+        b = t.batch
         info = {"tick": int(b.tick[0]), "volts": b.volts[0].copy(), "q_true": b.q_true[0].copy()}
-        return (self.task.observations()[0], float(reward[0]), bool(terminated[0]),
-                bool(truncated[0]), info)
+        return (t.obs[0].copy(), float(t.reward[0]), bool(t.terminated[0]),
+                bool(t.truncated[0]), info)

@@ -38,6 +38,15 @@ import math
 import numpy as np
 
 from ..errors import ParameterError, expect
+from ._kernel import signals
+from .reaches import straight_reaches
+
+
+class _References:
+    """What a feedforward's ``plan`` reads of a trajectory, for M references at once."""
+
+    def __init__(self, t, q, qd, qdd):
+        self.t, self.q, self.qd, self.qdd = t, q, qd, qdd
 
 MODES = ("volts", "residual", "impedance")
 
@@ -156,9 +165,11 @@ class ReachTask:
         self.params = p = check_arm(load_params(cfg.preset))
         self.n_envs = int(n_envs)
         self.q_start = np.asarray(Q_START, float)
-        self._reach, self._pack_plant = reach, pack_plant
+        self._pack_plant = pack_plant
         self.nominal_plant = pack_plant(p, n_modes=cfg.n_modes, integrator=cfg.integrator)
-        traj = self._trajectory(np.array([0.04, 0.04]))
+        c = cfg
+        traj = reach(p, self.q_start, (0.04, 0.04), c.t_move, t_hold_before=c.t_hold_before,
+                     t_hold_after=c.t_hold_after, name="reach")
         self.n_ticks = len(traj.t)
         self._ctrl = make_controller(p, traj, feedforward=cfg.feedforward, k=cfg.k)
         self._template = pack_controller(self._ctrl, traj, describe=False)
@@ -169,22 +180,15 @@ class ReachTask:
         self.q_lo = np.asarray(p.arm.q_min, float)
         self.q_hi = np.asarray(p.arm.q_max, float)
         self._mc = None
-        for i in range(self.n_envs):               # every slot at rest on a first reach
-            self._load(i, traj, self.nominal_plant,
-                       self.nominal_plant.noise(0, self.n_ticks))
+        self.obs = np.zeros((self.n_envs, 10))
+        self.reward = np.zeros(self.n_envs)
+        self.terminated = np.zeros(self.n_envs, dtype=bool)
+        self.truncated = np.zeros(self.n_envs, dtype=bool)
+        self._no_skip = np.zeros(self.n_envs, dtype=bool)
+        self.reset_slots(range(self.n_envs), [np.random.default_rng(0)] * self.n_envs,
+                         {"target": (0.04, 0.04), "noise_seed": 0})   # every slot at rest
 
     # -- episodes ------------------------------------------------------------------------
-    def _trajectory(self, d):
-        c = self.config
-        return self._reach(self.params, self.q_start, d, c.t_move, t_hold_before=c.t_hold_before,
-                           t_hold_after=c.t_hold_after, name="reach")
-
-    def _load(self, i, traj, plant, noise):
-        plan = np.ascontiguousarray(self._ctrl.feedforward.plan(traj), dtype=float)
-        cp = dataclasses.replace(self._template, plan=plan)
-        self.batch.load(i, plant, cp, traj, noise)
-        self.qdd_ref[i] = traj.qdd
-
     def _plant(self, rng):
         if self._mc is None:
             from ..studies.montecarlo.config import load_config
@@ -195,51 +199,72 @@ class ReachTask:
                                 integrator=self.config.integrator)
 
     def reset_slot(self, i: int, rng: np.random.Generator, options: dict | None = None) -> dict:
-        """Start a new episode in slot ``i`` with the generator ``rng``; ``options``:
-        ``"target"`` (dx, dy) [m] instead of a drawn reach, ``"randomize_plant"`` (bool),
-        ``"noise_seed"`` (int: the encoder noise drawn as ``viscoarm.simulate(seed=...)``
-        draws it, instead of from ``rng``). Returns the episode's info."""
+        """:meth:`reset_slots` of one slot; returns its info."""
+        return self.reset_slots([i], [rng], options)[0]
+
+    def reset_slots(self, slots, rngs, options: dict | None = None) -> list[dict]:
+        """Start new episodes in ``slots``, slot ``slots[j]`` drawing from ``rngs[j]``
+        (a reach, a plant if randomised, the encoder noise, in that order); ``options``
+        (for all of them): ``"target"`` (dx, dy) [m] instead of a drawn reach,
+        ``"randomize_plant"`` (bool), ``"noise_seed"`` (int: the encoder noise drawn as
+        ``viscoarm.simulate(seed=...)`` draws it, instead of from the generator). Returns the
+        episodes' infos."""
         options = dict(options or {})
         unknown = set(options) - {"target", "randomize_plant", "noise_seed"}
         expect(not unknown, "options", "keys from target, randomize_plant, noise_seed",
                sorted(unknown), ParameterError)
-        if options.get("target") is not None:
+        target = options.get("target")
+        if target is not None:
             try:
-                d = np.array(options["target"], dtype=float).reshape(2)
+                d_fixed = np.array(target, dtype=float).reshape(2)
             except (TypeError, ValueError):
-                d = np.array([np.nan, np.nan])
-            expect(bool(np.all(np.isfinite(d))), "options['target']",
-                   "a hand displacement (dx, dy) [m]", options["target"], ParameterError)
-        else:
-            lo, hi = self.config.reach_range
-            ang = rng.uniform(0.0, 2.0 * math.pi)
-            dist = rng.uniform(lo, hi)
-            d = dist * np.array([math.cos(ang), math.sin(ang)])
-        traj = self._trajectory(d)
-        randomize = bool(options.get("randomize_plant", self.config.randomize_plant))
-        plant = self._plant(rng) if randomize else self.nominal_plant
+                d_fixed = np.array([np.nan, np.nan])
+            expect(bool(np.all(np.isfinite(d_fixed))), "options['target']",
+                   "a hand displacement (dx, dy) [m]", target, ParameterError)
         seed = options.get("noise_seed")
         if seed is not None:
             expect(isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
                    and seed >= 0, "options['noise_seed']", "an integer >= 0", seed,
                    ParameterError)
-            noise = plant.noise(int(seed), self.n_ticks)
-        else:
-            noise = rng.standard_normal((self.n_ticks + 1, 2)) * plant.noise_std
-        self._load(i, traj, plant, noise)
-        self.displacement[i] = d
-        return {"target": d.tolist(), "randomized_plant": randomize}
+        randomize = bool(options.get("randomize_plant", self.config.randomize_plant))
+        lo, hi = self.config.reach_range
+        n = self.n_ticks
+        D, plants, noises = [], [], []
+        for rng in rngs:
+            if target is None:
+                ang = rng.uniform(0.0, 2.0 * math.pi)
+                dist = rng.uniform(lo, hi)
+                D.append(dist * np.array([math.cos(ang), math.sin(ang)]))
+            else:
+                D.append(d_fixed)
+            plant = self._plant(rng) if randomize else self.nominal_plant
+            plants.append(plant)
+            noises.append(plant.noise(int(seed), n) if seed is not None
+                          else rng.standard_normal((n + 1, 2)) * plant.noise_std)
+        D = np.array(D)
+        c = self.config
+        t, q, qd, qdd = straight_reaches(self.params, self.q_start, D, c.t_move,
+                                         t_hold_before=c.t_hold_before,
+                                         t_hold_after=c.t_hold_after)
+        ff = self._ctrl.feedforward
+        plans = np.broadcast_to(ff.plan(_References(t, q, qd, qdd)), q.shape)
+        self.batch.load_many(slots, plants, self._template, plans, q, qd, np.array(noises))
+        self.qdd_ref[slots] = qdd
+        self.displacement[slots] = D
+        return [{"target": d.tolist(), "randomized_plant": randomize} for d in D]
 
     # -- signals -------------------------------------------------------------------------
     def observations(self) -> np.ndarray:
-        """(N, 10) float64: q, qd_est, q_ref, qd_ref, qdd_ref (module docstring)."""
+        """(N, 10) float64: q, qd_est, q_ref, qd_ref, qdd_ref (module docstring), a copy."""
+        self._signals(np.ones(self.n_envs, dtype=bool))
+        return self.obs.copy()
+
+    def _signals(self, skip) -> None:
         b = self.batch
-        k = np.minimum(b.tick.astype(np.int64), self.n_ticks - 1)
         rq, rqd = b.reference
-        idx = np.arange(self.n_envs)
-        obs = np.concatenate([b.q_meas, b.qd_est, rq[idx, k], rqd[idx, k],
-                              self.qdd_ref[idx, k]], axis=1)
-        return np.clip(obs, -OBS_HIGH, OBS_HIGH)
+        signals(b._a["ST"], b.q_true, b.volts, rq, rqd, self.qdd_ref, skip, self.q_lo,
+                self.q_hi, OBS_HIGH, self.config.error_scale, self.config.effort_weight,
+                self.da_range, self.obs, self.reward, self.terminated, self.truncated)
 
     def actions(self, action) -> np.ndarray:
         """The agent's actions (N, 2) in [-1, 1] (clipped) in the mode's units."""
@@ -252,28 +277,17 @@ class ReachTask:
         return self.config.impedance_range ** a
 
     def step(self, action, skip=None):
-        """One tick of every running slot (``skip``: a bool mask of slots left as they are);
-        returns ``(rewards (N,), terminated (N,), truncated (N,))``."""
+        """One tick of every running slot (``skip``: a bool mask (N,) of slots left as they
+        are); then :attr:`obs` (N, 10), :attr:`reward`, :attr:`terminated`, :attr:`truncated`
+        (N,) hold the tick's signals (the task's own buffers)."""
         b = self.batch
         act = self.actions(action)
-        if skip is not None and np.any(skip):
+        if skip is not None and skip.any():
             saved = b.flag[skip].copy()
             b.flag[skip] = 2.0
             b.step(self.config.mode, act)
             b.flag[skip] = saved
         else:
+            skip = self._no_skip
             b.step(self.config.mode, act)
-        k = np.minimum(b.tick.astype(np.int64), self.n_ticks - 1)
-        rq, _ = b.reference
-        e = rq[np.arange(self.n_envs), k] - b.q_meas
-        c = self.config
-        reward = -(np.sum(e * e, axis=1) / c.error_scale**2
-                   + c.effort_weight * np.sum(b.volts * b.volts, axis=1) / self.da_range**2)
-        out = np.any((b.q_true < self.q_lo) | (b.q_true > self.q_hi), axis=1)
-        terminated = (b.flag == 1.0) | out
-        truncated = (b.tick >= self.n_ticks) & ~terminated
-        if skip is not None:
-            reward = np.where(skip, 0.0, reward)
-            terminated = terminated & ~skip
-            truncated = truncated & ~skip
-        return reward, terminated, truncated
+        self._signals(skip)

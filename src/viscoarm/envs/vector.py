@@ -53,17 +53,18 @@ class ReachVectorEnv(VectorEnv):
             expect(len(seeds) == self.num_envs, "seed", f"an int or {self.num_envs} seeds",
                    seed, ParameterError)
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        infos = [self.task.reset_slot(i, self._rngs[i], options) for i in range(self.num_envs)]
+        infos = self.task.reset_slots(np.arange(self.num_envs), self._rngs, options)
         self._autoreset[:] = False
         return self.task.observations(), {"target": np.array([d["target"] for d in infos])}
 
     def step(self, actions):
         again = self._autoreset.copy()
-        for i in np.nonzero(again)[0]:
-            self.task.reset_slot(int(i), self._rngs[i])
-        reward, terminated, truncated = self.task.step(actions, skip=again if again.any()
-                                                       else None)
-        self._autoreset = terminated | truncated
-        b = self.task.batch
+        if again.any():
+            idx = np.nonzero(again)[0]
+            self.task.reset_slots(idx, [self._rngs[i] for i in idx])
+        t = self.task
+        t.step(actions, skip=again if again.any() else None)
+        self._autoreset = t.terminated | t.truncated
+        b = t.batch
         info = {"tick": b.tick.astype(np.int64), "volts": b.volts.copy()}
-        return self.task.observations(), reward, terminated, truncated, info
+        return t.obs.copy(), t.reward.copy(), t.terminated.copy(), t.truncated.copy(), info

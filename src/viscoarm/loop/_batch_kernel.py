@@ -57,6 +57,13 @@ def first_read(i, X, EQ, NO, CTL, ST):
 
 
 @njit(cache=True)
+def first_read_many(slots, X, EQ, NO, CTL, ST):
+    """:func:`first_read` of every slot in ``slots``."""
+    for i in slots:
+        _read(i, X[i], EQ[i], NO[i], CTL[i], ST)
+
+
+@njit(cache=True)
 def tick_many(X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP, UL,
               ST, mode, ACT, VOLTS, QT):
     """Advance every slot whose flag is 0 and whose tick k is below its reference's length by

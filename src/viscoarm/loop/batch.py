@@ -63,6 +63,9 @@ class BatchLoop:
             "ZSP": np.zeros((N, 2, ctrl.SPb.shape[1] - 1)), "UL": np.zeros((N, 2)),
             "ST": np.zeros((N, BK.STATE_SIZE))}
         a["ST"][:, 9] = 1.0                  # not loaded: does not advance
+        self._args = tuple(a[key] for key in ("X", "C", "FR", "FRJ", "EQ", "NS", "CTL", "RQ",
+                                              "RQD", "PLAN", "NO", "SB", "SA", "SPB", "SPA",
+                                              "ZS", "ZSP", "UL", "ST"))
         a["SA"][:] = 1.0
         a["SPA"][:] = 1.0
         self.volts = np.zeros((N, 2))
@@ -110,6 +113,61 @@ class BatchLoop:
         st[12:14] = q0                        # the operator's reference posture
         BK.first_read(int(i), a["X"], a["EQ"], a["NO"], a["CTL"], a["ST"])
 
+    def load_many(self, slots, plants, ctrl: ControllerPack, plans, ref_q, ref_qd, noise,
+                  q0=None) -> None:
+        """:meth:`load` of several slots at once: ``slots`` (M,) indices, ``plants`` a
+        :class:`PlantPack` or M of them, ``ctrl`` the controller pack whose gains and
+        operator every slot uses, with per-slot feedforward ``plans`` (M, n, 2) [V],
+        references ``ref_q`` [rad], ``ref_qd`` [rad/s] (M, n, 2), ``noise`` (M, n + 1, 2)
+        [counts] and start postures ``q0`` (M, 2) [rad] (default ``ref_q[:, 0]``)."""
+        slots = np.asarray(slots, np.int64).reshape(-1)
+        M = slots.size
+        ref_q = np.asarray(ref_q, float)
+        n = ref_q.shape[1]
+        if isinstance(plants, PlantPack):
+            plants = [plants] * M
+        first = plants[0]
+        if self._a is None:
+            self._allocate(first, ctrl, n)
+        a = self._a
+        expect(ref_q.shape == (M, n, 2) and n == self.n_ticks
+               and np.shape(noise) == (M, n + 1, 2) and np.shape(plans) == (M, n, 2)
+               and all(p.dof == self.dof for p in plants)
+               and ctrl.Sb.shape == a["SB"].shape[1:] and ctrl.SPb.shape == a["SPB"].shape[1:],
+               "slots", f"{M} references of {self.n_ticks} ticks, noise and plans alike, dof "
+               f"{self.dof}", f"shapes {ref_q.shape}, {np.shape(noise)}, {np.shape(plans)}",
+               ParameterError)
+        q0 = ref_q[:, 0] if q0 is None else np.asarray(q0, float).reshape(M, 2)
+        a["X"][slots] = 0.0
+        a["X"][slots, :2] = q0
+        if all(p is first for p in plants):          # one plant: broadcast
+            groups = [(slots, first)]
+        else:
+            groups = [(np.array([i]), p) for i, p in zip(slots, plants)]
+        for idx, p in groups:
+            a["C"][idx] = p.consts
+            a["FR"][idx] = p.fric
+            a["FRJ"][idx] = p.fric_j
+            a["EQ"][idx] = p.eqp
+            a["NS"][idx] = p.nsub(n, float(p.eqp[22]))
+        a["CTL"][slots] = ctrl.ctl
+        a["RQ"][slots] = ref_q
+        a["RQD"][slots] = ref_qd
+        a["PLAN"][slots] = plans
+        a["NO"][slots] = noise
+        a["SB"][slots] = ctrl.Sb
+        a["SA"][slots] = ctrl.Sa
+        a["SPB"][slots] = ctrl.SPb
+        a["SPA"][slots] = ctrl.SPa
+        a["ZS"][slots] = 0.0
+        a["ZSP"][slots] = 0.0
+        a["UL"][slots] = ctrl.u_limit
+        st = a["ST"]
+        st[slots] = 0.0
+        st[slots, 0:2] = q0
+        st[slots, 12:14] = q0
+        BK.first_read_many(slots, a["X"], a["EQ"], a["NO"], a["CTL"], a["ST"])
+
     # -- running -------------------------------------------------------------------------
     def step(self, mode: str, action) -> None:
         """One tick of every running slot: ``mode`` in ``"volts"`` (``action`` = command
@@ -123,9 +181,7 @@ class BatchLoop:
         if code is None:
             raise ParameterError(f"mode: expected one of {', '.join(BK.MODE_CODES)}, got {mode!r}")
         act = np.ascontiguousarray(action, dtype=np.float64).reshape(self.n, 2)
-        BK.tick_many(a["X"], a["C"], a["FR"], a["FRJ"], a["EQ"], a["NS"], a["CTL"], a["RQ"],
-                     a["RQD"], a["PLAN"], a["NO"], a["SB"], a["SA"], a["SPB"], a["SPA"],
-                     a["ZS"], a["ZSP"], a["UL"], a["ST"], code, act, self.volts, self.q_true)
+        BK.tick_many(*self._args, code, act, self.volts, self.q_true)
 
     @property
     def q_meas(self) -> np.ndarray:

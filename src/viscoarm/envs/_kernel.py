@@ -1,0 +1,44 @@
+"""numba kernel of the reaching task's signals (:mod:`viscoarm.envs.task`): observation,
+reward and episode ends of N slots after a tick, in one call."""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scale,
+            effort_weight, da_range, OBS, REW, TERM, TRUNC):
+    """Fill ``OBS`` (N, 10), ``REW`` (N,), ``TERM``, ``TRUNC`` (N,) from the batch state
+    ``ST`` (layout of :mod:`viscoarm.loop._batch_kernel`), the true angles ``QT`` and commands
+    ``VOLTS`` of the tick, and the references (N, n, 2); ``skip`` (N,) bool: slots that did
+    not step (reward 0, no episode end)."""
+    N = ST.shape[0]
+    n = RQ.shape[1]
+    for i in range(N):
+        k = int(ST[i, 5])
+        kk = k if k < n else n - 1
+        q0 = ST[i, 10]
+        q1 = ST[i, 11]
+        vals = (q0, q1, ST[i, 2], ST[i, 3], RQ[i, kk, 0], RQ[i, kk, 1], RQD[i, kk, 0],
+                RQD[i, kk, 1], RQDD[i, kk, 0], RQDD[i, kk, 1])
+        for j in range(10):
+            x = vals[j]
+            h = obs_high[j]
+            OBS[i, j] = -h if x < -h else (h if x > h else x)
+        if skip[i]:
+            REW[i] = 0.0
+            TERM[i] = False
+            TRUNC[i] = False
+            continue
+        e0 = RQ[i, kk, 0] - q0
+        e1 = RQ[i, kk, 1] - q1
+        v0 = VOLTS[i, 0]
+        v1 = VOLTS[i, 1]
+        REW[i] = -((e0 * e0 + e1 * e1) / (error_scale * error_scale)
+                   + effort_weight * (v0 * v0 + v1 * v1) / (da_range * da_range))
+        out = (QT[i, 0] < q_lo[0] or QT[i, 0] > q_hi[0] or QT[i, 1] < q_lo[1]
+               or QT[i, 1] > q_hi[1])
+        term = ST[i, 9] == 1.0 or out
+        TERM[i] = term
+        TRUNC[i] = (k >= n) and not term
