@@ -19,9 +19,9 @@ from .main import cli
 @cli.command("montecarlo")
 @click.option("--n", "n", type=click.IntRange(1, None), required=True, help="Number of runs.")
 @click.option("--controller", default="viscoelastic", show_default=True,
-              help="FEEDBACK[+FEEDFORWARD][+operator]: pd, viscoelastic, viscoelastic+mechanical, "
-                   "viscoelastic+operator, viscoelastic+svr (needs --model), full "
-                   "(= viscoelastic+svr+operator).")
+              help="FEEDBACK[+FEEDFORWARD][+operator]: pd, viscoelastic, lqr (designed on the "
+                   "linear model), viscoelastic+mechanical, viscoelastic+operator, "
+                   "viscoelastic+svr (needs --model), full (= viscoelastic+svr+operator).")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="TOML file of the distributions and study settings (default: the shipped "
                    "montecarlo_default.toml).")

@@ -41,13 +41,33 @@ def _k(text: str):
     return k
 
 
+def _animation_path(text):
+    """``--animate``: a .gif (or .mp4 with ffmpeg) file path, checked before the run."""
+    if text is None:
+        return None
+    from pathlib import Path
+    p = check_out_file(text, "--animate")
+    suffix = p.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ParameterError(f"--animate: expected a file name ending in .gif or .mp4, got "
+                             f"{text!r}")
+    if suffix == ".mp4":
+        from matplotlib import animation
+        if not animation.writers.is_available("ffmpeg"):
+            raise ParameterError(f"--animate: expected .gif, or .mp4 with ffmpeg installed, got "
+                                 f"{text!r} and no ffmpeg on the PATH")
+    return Path(p)
+
+
 @cli.command("run")
 @click.option("--feedforward", type=click.Choice(["none", "mechanical", "svr"]), default="none",
               show_default=True, help="Feedforward member (svr needs --model).")
 @click.option("--model", type=click.Path(dir_okay=False), default=None,
               help="SVR model file from 'viscoarm train'.")
-@click.option("--feedback", type=click.Choice(["viscoelastic", "pd"]), default="viscoelastic",
-              show_default=True, help="C(e) = D e_dot + R e (eq. 51) or the diagonal PD baseline.")
+@click.option("--feedback", type=click.Choice(["viscoelastic", "pd", "lqr"]),
+              default="viscoelastic", show_default=True,
+              help="C(e) = D e_dot + R e (eq. 51), the diagonal PD baseline, or an LQR designed "
+                   "on the linear model (viscoarm.analysis.lqr; needs python-control).")
 @click.option("--trajectory", type=click.Path(dir_okay=False), default=None,
               help="Trajectory CSV (t, theta1, theta2 in s, rad); default: the default reach.")
 @click.option("--preset", default="paper", show_default=True, help="Preset name or TOML file.")
@@ -68,8 +88,11 @@ def _k(text: str):
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
 @click.option("--log", "log_path", default=None,
               help="Crash-safe tick log for --realtime (default OUT.ticks.jsonl or run.ticks.jsonl).")
+@click.option("--animate", "animate_path", default=None, metavar="FILE",
+              help="Also write an animation of the arm (link 2's deflection scaled) and the "
+                   "target: FILE.gif, or FILE.mp4 where ffmpeg is installed.")
 def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, integrator,
-            out, as_json, realtime, device, log_path):
+            out, as_json, realtime, device, log_path, animate_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
 
     Prints {"rmse": [link1, link2], ...} in rad with --json.
@@ -79,9 +102,13 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
 
     params = load_preset(preset)
     out_path = check_out_file(out)
+    anim_path = _animation_path(animate_path)
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)
     ff = _feedforward(feedforward, model, params)
+    if feedback == "lqr":
+        from ..analysis.lqr import lqr_feedback
+        feedback = lqr_feedback(params, traj.q[0])
     try:
         with np.errstate(over="raise", invalid="raise"):     # an overflow is an error, not noise
             ctrl = make_controller(params, traj, feedforward=ff, feedback=feedback, k=k)
@@ -113,6 +140,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
             raise ParameterError(f"--{exc}") from None
     if out_path is not None:
         run.save(out_path)
+    if anim_path is not None:
+        run.animate(anim_path, params=params)
     result = {"rmse": run.rmse().tolist(), "metrics": run.metrics(), "controller": ctrl.label,
               "feedforward": feedforward, "k": k, "preset": params.name, "seed": seed,
               "integrator": integrator,
@@ -124,6 +153,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         click.echo(f"{ctrl.label}: RMSE link 1 = {r[0]:.5f} rad, link 2 = {r[1]:.5f} rad")
         if out_path is not None:
             click.echo(f"wrote {out_path.with_suffix('.csv')} and {out_path.with_suffix('.json')}")
+        if anim_path is not None:
+            click.echo(f"wrote {anim_path}")
     if run.faults:      # the run, its log and its outputs are kept; the exit code says why
         from ..loop.realtime import raise_if_faulted
         raise_if_faulted(run)

@@ -391,9 +391,10 @@ def _clip(x, lo, hi):
 @njit(cache=True)
 def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
                 Sb, Sa, SPb, SPa, u_limit, q_meas, q_true, qd_est, volts, v_fb, v_op, tau,
-                status):
-    """Run the fused closed loop; fills the per-tick logs (n, 2) / (n,) and returns
-    ``(ticks_done, flag)`` with flag 0 ok, 1 non-finite or blown-up state (run stopped).
+                status, modes):
+    """Run the fused closed loop; fills the per-tick logs (n, 2) / (n,) and the modal tip
+    deflections ``modes`` (n, dof - 2) [m] at each read, and returns ``(ticks_done, flag)``
+    with flag 0 ok, 1 non-finite or blown-up state (run stopped).
 
     ``nsub`` (n,) int64: substeps of tick k (the SimulatedArm rule for RK4, or the implicit
     step count for ROS2); ``noise`` (n + 1, 2) [counts]: the encoder noise of the reads in
@@ -443,6 +444,8 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
         # ---- read (encoder counts with the k-th noise sample) ----
         q_true[k, 0] = y[0]
         q_true[k, 1] = y[1]
+        for j in range(dof - 2):
+            modes[k, j] = y[2 + j]
         if k > 0:
             tau[k - 1, 0] = tau_m[0]
             tau[k - 1, 1] = tau_m[1]
@@ -561,10 +564,11 @@ def closed_loop_many(x0, C, FRIC, FRIC_J, EQP, NSUB, ctl, ref_q, ref_qd, plan, N
     v_op = np.empty((n, 2))
     tau = np.empty((n, 2))
     status = np.empty(n, np.int64)
+    modes = np.empty((n, max(x0.shape[0] // 2 - 2, 0)))
     for r in range(N):
         done, flag = closed_loop(x0, C[r], FRIC[r], FRIC_J[r], EQP[r], NSUB[r], ctl, ref_q,
                                  ref_qd, plan, NOISE[r], Sb, Sa, SPb, SPa, u_limit, q_meas,
-                                 q_true, qd_est, volts, v_fb, v_op, tau, status)
+                                 q_true, qd_est, volts, v_fb, v_op, tau, status, modes)
         s0 = 0.0
         s1 = 0.0
         m0 = 0.0

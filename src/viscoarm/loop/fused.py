@@ -321,6 +321,7 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
     ref_q = np.ascontiguousarray(traj.q, dtype=float)
     ref_qd = np.ascontiguousarray(traj.qd, dtype=float)
     rec = Recorder(traj)
+    modes = rec.modal(plant.dof - 2)
     v_fb = rec.part("feedback")                  # the parts in the reference runner's order
     rec.part("feedforward")
     v_op = rec.part("operator")
@@ -329,7 +330,7 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
         done, flag = K.closed_loop(x0, plant.consts, plant.fric, plant.fric_j, plant.eqp, nsub,
                                    cp.ctl, ref_q, ref_qd, cp.plan, noise, cp.Sb, cp.Sa, cp.SPb,
                                    cp.SPa, cp.u_limit, rec.q, rec.q_true, rec.qd_est,
-                                   rec.volts, v_fb, v_op, rec.tau, rec.status)
+                                   rec.volts, v_fb, v_op, rec.tau, rec.status, modes)
     except (ZeroDivisionError, ValueError):      # a blown-up state reached a singular solve
         done, flag = int(np.sum(np.isfinite(rec.volts[:, 0]))), 1
     wall = time.perf_counter() - t0

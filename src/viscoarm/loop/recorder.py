@@ -62,6 +62,9 @@ class Recorder:
         Raw encoder counts (``keep_counts=True``).
     parts : dict of ndarray (n, 2)
         Controller components [V], in the order first seen.
+    modes : ndarray (n, n_modes) or None
+        Modal tip deflections of link 2 [m] at each read (``Reading.info["modes"]`` of the
+        simulated arm; None for a device that does not report them or a rigid arm).
     done : int
         Ticks recorded (the run is cut there if it ended early).
     """
@@ -74,7 +77,15 @@ class Recorder:
         self.status = np.zeros(n, dtype=np.int64)
         self.counts = np.zeros((n, 2), dtype=np.int64) if keep_counts else None
         self.parts: dict[str, np.ndarray] = {}
+        self.modes: np.ndarray | None = None
         self.done = 0
+
+    def modal(self, n_modes: int) -> np.ndarray:
+        """The (n, n_modes) buffer of modal tip deflections [m] (created on first use; an
+        engine that writes them directly asks for it)."""
+        if self.modes is None or self.modes.shape[1] != n_modes:
+            self.modes = np.full((self.n, int(n_modes)), np.nan)
+        return self.modes
 
     def part(self, name: str) -> np.ndarray:
         """The (n, 2) buffer of controller part ``name`` (created on first use)."""
@@ -94,6 +105,9 @@ class Recorder:
         info = reading.info if isinstance(reading.info, dict) else {}
         if "q_true" in info:
             self.q_true[k] = info["q_true"]
+        modes = info.get("modes")
+        if modes is not None and np.size(modes):
+            self.modal(np.size(modes))[k] = modes
         if k > 0 and "tau" in info:
             self.tau[k - 1] = info["tau"]
 
@@ -136,4 +150,6 @@ class Recorder:
                    parts={k: v[sl] for k, v in self.parts.items()}, tau=self.tau[sl],
                    hand=hand, hand_ref=hand_ref, status=self.status[sl],
                    faults=list(faults or []), meta=dict(meta or {}),
-                   counts=None if self.counts is None else self.counts[sl])
+                   counts=None if self.counts is None else self.counts[sl],
+                   modes=(None if self.modes is None or self.modes.shape[1] == 0
+                          else self.modes[sl]))

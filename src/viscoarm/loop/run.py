@@ -8,7 +8,9 @@ CSV columns: ``t`` [s]; ``ref1, ref2`` [rad]; ``refd1, refd2`` [rad/s]; ``q1, q2
 ``qd_est1, qd_est2`` [rad/s]; ``v1, v2`` commanded voltage [V]; ``<part>1, <part>2`` for each
 controller component (``feedback``, ``feedforward``, ``operator``) [V]; ``tau1, tau2`` motor
 torque [N m] (NaN if unknown); ``x, y`` hand and ``x_ref, y_ref`` target hand [m]; ``status``;
-``counts1, counts2`` raw encoder counts when the run holds them.
+``counts1, counts2`` raw encoder counts when the run holds them; ``delta1, ..., deltaN`` the
+modal tip deflections of link 2 [m] when the run holds them (a flexible simulated arm). Files
+without the last two groups load as before.
 """
 from __future__ import annotations
 
@@ -34,7 +36,9 @@ class Run:
     q_true : (n, 2) [rad]; qd_est : (n, 2) [rad/s] controller velocity estimate;
     volts : (n, 2) [V] commanded; parts : dict of (n, 2) [V] per controller component;
     tau : (n, 2) [N m] motor torque; hand, hand_ref : (n, 2) [m]; status : (n,) device flags;
-    faults : list of dict; meta : dict; counts : (n, 2) int64 raw encoder counts, or None.
+    faults : list of dict; meta : dict; counts : (n, 2) int64 raw encoder counts, or None;
+    modes : (n, n_modes) [m] modal tip deflections of link 2 (assumed modes, phi_j(L) = 1), or
+    None (rigid arm, or a device that does not report them).
 
     Examples
     --------
@@ -68,6 +72,7 @@ class Run:
     faults: list = field(default_factory=list)
     meta: dict = field(default_factory=dict)
     counts: np.ndarray | None = None
+    modes: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -98,6 +103,9 @@ class Run:
         cols["status"] = self.status
         if self.counts is not None:
             cols["counts1"], cols["counts2"] = self.counts[:, 0], self.counts[:, 1]
+        if self.modes is not None:
+            for j in range(self.modes.shape[1]):
+                cols[f"delta{j + 1}"] = self.modes[:, j]
         return cols
 
     def to_csv_text(self) -> str:
@@ -144,12 +152,25 @@ class Run:
         parts = {k: pair(k) for k in meta.get("parts", [])}
         faults = meta.pop("faults", [])
         counts = pair("counts").astype(np.int64) if "counts1" in raw.dtype.names else None
+        deltas = [nm for nm in raw.dtype.names if nm.startswith("delta") and nm[5:].isdigit()]
+        deltas.sort(key=lambda nm: int(nm[5:]))
+        modes = np.column_stack([raw[nm] for nm in deltas]) if deltas else None
         return cls(t=raw["t"], ref=pair("ref"), ref_qd=pair("refd"), q=pair("q"),
                    q_true=pair("q_true"), qd_est=pair("qd_est"), volts=pair("v"), parts=parts,
                    tau=pair("tau"), hand=np.column_stack([raw["x"], raw["y"]]),
                    hand_ref=np.column_stack([raw["x_ref"], raw["y_ref"]]),
                    status=raw["status"].astype(np.int64), faults=faults, meta=meta,
-                   counts=counts)
+                   counts=counts, modes=modes)
+
+    # -- animation -------------------------------------------------------------------------
+    def animate(self, path, *, params=None, fps: float = 10.0, scale: float | None = None,
+                dpi: int = 80, max_frames: int | None = None):
+        """Write an animation of the arm (link 2 with its deflection, scaled, the scale
+        shown) and the target to ``path`` (``.gif``; ``.mp4`` where matplotlib finds ffmpeg);
+        see :func:`viscoarm.loop.animation.animate_runs`. Returns the path."""
+        from .animation import animate_runs
+        return animate_runs({self.meta.get("label", "run"): self}, path, params=params,
+                            fps=fps, scale=scale, dpi=dpi, max_frames=max_frames)
 
     # -- plotting ---------------------------------------------------------------------------
     def plot(self, axes=None, *, label: str | None = None, show_ref: bool = True):

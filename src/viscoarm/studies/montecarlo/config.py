@@ -22,7 +22,7 @@ DISTRIBUTIONS = ("normal", "lognormal", "uniform", "fixed")
 _DIST_ARGS = {"normal": ({"std", "rel_std"}, {"mean"}), "lognormal": ({"sigma"}, set()),
               "uniform": ({"low", "high", "rel_low", "rel_high"}, set()), "fixed": ({"value"}, set())}
 _SECTIONS = {"arm": ArmParams, "equipment": EquipmentParams}
-FEEDBACKS = ("pd", "viscoelastic")
+FEEDBACKS = ("pd", "viscoelastic", "lqr")
 FEEDFORWARDS = ("mechanical", "svr")
 PERCENTILES = (5, 25, 50, 75, 95)
 

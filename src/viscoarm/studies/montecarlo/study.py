@@ -20,7 +20,8 @@ from .sampling import sample_plant
 def parse_controller(name: str) -> dict:
     """``"viscoelastic+svr+operator"`` -> ``{"feedback", "feedforward", "operator"}``.
 
-    Syntax: ``FEEDBACK[+FEEDFORWARD][+operator]`` with FEEDBACK in ``pd``, ``viscoelastic`` and
+    Syntax: ``FEEDBACK[+FEEDFORWARD][+operator]`` with FEEDBACK in ``pd``, ``viscoelastic``,
+    ``lqr`` (designed on the linear model, :func:`viscoarm.analysis.lqr_feedback`) and
     FEEDFORWARD in ``mechanical``, ``svr``; ``full`` is ``viscoelastic+svr+operator``.
     """
     if not isinstance(name, str) or not name:
@@ -68,7 +69,11 @@ def build_controller(name: str, params: Params, traj, config: MonteCarloConfig |
         kw = {"k": float(config.controller["k"]), "structure": config.controller["structure"]}
         if "fc_diff" in config.controller:
             kw["fc_diff"] = config.controller["fc_diff"]
-    cs = make_controller(params, traj, feedback=spec["feedback"], feedforward=ff, **kw)
+    fb = spec["feedback"]
+    if fb == "lqr":
+        from ...analysis.lqr import lqr_feedback
+        fb = lqr_feedback(params, traj.q[0])
+    cs = make_controller(params, traj, feedback=fb, feedforward=ff, **kw)
     cs.label = name
     return cs
 
