@@ -61,6 +61,21 @@ def feedback_object(name: str, params, posture=None):
     raise ParameterError(f"--feedback: expected one of {', '.join(FEEDBACKS)}, got {name!r}")
 
 
+def check_out_dir(text: str):
+    """``--out DIR``: a folder that exists or can be created (no file in the way)."""
+    from pathlib import Path
+    p = Path(text)
+    try:
+        for q in (p, *p.parents):
+            if q.exists() and not q.is_dir():
+                raise ParameterError(f"--out: expected a folder path, got {text!r} "
+                                     f"({str(q)!r} is a file)")
+    except OSError as exc:     # e.g. a name too long for the file system
+        raise ParameterError(f"--out: expected a usable folder path, got {text[:200]!r} "
+                             f"({exc.strerror or exc.__class__.__name__})") from None
+    return p
+
+
 def format_analysis(res: dict) -> str:
     """The analysis as plain text (margins per joint, modes, critical k)."""
     q = res["posture_rad"]
@@ -112,19 +127,14 @@ def format_analysis(res: dict) -> str:
               help="Write analysis.json, bode.png and nyquist.png into DIR.")
 def analyze_cmd(preset, k_text, posture, feedback, modes, as_json, out_dir):
     """Margins, bandwidth, flexible-mode damping and critical k of the paper's loops."""
-    from pathlib import Path
-
     k = parse_k(k_text)
     q = parse_posture(posture)
-    out = None
-    if out_dir is not None:
-        out = Path(out_dir)
-        if out.exists() and not out.is_dir():
-            raise ParameterError(f"--out: expected a folder, got the file {str(out)!r}")
+    out = None if out_dir is None else check_out_dir(out_dir)
     params = load_preset(preset)
-    from ..analysis import analyze
+    from ..analysis import summary
     fb = feedback_object(feedback, params, q)
-    res = analyze(params, posture=q, k=k, feedback=fb, n_modes=modes, loops=out is not None)
+    res = summary.analyze(params, posture=q, k=k, feedback=fb, n_modes=modes,
+                          loops=out is not None)
     built = res.pop("_loops", None)
     if out is not None:
         from ..analysis.plots import bode_figure, nyquist_figure
