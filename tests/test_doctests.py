@@ -6,7 +6,9 @@ import pytest
 
 MODULES = ["viscoarm", "viscoarm.params.loader", "viscoarm.trajectories",
            "viscoarm.equipment.simulated", "viscoarm.control.system", "viscoarm.loop.reference",
-           "viscoarm.loop.engine", "viscoarm.loop.run", "viscoarm.report.reproduce"]
+           "viscoarm.loop.engine", "viscoarm.loop.run", "viscoarm.report.reproduce",
+           "viscoarm.analysis.linear", "viscoarm.analysis.loops", "viscoarm.analysis.summary",
+           "viscoarm.analysis.lqr", "viscoarm.envs.reach"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -37,6 +37,7 @@ two).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -94,6 +95,7 @@ class Loop:
         return bool(np.abs(self.closed_poles()).max(initial=0.0) < 1.0)
 
 
+@lru_cache(maxsize=32)
 def velocity_filter(dt: float, fc: float = FC_VELOCITY):
     """``V(z)`` of :class:`~viscoarm.control.velocity.VelocityEstimator` for both joints
     (diagonal, angles [rad] -> velocity estimate [rad/s])."""
@@ -202,14 +204,17 @@ def viscoelastic_loop(params: Params, q, *, R=None, D=None, feedback=None, gain:
     Examples
     --------
     >>> import control
-    >>> from viscoarm.analysis import viscoelastic_loop
+    >>> from viscoarm.analysis import margins, viscoelastic_loop
     >>> from viscoarm.params import load_params
-    >>> loop = viscoelastic_loop(load_params("paper"), (0.5236, 1.5708))
+    >>> loop = viscoelastic_loop(load_params("paper"), (0.5236, 1.5708), n_modes=0)
     >>> loop.stable()
     True
     >>> gm, pm, wg, wp = control.margin(loop.loop_at_a_time[1])   # elbow: factor, deg, rad/s
-    >>> bool(gm > 1 and pm > 0)
-    True
+    >>> round(float(gm), 2), round(float(pm), 1)
+    (5.17, 43.9)
+    >>> m = margins(loop.loop_at_a_time[1])     # the same, and robust to a stiff mode
+    >>> round(m["gain_margin"], 2), round(m["phase_crossover_hz"], 2)
+    (5.17, 14.24)
     """
     ct = _control()
     expect(isinstance(gain, (int, float)) and np.isfinite(gain) and gain > 0, "gain",
@@ -274,11 +279,21 @@ def closed_loop_poles(plant, K_y, gain: float = 1.0) -> np.ndarray:
 
 def operator_S(params: Params, k: float, fc_diff: float | None = FC_DIFF, nominal=None):
     """The operator ``S`` of the design (eq. 54), angles [rad] -> torque [N m], per joint, as a
-    python-control system (coefficients of :class:`~viscoarm.control.operators.CoprimeFactorisation`)."""
+    python-control system (coefficients of :class:`~viscoarm.control.operators.CoprimeFactorisation`;
+    S does not depend on k, which only scales it in A = k S)."""
+    if nominal is None:
+        return _operator_S(params, fc_diff)
+    return _build_S(nominal, params.sample_time, fc_diff)
+
+
+@lru_cache(maxsize=32)
+def _operator_S(params: Params, fc_diff):
+    return _build_S(nominal_model(params), params.sample_time, fc_diff)
+
+
+def _build_S(nominal, dt, fc_diff):
     ct = _control()
-    nominal = nominal_model(params) if nominal is None else nominal
-    ops = CoprimeFactorisation(nominal, params.sample_time, float(k), fc_diff)
-    dt = params.sample_time
+    ops = CoprimeFactorisation(nominal, dt, 0.5, fc_diff)
     tfs = [ct.tf(ops.S.b[j], ops.S.a[j], dt) for j in range(2)]
     return _diagonal(tfs, ["y1", "y2"], ["s1", "s2"], "S")
 
@@ -305,7 +320,7 @@ def operator_loop(params: Params, k: float, *, fc_diff: float | None = FC_DIFF,
     ct = _control()
     expect(isinstance(k, (int, float)) and 0.0 <= k < 1.0, "k",
            "a design parameter in [0, 1) (eq. 58, 59)", k, ParameterError)
-    S = operator_S(params, max(k, 1e-12), fc_diff, nominal)
+    S = operator_S(params, k, fc_diff, nominal)
     P = nominal_plant(params, nominal)
     out = []
     for j in range(2):

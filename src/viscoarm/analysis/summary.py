@@ -35,9 +35,9 @@ from .loops import (Loop, closed_loop_poles, critical_k, feedback_path, viscoela
                     _feedback_gains)
 
 #: Frequency grid of :func:`margins` and :func:`bandwidth`: points per decade and decades below
-#: the Nyquist frequency (assumed: 800 per decade over 4 decades resolves the crossings of these
-#: loops to well under 0.1 %; the crossings are then refined by python-control's root finder).
-GRID_PER_DECADE = 800
+#: the Nyquist frequency (assumed: the crossings are refined by python-control's root finder on
+#: the interpolated response; 200 per decade gives the margins of 800 per decade to 1e-9).
+GRID_PER_DECADE = 200
 GRID_DECADES = 4.0
 
 
@@ -152,7 +152,7 @@ def closed_loop_mode(loop: Loop, s_open: complex, dt: float) -> dict:
 
 
 def gain_limit(params: Params, q, R, D, *, k=None, n_modes=None, fc_velocity=FC_VELOCITY,
-               fc_diff=FC_DIFF, lo: float = 1e-3, hi: float = 1e3, tol: float = 1e-6) -> float:
+               fc_diff=FC_DIFF, lo: float = 1e-3, hi: float = 1e3, tol: float = 1e-4) -> float:
     """The factor on R and D together at which the loop loses stability (bisection in log on
     the largest closed-loop pole radius); ``inf`` if it is stable up to ``hi``."""
     from .linear import linearize
@@ -173,7 +173,7 @@ def gain_limit(params: Params, q, R, D, *, k=None, n_modes=None, fc_velocity=FC_
 
 
 def critical_k_on_arm(params: Params, q, R, D, *, n_modes=None, fc_velocity=FC_VELOCITY,
-                      fc_diff=FC_DIFF, tol: float = 1e-5) -> float:
+                      fc_diff=FC_DIFF, tol: float = 1e-4) -> float:
     """The largest k in [0, 1) for which the proposed loop (feedback inside the operator loop)
     on the linear arm is stable (bisection on its closed-loop poles; 0 if unstable at k = 0)."""
     from .linear import linearize

@@ -1,4 +1,4 @@
-"""The benchmark suite (``viscoarm bench``): all five measured in one run.
+"""The benchmark suite (``viscoarm bench``): all six measured in one run.
 
 Each benchmark times its methods side by side (interleaved repetitions, medians) on this
 machine and reports ratios; :func:`aims` compares the numbers with the performance aims. Numbers are
@@ -12,11 +12,12 @@ import numpy as np
 
 from .timing import machine
 
-BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce")
+BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "environments")
 
 #: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
-        "mc_1000_s": 2.0, "mc_two_worker_speedup": 1.6}
+        "mc_1000_s": 2.0, "mc_two_worker_speedup": 1.6, "env_single_ratio": 3.0,
+        "env_vector_ratio": 30.0}
 
 
 def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None,
@@ -81,6 +82,11 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             sizes = mc_sizes or ((10, 100) if quick else (10, 100, 1000))
             pn = mc_parallel_n or (200 if quick else max(sizes))
             r = bench_montecarlo(sizes, max(1, rep if not quick else 1), parallel_n=pn)
+        elif name == "environments":
+            from .environments import bench_environments
+            r = bench_environments(max(rep, 3), n_single=1000 if quick else 2000,
+                                   vector_steps=20 if quick else 40,
+                                   reacher_vector_steps=30 if quick else 60)
         else:
             from .reproduce import bench_reproduce
             r = bench_reproduce(quick=reproduce_quick)
@@ -130,6 +136,12 @@ def aims(results: dict) -> dict:
         if "parallel" in mc:
             s = mc["parallel"]["speedup"]
             a["two workers >= 1.6x one"] = {"value": s, "met": s >= AIMS["mc_two_worker_speedup"]}
+    env = results.get("environments")
+    if env and "ratio_single" in env:
+        a["single environment >= 3x Reacher-v5 (steps/s)"] = {
+            "value": env["ratio_single"], "met": env["ratio_single"] >= AIMS["env_single_ratio"]}
+        a[f"vector environment (N = {env['n_vector']}) >= 30x Reacher-v5 sync (env-steps/s)"] = {
+            "value": env["ratio_vector"], "met": env["ratio_vector"] >= AIMS["env_vector_ratio"]}
     return a
 
 
@@ -232,6 +244,10 @@ def format_report(res: dict) -> str:
         from .reproduce import format_bench as format_reproduce
         L.append("")
         L.append("5. " + format_reproduce([r["reproduce"]]).replace("\n", "\n   "))
+    if "environments" in r:
+        from .environments import format_bench as format_envs
+        L.append("")
+        L.append("6. " + format_envs(r["environments"]).replace("\n", "\n   "))
     L.append("")
     L.append("aims:")
     for name, v in res["aims"].items():

@@ -1,16 +1,19 @@
-"""numba kernel of the reaching task's signals (:mod:`viscoarm.envs.task`): observation,
-reward and episode ends of N slots after a tick, in one call."""
+"""numba kernels of the reaching task (:mod:`viscoarm.envs.task`): a whole environment step
+of N slots in one call (:func:`env_step`: the agent's actions, the tick of
+:func:`viscoarm.loop.batch_kernel.tick_slot`, then the observation, reward and episode ends)."""
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from ..loop.batch_kernel import tick_slot, workspace
 
 
 @njit(cache=True)
 def signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scale,
             effort_weight, da_range, OBS, REW, TERM, TRUNC):
     """Fill ``OBS`` (N, 10), ``REW`` (N,), ``TERM``, ``TRUNC`` (N,) from the batch state
-    ``ST`` (layout of :mod:`viscoarm.loop._batch_kernel`), the true angles ``QT`` and commands
+    ``ST`` (layout of :mod:`viscoarm.loop.batch_kernel`), the true angles ``QT`` and commands
     ``VOLTS`` of the tick, and the references (N, n, 2); ``skip`` (N,) bool: slots that did
     not step (reward 0, no episode end)."""
     N = ST.shape[0]
@@ -42,3 +45,28 @@ def signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scal
         term = ST[i, 9] == 1.0 or out
         TERM[i] = term
         TRUNC[i] = (k >= n) and not term
+
+
+@njit(cache=True)
+def env_step(X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP, UL, ST,
+             mode, ACT, act_scale, impedance_range, skip, VOLTS, QT, RQDD, q_lo, q_hi, obs_high,
+             error_scale, effort_weight, da_range, OBS, REW, TERM, TRUNC):
+    """One environment step of every slot not in ``skip``: the actions ``ACT`` (N, 2) clipped
+    to [-1, 1] and turned into the mode's units (``act_scale * a`` [V] for ``volts`` and
+    ``residual``, ``impedance_range ** a`` for ``impedance``), one tick, then :func:`signals`."""
+    ws = workspace(X.shape[1])
+    for i in range(X.shape[0]):
+        if skip[i]:
+            continue
+        a0 = min(max(float(ACT[i, 0]), -1.0), 1.0)
+        a1 = min(max(float(ACT[i, 1]), -1.0), 1.0)
+        if mode == 2:
+            a0 = impedance_range ** a0
+            a1 = impedance_range ** a1
+        else:
+            a0 = a0 * act_scale
+            a1 = a1 * act_scale
+        tick_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP,
+                  UL, ST, mode, a0, a1, VOLTS, QT, ws)
+    signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scale,
+            effort_weight, da_range, OBS, REW, TERM, TRUNC)

@@ -38,7 +38,8 @@ import math
 import numpy as np
 
 from ..errors import ParameterError, expect
-from ._kernel import signals
+from ..loop.batch_kernel import MODE_CODES
+from ._kernel import env_step, signals
 from .reaches import straight_reaches
 
 
@@ -185,6 +186,8 @@ class ReachTask:
         self.terminated = np.zeros(self.n_envs, dtype=bool)
         self.truncated = np.zeros(self.n_envs, dtype=bool)
         self._no_skip = np.zeros(self.n_envs, dtype=bool)
+        self._mode = MODE_CODES[cfg.mode]
+        self._act_scale = float(self.da_range if cfg.mode == "volts" else cfg.residual_range)
         self.reset_slots(range(self.n_envs), [np.random.default_rng(0)] * self.n_envs,
                          {"target": (0.04, 0.04), "noise_seed": 0})   # every slot at rest
 
@@ -278,16 +281,16 @@ class ReachTask:
 
     def step(self, action, skip=None):
         """One tick of every running slot (``skip``: a bool mask (N,) of slots left as they
-        are); then :attr:`obs` (N, 10), :attr:`reward`, :attr:`terminated`, :attr:`truncated`
-        (N,) hold the tick's signals (the task's own buffers)."""
+        are), in one compiled call; then :attr:`obs` (N, 10), :attr:`reward`,
+        :attr:`terminated`, :attr:`truncated` (N,) hold the tick's signals (the task's own
+        buffers)."""
+        a = np.asarray(action)
+        if a.dtype != np.float32 and a.dtype != np.float64:
+            a = a.astype(np.float64)
+        a = a.reshape(self.n_envs, 2)
         b = self.batch
-        act = self.actions(action)
-        if skip is not None and skip.any():
-            saved = b.flag[skip].copy()
-            b.flag[skip] = 2.0
-            b.step(self.config.mode, act)
-            b.flag[skip] = saved
-        else:
-            skip = self._no_skip
-            b.step(self.config.mode, act)
-        self._signals(skip)
+        c = self.config
+        env_step(*b._args, self._mode, a, self._act_scale, float(c.impedance_range),
+                 self._no_skip if skip is None else skip, b.volts, b.q_true, self.qdd_ref,
+                 self.q_lo, self.q_hi, OBS_HIGH, float(c.error_scale), float(c.effort_weight),
+                 self.da_range, self.obs, self.reward, self.terminated, self.truncated)

@@ -7,7 +7,7 @@ stops after every tick so that something outside (an agent of the Gymnasium envi
 (:func:`~viscoarm.loop.fused.pack_plant`: a parameter set, e.g. drawn for domain
 randomisation), controller and reference (:func:`~viscoarm.loop.fused.pack_controller`) and
 pre-drawn encoder noise, and all slots step in one call of
-:func:`viscoarm.loop._batch_kernel.tick_many`.
+:func:`viscoarm.loop.batch_kernel.tick_many`.
 
 The arithmetic is the fused loop's: a slot run to the end of its reference with a zero
 residual gives ``fast_run``'s run (commands, angles, estimates) bit for bit, and so the
@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError, expect
-from . import _batch_kernel as BK
+from . import batch_kernel as BK
 from .fused import ControllerPack, PlantPack
 
 

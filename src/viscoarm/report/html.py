@@ -74,8 +74,9 @@ def _findings(items: list) -> str:
 def _figure(rec: dict, out_dir: Path) -> str:
     data = (out_dir / rec["file"]).read_bytes()
     b64 = base64.b64encode(data).decode("ascii")
+    mime = "image/gif" if rec["file"].endswith(".gif") else "image/png"
     return (f'<figure id="fig-{e(rec["id"])}"><img alt="{e(rec["title"])}" '
-            f'src="data:image/png;base64,{b64}"><figcaption>{e(rec["caption"])}</figcaption>'
+            f'src="data:{mime};base64,{b64}"><figcaption>{e(rec["caption"])}</figcaption>'
             f"</figure>")
 
 
@@ -224,6 +225,8 @@ def _section_hand(res, out_dir) -> str:
         parts.append(_table("table-hand", ["feedforward", "hand RMSE [mm]", "max [mm]",
                                            "final (last 0.5 s) [mm]"], rows))
     parts.append(_figs(res, "hand_path", out_dir))
+    parts.append(_stage_status(res, "animation"))
+    parts.append(_figs(res, "animation", out_dir))
     return "".join(parts)
 
 
@@ -318,6 +321,60 @@ def _section_beyond(res, out_dir) -> str:
     return "".join(parts)
 
 
+def _section_linear(res, out_dir) -> str:
+    parts = ['<h2 id="s8">8. Linear analysis (python-control) and an LQR baseline</h2>',
+             _stage_status(res, "linear_analysis")]
+    la = res.get("linear_analysis")
+    if la and "skipped" in la:
+        parts.append(f"<p>Not computed: {e(la['skipped'])}.</p>")
+    elif la:
+        q = la["posture_rad"]
+        parts.append(f"<p>Beyond the paper: the arm and its drive chain linearised about the "
+                     f"start posture ({q[0]:.4f}, {q[1]:.4f}) rad ({la['n_modes']} mode(s) of "
+                     f"link 2; dead zone, Coulomb friction and quantisation left out), sampled "
+                     f"with a zero-order hold, and the controller's loops as python-control "
+                     f"systems: the feedback with its velocity RC filter, alone and inside the "
+                     f"operator loop (k = {la['k']:g}). Margins are loop-at-a-time (one joint's "
+                     f"loop broken at its input, the other closed); the bandwidth is the -3 dB "
+                     f"frequency of the complementary sensitivity. The LQR is designed on the "
+                     f"sampled rigid linear model (Bryson weights, assumed) and runs as 2x2 "
+                     f"R, D matrices in the same controller; every run uses the mechanical-model "
+                     f"feedforward and the operator loop, seed {la['seed']}.</p>")
+
+        def pair(v, fmt="{:.3g}"):
+            return " / ".join("-" if x is None else fmt.format(x) for x in v)
+        rows = [[r["feedback"], pair(r["rmse"]), f"{100 * r['saturated_fraction']:.0f} %",
+                 pair(r["feedback_gain_margin"]), pair(r["feedback_phase_margin_deg"], "{:.0f}"),
+                 pair(r["feedback_bandwidth_hz"], "{:.2f}"), pair(r["proposed_gain_margin"]),
+                 pair(r["proposed_phase_margin_deg"], "{:.0f}"),
+                 _num(r["gain_limit"]), _num(r["critical_k_on_arm"])]
+                for r in la["comparison"]]
+        parts.append(_table("table-linear", [
+            "feedback", "RMSE link 1 / 2 [rad]", "ticks at a limit", "gain margin",
+            "phase margin [deg]", "bandwidth [Hz]", "gain margin with operator",
+            "phase margin with operator [deg]", "unstable at R, D x", "critical k on the arm"],
+            rows, caption="Per joint values as joint 1 / joint 2; 'with operator': the feedback "
+                          "inside the operator loop."))
+        c = la["critical_k"]
+        parts.append(f"<p>Critical k of the operator loop on the nominal plant: "
+                     f"{c['python_control']:.4f} from python-control's gain margin of S P_hat, "
+                     f"{c['bezout']:.4f} from the Bezout identity's root radius (section 6); "
+                     f"the whole proposed loop on the linear arm loses stability at k = "
+                     f"{c['proposed_loop_on_arm']:.3f}.</p>")
+        mrows = [[str(m["mode"]), f"{m['open_loop_hz']:.1f}", f"{m['open_loop_damping']:.4f}",
+                  f"{m.get('proposed_hz', m.get('feedback_hz')):.1f}",
+                  f"{m.get('proposed_damping', m.get('feedback_damping')):.4f}",
+                  "yes" if m["decays_within_tick"] else "no"] for m in la["flexible_modes"]]
+        if mrows:
+            parts.append(_table("table-modes", ["mode", "open loop [Hz]", "damping",
+                                                "closed loop [Hz]", "damping",
+                                                "decays within a tick"], mrows,
+                                caption="Flexible modes of link 2, free joints, and in the "
+                                        "proposed closed loop (viscoelastic feedback)."))
+    parts.append(_figs(res, "linear_analysis", out_dir))
+    return "".join(parts)
+
+
 def _value(v) -> str:
     if isinstance(v, list):
         return ", ".join(_value(x) for x in v)
@@ -405,12 +462,13 @@ def render(res: dict, out_dir) -> str:
     summary.append("</div>")
     nav = ('<nav><a href="#s1">1 viscoelasticity</a><a href="#s2">2 training</a>'
            '<a href="#s3">3 Table 3</a><a href="#s4">4 Table 4</a><a href="#s5">5 hand</a>'
-           '<a href="#s6">6 operator</a><a href="#s7">7 beyond</a>'
+           '<a href="#s6">6 operator</a><a href="#s7">7 beyond</a><a href="#s8">8 linear</a>'
            '<a href="#assumptions-h">assumptions</a><a href="#timings-h">timings</a></nav>')
     body = [head, nav, "".join(summary), _section_visco(res, out_dir),
             _section_training(res, out_dir), _section_table3(res, out_dir),
             _section_table4(res, out_dir), _section_hand(res, out_dir),
             _section_operator(res, out_dir), _section_beyond(res, out_dir),
+            _section_linear(res, out_dir),
             _section_assumptions(res), _section_params(res), _section_timings(res),
             f'<p class="meta">Runs (CSV + JSON) are in <code>runs/</code>, figures in '
             f'<code>figures/</code>, all numbers in <code>results.json</code> '

@@ -196,7 +196,7 @@ def _publish(out: Path, entries: dict) -> None:
         if not root.is_dir():
             continue
         for p in root.rglob("*"):
-            if p.is_file() and p.suffix in (".csv", ".json", ".png", ".npz", ".tmp") \
+            if p.is_file() and p.suffix in (".csv", ".json", ".png", ".gif", ".npz", ".tmp") \
                     and p.resolve() not in keep:
                 p.unlink()
 

@@ -120,6 +120,10 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
         cmp["refinement"] = compare.refinement(d["refinement"]["rows"],
                                                d["refinement"].get("rows_no_operator"),
                                                d["refinement"].get("k"))
+    if "linear_analysis" in d:
+        out["linear_analysis"] = d["linear_analysis"]
+    if "animation" in d:
+        out["animation"] = d["animation"]
     out["comparisons"] = cmp
     out["figures"] = [{**f, "stage": sid} for sid, e in entries.items()
                       for f in e.data.get("figures", [])]

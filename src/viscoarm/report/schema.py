@@ -22,7 +22,7 @@ FINDINGS = {"type": "array", "items": {
                    "verdict": {"enum": ["agree", "differ", "note"]},
                    "text": {"type": "string"}}}}
 STAGE_IDS = ["viscoelasticity", "training", "c_sweep", "feedforward", "hand_path", "operator",
-             "generalisation", "autotune", "refinement"]
+             "generalisation", "autotune", "refinement", "linear_analysis", "animation"]
 FF_KINDS = ["none", "mechanical", "svr"]
 
 
@@ -127,6 +127,26 @@ SCHEMA = _obj({
             "rows_no_operator": _rows(_obj({"iteration": {"type": "integer", "minimum": 0},
                                             "rmse": RMSE_PAIR})),
             "k": {"type": "number"}})}),
+    "linear_analysis": {"anyOf": [_obj({"skipped": {"type": "string"}}), _obj({
+        "posture_rad": NUM_PAIR, "k": {"type": "number"},
+        "n_modes": {"type": "integer", "minimum": 0},
+        "comparison": _rows(_obj({"feedback": {"enum": ["viscoelastic", "pd", "lqr"]},
+                                  "rmse": RMSE_PAIR,
+                                  "feedback_gain_margin": {"type": "array"},
+                                  "feedback_phase_margin_deg": {"type": "array"},
+                                  "feedback_bandwidth_hz": {"type": "array"},
+                                  "proposed_gain_margin": {"type": "array"},
+                                  "proposed_phase_margin_deg": {"type": "array"},
+                                  "proposed_bandwidth_hz": {"type": "array"}})),
+        "critical_k": _obj({"python_control": {"type": "number"},
+                            "bezout": {"type": "number"},
+                            "proposed_loop_on_arm": {"type": "number"}}),
+        "flexible_modes": _rows(_obj({"mode": {"type": "integer"},
+                                      "open_loop_hz": {"type": "number"},
+                                      "open_loop_damping": {"type": "number"},
+                                      "decays_within_tick": {"type": "boolean"}})),
+        "analyses": {"type": "object"}})]},
+    "animation": _obj({"fps": {"type": "number", "minimum": 0}}),
 })
 
 _TYPES = {"object": dict, "array": list, "string": str, "boolean": bool}

@@ -13,6 +13,9 @@
  7a    generalisation     learners on unseen trajectories                  (beyond)
  7b    autotune           automatic C, epsilon, kernel width               (beyond)
  7c    refinement         retrain on closed-loop data, iterate             (beyond)
+ 8     linear_analysis    margins, bandwidth, modes, critical k; LQR       (beyond)
+                          beside PD and the viscoelastic feedback
+ 9     animation          Figure 13's runs as an animated GIF              Figure 13
 =====  =================  ===============================================  ==================
 
 A stage is a :class:`Stage`: its ``settings(cfg)`` (what decides its numbers; hashed into the
@@ -109,6 +112,20 @@ class StageContext:
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.png"}
         F.save_png(fig, self.folder / rec["file"])
+        self.figures.append(rec)
+        return rec
+
+    def save_animation(self, fig_id: str, runs: dict, *, paper_figure, title: str, caption: str,
+                       heading: str | None = None, **options) -> dict:
+        """Write ``figures/<fig_id>.gif`` (:func:`viscoarm.loop.animation.animate_runs` of
+        ``runs``, label -> Run, ``heading`` the animation's own title) and record it like a
+        figure."""
+        from ..loop.animation import animate_runs
+        rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
+               "file": f"figures/{fig_id}.gif"}
+        (self.folder / "figures").mkdir(parents=True, exist_ok=True)
+        animate_runs(runs, self.folder / rec["file"], params=self.params, title=heading,
+                     **options)
         self.figures.append(rec)
         return rec
 
@@ -517,6 +534,97 @@ def _refinement(ctx: StageContext) -> dict:
             "n_modes": ctx.cfg.beyond_n_modes}
 
 
+# 8 -------------------------------------------------------------------------------------
+#: Feedbacks of the linear-analysis stage's comparison, in order
+LINEAR_FEEDBACKS = ("viscoelastic", "pd", "lqr")
+
+
+def _linear_settings(cfg):
+    from ..control.system import DEFAULT_K
+    return {**_base(cfg), "k": DEFAULT_K, "feedbacks": list(LINEAR_FEEDBACKS),
+            "seed": cfg.noise_seeds[0], "feedforward": "mechanical"}
+
+
+def _linear_analysis(ctx: StageContext) -> dict:
+    """Linear analysis (python-control) of the study's loops about the target's start posture,
+    and the closed-loop runs of the proposed controller with each feedback on the target."""
+    try:
+        import control  # noqa: F401
+    except ImportError:
+        return {"skipped": "python-control is not installed (pip install 'viscoarm[control]')"}
+    from ..analysis import summary
+    from ..analysis.lqr import lqr_feedback
+    from ..analysis.plots import bode_figure, nyquist_figure
+    from ..control.feedback import PDFeedback, ViscoelasticFeedback
+    from ..control.system import DEFAULT_K, default_feedback_gains, make_controller
+    from ..loop.engine import simulate
+
+    p, traj = ctx.params, ctx.traj
+    q0 = np.asarray(traj.q[0], float)
+    R, D = ctx.cfg.gains()
+    if R is None or D is None:
+        R, D = default_feedback_gains(p)
+    feedbacks = {"viscoelastic": ViscoelasticFeedback(R, D),
+                 "pd": PDFeedback(np.diag(np.asarray(R)), np.diag(np.asarray(D))),
+                 "lqr": lqr_feedback(p, q0)}
+    analyses, rows, loops = {}, [], None
+    s0 = ctx.cfg.noise_seeds[0]
+    for i, (name, fb) in enumerate(feedbacks.items()):
+        res = summary.analyze(p, posture=q0, k=DEFAULT_K, feedback=fb,
+                              loops=name == "viscoelastic")
+        loops = res.pop("_loops", loops)
+        analyses[name] = res
+        ctrl = make_controller(p, traj, feedforward="mechanical", feedback=fb, k=DEFAULT_K)
+        run = simulate(p, ctrl, traj, seed=s0, describe=False, on_blowup="record")
+        ctx.save_run(f"linear_{name}", run, feedback=name)
+        sat = float(np.mean(run.status != 0))
+        rows.append({"feedback": name, "rmse": _flist(run.rmse()), "saturated_fraction": sat,
+                     "R": np.asarray(fb.R).tolist(), "D": np.asarray(fb.D).tolist(),
+                     **{f"{lp}_{key}": [m[key] for m in res["loops"][lp]["joints"]]
+                        for lp in ("feedback", "proposed")
+                        for key in ("gain_margin", "phase_margin_deg", "bandwidth_hz")},
+                     "gain_limit": res["loops"]["feedback"]["gain_limit"],
+                     "critical_k_on_arm": res["critical_k"]["proposed_loop_on_arm"]})
+        ctx.progress(i + 1)
+    ve = analyses["viscoelastic"]
+    ctx.save_figure("fig_linear_bode", bode_figure(loops), paper_figure=None,
+                    title="Linear analysis: Bode diagram",
+                    caption=f"Beyond the paper: loop transfer of each joint (broken at its "
+                            f"input, the other joint's loop closed) of the viscoelastic "
+                            f"feedback alone and inside the operator loop (k = {DEFAULT_K:g}), "
+                            f"linearised about the start posture with the velocity RC filter and "
+                            f"the sampling (zero-order hold, dt = {p.sample_time:g} s); "
+                            f"magnitude [dB] and phase [deg] against frequency [Hz] up to the "
+                            f"Nyquist frequency.")
+    ctx.save_figure("fig_linear_nyquist", nyquist_figure(loops), paper_figure=None,
+                    title="Linear analysis: Nyquist curves",
+                    caption="Beyond the paper: Nyquist curves of the same loop transfers "
+                            "(solid: positive frequencies, dashed: their mirror) around the "
+                            "critical point -1 (+).")
+    return {"posture_rad": q0.tolist(), "k": DEFAULT_K, "n_modes": ve["n_modes"],
+            "analyses": analyses, "comparison": rows, "critical_k": ve["critical_k"],
+            "flexible_modes": ve["flexible_modes"], "seed": s0, "feedforward": "mechanical"}
+
+
+# 9 -------------------------------------------------------------------------------------
+#: Frame rate of the report's animation [1/s]; assumed: low, to keep the GIF and its cost small
+#: (6 s of motion in 48 frames, about 0.2 MB).
+ANIMATION_FPS = 8
+
+
+def _animation(ctx: StageContext) -> dict:
+    runs = load_runs(ctx.inputs["feedforward"], ["ff_none", "ff_mechanical", "ff_svr"])
+    runs = {k[3:]: r for k, r in runs.items()}
+    ctx.save_animation("anim_fig13", runs, paper_figure=None, title="Figure 13's runs, animated",
+                       caption="Figure 13 animated: the arm under the three feedforwards (no "
+                               "feedforward, mechanical model, SVR; same feedback and operator "
+                               "loop) and the target (x) on its path (dashed), hand traces "
+                               "thin; link 2 drawn with its modal deflection, scaled as the "
+                               "title says.", fps=ANIMATION_FPS, dpi=55, heading="Figure 13")
+    ctx.progress(1)
+    return {"fps": ANIMATION_FPS, "of_runs": ["ff_none", "ff_mechanical", "ff_svr"]}
+
+
 STAGES = (
     Stage("viscoelasticity", "1", "Viscoelasticity, human and scaled (Figures 6, 7)", (),
           _base, _viscoelasticity, lambda c: 2),
@@ -539,6 +647,10 @@ STAGES = (
           lambda c: 3 * len(c.beyond_seeds)),
     Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("c_sweep",),
           _refinement_settings, _refinement, lambda c: 2 * (c.refinement_iterations + 1)),
+    Stage("linear_analysis", "8", "Beyond the paper: linear analysis and an LQR baseline", (),
+          _linear_settings, _linear_analysis, lambda c: len(LINEAR_FEEDBACKS)),
+    Stage("animation", "9", "Figure 13's runs, animated", ("feedforward",), lambda c: {},
+          _animation, lambda c: 1),
 )
 STAGE_IDS = tuple(s.id for s in STAGES)
 
