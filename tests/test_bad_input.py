@@ -66,7 +66,7 @@ def _commands(group=_group, prefix=()):
 
 COMMANDS = dict(_commands())
 #: The commands users rely on; a missing one fails the test that needs it.
-EXPECTED = [("run",), ("train",), ("simulate",), ("viscoelasticity", "list"),
+EXPECTED = [("analyze",), ("run",), ("train",), ("simulate",), ("viscoelasticity", "list"),
             ("viscoelasticity", "show"), ("viscoelasticity", "scale"),
             ("viscoelasticity", "estimate"), ("viscoelasticity", "simulate-perturbation"),
             ("device-sim",), ("montecarlo",), ("bench",), ("reproduce",)]
@@ -101,6 +101,8 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.bench.reproduce", "bench_reproduce"),
              ("viscoarm.equipment.device_server", "DeviceServer.serve"),
              ("viscoarm.report.reproduce", "run_stages"),
+             ("viscoarm.analysis.summary", "analyze"),
+             ("viscoarm.loop.animation", "animate_runs"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 
@@ -455,7 +457,7 @@ def test_commands_with_required_options_say_what_is_missing(capfd, tripwire):
 
 
 #: Arguments that make each command runnable, so that the fuzzed option is what gets checked.
-BASE_ARGS = {("run",): [], ("train",): ["--out", "{tmp}/m.npz"],
+BASE_ARGS = {("analyze",): [], ("run",): [], ("train",): ["--out", "{tmp}/m.npz"],
              ("simulate",): ["--pd", "--out", "{tmp}/run"], ("montecarlo",): ["--n", "1"],
              ("device-sim",): ["--port", "0"], ("bench",): [], ("reproduce",): ["--out", "{tmp}/r"],
              ("viscoelasticity", "list"): [], ("viscoelasticity", "show"): ["shadmehr1994"],
@@ -767,14 +769,33 @@ CASES = [
     ("reproduce", ["--viscoelasticity", "{garbage_toml}"], ["utf-8"]),
     ("reproduce", ["--trajectory", "{missing}"], ["trajectory"]),
     ("reproduce", ["--trajectory", "{garbage_csv}"], ["trajectory"]),
+    ("run", ["--animate", "{dir}"], ["--animate", "folder"]),
+    ("run", ["--animate", "{dir}/arm.png"], ["--animate", ".gif or .mp4"]),
+    ("run", ["--animate", "{dir}/arm"], ["--animate", ".gif or .mp4"]),
+    ("run", ["--animate", "{a_file}/arm.gif"], ["--animate", "is a file"]),
+    ("run", ["--feedback", "lqr", "--k", "2"], ["--k"]),
+    # --- analyze
+    ("analyze", ["--k", "2"], ["--k", "[0, 1)"]),
+    ("analyze", ["--k", "abc"], ["--k"]),
+    ("analyze", ["--posture", "1"], ["--posture", "theta1,theta2"]),
+    ("analyze", ["--posture", "1,nan"], ["--posture"]),
+    ("analyze", ["--posture", "a,b"], ["--posture"]),
+    ("analyze", ["--feedback", "bogus"], ["--feedback"]),
+    ("analyze", ["--modes", "9"], ["--modes"]),
+    ("analyze", ["--preset", "no-such-preset"], ["preset"]),
+    ("analyze", ["--preset", "{garbage_toml}"], ["toml"]),
+    ("analyze", ["--out", "{a_file}/x"], ["--out", "is a file"]),
+    ("analyze", ["--out", "{a_file}"], ["--out", "is a file"]),
     ("reproduce", ["--trajectory", "{traj_nonmono}"], ["row 11", "column t"]),
     ("reproduce", ["--trajectory", "{traj_huge_time}"], ["duration"]),
 ]
 #: The --out each command writes when a case gives none (so "no half-written output" is checked).
-DEFAULT_OUT = {"train": "m.npz", "simulate": "run", "run": "run",
+DEFAULT_OUT = {"analyze": "analysis", "train": "m.npz", "simulate": "run", "run": "run",
                "viscoelasticity simulate-perturbation": "p.csv", "montecarlo": "study.json",
                "bench": "bench.json", "reproduce": "report"}
 SENTINEL = "SENTINEL: must survive a failing command\n"
+#: Commands whose --out is a folder
+FOLDER_OUT = {"reproduce", "analyze"}
 
 
 def _fill(arg: str, files: dict) -> str:
@@ -804,8 +825,8 @@ def test_bad_input_one_line_exit_2_nothing_written(capfd, tripwire, files, tmp_p
     if existing:    # every file a command could write, present before the failing call
         for name in DEFAULT_OUT.values():
             for ext in ("", ".csv", ".json", ".npz"):
-                if command == "reproduce" and name == DEFAULT_OUT["reproduce"] and not ext:
-                    (outdir / name).mkdir()           # reproduce writes a folder
+                if command in FOLDER_OUT and name == DEFAULT_OUT[command] and not ext:
+                    (outdir / name).mkdir()           # these commands write a folder
                     (outdir / name / "results.json").write_text(SENTINEL)
                 else:
                     (outdir / (name + ext)).write_text(SENTINEL)

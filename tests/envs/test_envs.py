@@ -199,3 +199,14 @@ def test_batched_reaches_are_the_reach_function():
             assert np.abs(a - b).max() <= 1e-12
     with pytest.raises(ParameterError, match="reach"):
         straight_reaches(p, Q_START, [[0.5, 0.5]], 1.0)
+
+
+def test_the_compiled_action_conversion_is_the_documented_one():
+    """env_step turns actions into volts as ReachTask.actions (its slow reference) does."""
+    env = gym.make("viscoarm/Reach-v0", mode="volts").unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        a = rng.uniform(-1.5, 1.5, 2).astype(np.float32)     # beyond [-1, 1]: clipped
+        _, _, term, trunc, info = env.step(a)
+        assert np.array_equal(info["volts"], env.task.actions(a[None])[0])

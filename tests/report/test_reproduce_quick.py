@@ -84,7 +84,9 @@ def test_results_json_matches_schema_and_public_layout(quick_study):
 def test_every_output_file_exists(quick_study):
     out, res, _ = quick_study
     for f in res["figures"]:
-        assert (out / f["file"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        magic = b"GIF89a" if f["file"].endswith(".gif") else b"\x89PNG\r\n\x1a\n"
+        assert (out / f["file"]).read_bytes()[:len(magic)] == magic
+    assert any(f["file"] == "figures/anim_fig13.gif" for f in res["figures"])
     nums = {f["paper_figure"] for f in res["figures"]}
     assert set(PAPER_FIGURES) <= nums
     assert len(res["runs"]) > 20
@@ -112,19 +114,20 @@ def test_report_has_every_table_and_figure_embedded(quick_study):
     page = (out / "report.html").read_text()
     for tid in ("table3", "table4", "table-k-sweep", "table-ablation", "table-generalisation",
                 "table-autotune", "table-refinement", "assumptions", "parameters", "timings",
-                "table-viscoelasticity", "table-training", "table-hand"):
+                "table-viscoelasticity", "table-training", "table-hand", "table-linear"):
         assert f'id="{tid}"' in page, tid
     for f in res["figures"]:
         m = re.search(rf'<figure id="fig-{re.escape(f["id"])}"><img alt="[^"]*" '
-                      r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"><figcaption>([^<]*)',
-                      page)
+                      r'src="data:image/(?:png|gif);base64,([A-Za-z0-9+/=]+)"><figcaption>'
+                      r'([^<]*)', page)
         assert m, f["id"]
         assert base64.b64decode(m.group(1)) == (out / f["file"]).read_bytes()
         if f["paper_figure"]:
             assert m.group(2).startswith(f"Figure {f['paper_figure']}:")
     # self-contained: no external resource, no script
     srcs = re.findall(r'(?:src|href)="([^"#][^"]*)"', page)
-    assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert srcs and all(s.startswith(("data:image/png;base64,", "data:image/gif;base64,"))
+                        for s in srcs)
     assert "<script" not in page and "http://" not in page and "https://" not in page
     # the paper's published values beside ours, typos flagged, findings in words
     assert "0.206 (sic)" in page and "0.0174 (sic)" in page

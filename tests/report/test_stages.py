@@ -21,7 +21,8 @@ def test_stage_graph_is_ordered():
     for s in STAGES:
         assert set(s.needs) <= seen, s.id
         seen.add(s.id)
-    assert [s.number for s in STAGES] == ["1", "2", "3", "4", "5", "6", "7a", "7b", "7c"]
+    assert [s.number for s in STAGES] == ["1", "2", "3", "4", "5", "6", "7a", "7b", "7c", "8",
+                                          "9"]
 
 
 def test_assumptions_cover_params_and_module_constants():
@@ -62,7 +63,7 @@ def test_settings_are_json_and_differ_between_seeds(stage):
     s = next(x for x in STAGES if x.id == stage)
     a = canonical_json(s.settings(make_config("paper", seed=0, quick=True)))
     b = canonical_json(s.settings(make_config("paper", seed=1, quick=True)))
-    if stage in ("viscoelasticity", "hand_path"):
-        assert a == b          # no random numbers (hand_path's come from its upstream key)
+    if stage in ("viscoelasticity", "hand_path", "animation"):
+        assert a == b          # no random numbers (hand_path's, animation's come from upstream)
     else:
         assert a != b

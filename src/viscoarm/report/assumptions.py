@@ -21,6 +21,9 @@ def _module_constants(params: Params) -> list[dict]:
     from ..studies import operator as operator_study
     from ..human import library, scaling
     from ..learning import dataset, train
+    from ..analysis import lqr
+    from ..loop import animation
+    from . import stages
 
     traj_defaults = {k: v.default for k, v in
                      inspect.signature(trajectories.default_trajectory).parameters.items()
@@ -78,6 +81,18 @@ def _module_constants(params: Params) -> list[dict]:
          "viscoarm.studies.operator.UNSTABLE_RMSE",
          "A run of the operator study counts as unstable above this RMSE, or when more than 5 % "
          "of its commands sit at the DA limit (analysis threshold, not a paper value)."),
+        ("lqr.weights", [lqr.LQR_ERROR_MAX, lqr.LQR_VELOCITY_ERROR_MAX, lqr.LQR_VOLT_MAX],
+         "rad, rad/s, V", "viscoarm.analysis.lqr",
+         "Bryson weights of the LQR baseline of the linear analysis (the paper has no LQR): "
+         "this error, velocity error and command cost alike. Smaller errors make the loop "
+         "amplify the encoder quantisation into commands at the DA limit."),
+        ("animation.fps", stages.ANIMATION_FPS, "1/s", "viscoarm.report.stages.ANIMATION_FPS",
+         "Frame rate of the report's animation of Figure 13's runs: low, to keep the GIF small "
+         "(presentation only)."),
+        ("animation.drawn_deflection", animation.DRAWN_DEFLECTION, "L2",
+         "viscoarm.loop.animation.DRAWN_DEFLECTION",
+         "Largest drawn tip deflection of link 2 when the animation scales it (the scale is "
+         "printed on every frame; presentation only)."),
         ("study.test_seed", "1000 + training seed", "-", "viscoarm.studies.paper_tables",
          "Test runs use a sensor-noise seed different from their training run's; the paper's "
          "experiments each have their own measurement noise."),

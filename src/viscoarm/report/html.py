@@ -365,7 +365,9 @@ def _section_linear(res, out_dir) -> str:
                   f"{m.get('proposed_hz', m.get('feedback_hz')):.1f}",
                   f"{m.get('proposed_damping', m.get('feedback_damping')):.4f}",
                   "yes" if m["decays_within_tick"] else "no"] for m in la["flexible_modes"]]
-        if mrows:
+        if not mrows:
+            parts.append("<p>Link 2 is rigid in this study: no flexible modes.</p>")
+        else:
             parts.append(_table("table-modes", ["mode", "open loop [Hz]", "damping",
                                                 "closed loop [Hz]", "damping",
                                                 "decays within a tick"], mrows,
