@@ -2,6 +2,7 @@
 closed-loop step response, the gain margin against the gain at which the simulated loop loses
 stability, and the critical k against the operator design's own bisection."""
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -99,7 +100,9 @@ def test_margins_agree_with_control_margin_on_the_rigid_loop():
     same margins as margins() (whose FRD route also holds when a mode decays within a tick)."""
     loop = viscoelastic_loop(P, Q0, n_modes=0)
     for L in loop.loop_at_a_time:
-        gm, pm, wg, wp = ct.margin(L)
+        with warnings.catch_warnings():             # its 'poly' method falls back to 'frd'
+            warnings.simplefilter("ignore", UserWarning)
+            gm, pm, wg, wp = ct.margin(L)
         m = margins(L)
         assert m["gain_margin"] == pytest.approx(gm, rel=1e-4)
         assert m["phase_margin_deg"] == pytest.approx(pm, rel=1e-4)
@@ -136,12 +139,16 @@ def test_python_control_verbs_work_on_the_loops():
     matplotlib.use("Agg")
     cp = ct.bode_plot(loop.loop_at_a_time, omega=frequency_grid(P.sample_time)[::20])
     assert cp.figure is not None
-    # Nyquist criterion: closed-loop poles outside = encirclements + open-loop poles outside
-    # (python-control indents around the pole at z = 1 and counts it as outside)
-    L = loop.loop_at_a_time[1]
-    cnt = ct.nyquist_response(L, omega=frequency_grid(P.sample_time))
-    outside = int(np.sum(np.abs(L.poles()) >= 1.0 - 1e-9))
-    assert cnt.count + outside == 0 and loop.stable()
+    # Nyquist criterion: closed-loop poles outside = encirclements + open-loop poles outside.
+    # The integrator's pole sits on the unit circle (|z| = 1 +- 1e-15 as computed); python-
+    # control counts it by the same |z| > 1 test, so the sum is 0 either way.
+    for L in loop.loop_at_a_time:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")          # a contour that does not close fails
+            cnt = ct.nyquist_response(L)
+        outside = int(np.sum(np.abs(L.poles()) > 1.0))
+        assert cnt.count + outside == 0
+    assert loop.stable()
     import matplotlib.pyplot as plt
     plt.close("all")
 
