@@ -14,6 +14,8 @@ Measured side by side in one run, interleaved repetitions, medians (:func:`bench
   stated with); ours at N = 256.
 
 Resets are part of the timed work (episodes end on their own: 201 steps here, 50 for Reacher).
+The aims are judged on medians; the ratios of the fastest repetitions are printed beside them
+(on a shared machine the load moves the medians of both sides, not always alike).
 """
 from __future__ import annotations
 
@@ -99,11 +101,15 @@ def bench_environments(repeats: int = 5, *, n_single: int = 2000, n_vector: int 
             "viscoarm_vector": n_vector * vector_steps,
             "reacher_vector_sync": reacher_vector * reacher_vector_steps}
     sps = {k: work[k] / t[k]["median_s"] for k in fns}
+    best = {k: work[k] / t[k]["min_s"] for k in fns}        # fastest repetitions
     for e in (ours, reacher, ovec, rvec):
         e.close()
     return {"steps_per_s": sps, "times": t, "work_steps": work,
             "ratio_single": sps["viscoarm_single"] / sps["reacher_single"],
             "ratio_vector": sps["viscoarm_vector"] / sps["reacher_vector_sync"],
+            "steps_per_s_best": best,
+            "ratio_single_best": best["viscoarm_single"] / best["reacher_single"],
+            "ratio_vector_best": best["viscoarm_vector"] / best["reacher_vector_sync"],
             "n_vector": n_vector, "reacher_vector": reacher_vector,
             "env": "viscoarm/Reach-v0 (paper preset, rigid link 2, residual actions)",
             "gymnasium": gym.__version__}
@@ -120,4 +126,6 @@ def format_bench(r: dict) -> str:
         f"{s['reacher_single']:,.0f} steps/s: {r['ratio_single']:.1f}x",
         f"vector: ours (native, N = {r['n_vector']}) {s['viscoarm_vector']:,.0f} env-steps/s, "
         f"Reacher-v5 sync (N = {r['reacher_vector']}) {s['reacher_vector_sync']:,.0f} "
-        f"env-steps/s: {r['ratio_vector']:.1f}x"])
+        f"env-steps/s: {r['ratio_vector']:.1f}x",
+        f"(fastest repetitions: {r['ratio_single_best']:.1f}x single, "
+        f"{r['ratio_vector_best']:.1f}x vector; medians decide the aims)"])
