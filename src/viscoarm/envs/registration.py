@@ -20,5 +20,9 @@ def register_envs() -> None:
     for env_id, kwargs in ENVS.items():
         if env_id in registry:
             continue
-        register(id=env_id, entry_point="viscoarm.envs.reach:ReachEnv",
-                 vector_entry_point="viscoarm.envs.vector:ReachVectorEnv", kwargs=dict(kwargs))
+        try:
+            register(id=env_id, entry_point="viscoarm.envs.reach:ReachEnv",
+                     vector_entry_point="viscoarm.envs.vector:ReachVectorEnv",
+                     kwargs=dict(kwargs))
+        except TypeError:        # Gymnasium < 1.0: no vector entry points (nor make_vec)
+            register(id=env_id, entry_point="viscoarm.envs.reach:ReachEnv", kwargs=dict(kwargs))
