@@ -3,7 +3,6 @@ of N slots in one call (:func:`env_step`: the agent's actions, the tick of
 :func:`viscoarm.loop.batch_kernel.tick_slot`, then the observation, reward and episode ends)."""
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from ..loop.batch_kernel import tick_slot, workspace

@@ -17,7 +17,6 @@ controller's command before its clip [V]), 2 ``impedance`` (factors on R and D).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
