@@ -57,7 +57,7 @@ def test_file_is_plain_npz_without_pickle(tiny_model, tmp_path):
         assert z.comment.startswith(b"viscoarm-sha256:") and len(z.comment) == 80
         assert z.testzip() is None
     info = read_model_meta(p)
-    assert info["format"] == "viscoarm-svr-model" and info["version"] == 1
+    assert info["format"] == "viscoarm-svr-model" and info["version"] == modelfile.MODEL_VERSION
     assert info["hyperparameters"]["C"] == [0.5, 3.0]
     assert info["feature_names"][0][0] == "cos_theta2"
 
@@ -114,7 +114,7 @@ def _forge(tiny_model, path, **changes):
 
 
 @pytest.mark.parametrize("changes, match", [
-    (dict(meta={"version": 2}), r"version: expected 1 .*got 2"),
+    (dict(meta={"version": 3}), r"version: expected one of \(1, 2\) .*got 3"),
     (dict(meta={"version": "1"}), "version"),
     (dict(meta={"format": "other"}), "format: expected 'viscoarm-svr-model'"),
     (dict(meta={"hyperparameters": {"C": -1.0}}), "hyperparameters"),

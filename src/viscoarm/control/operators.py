@@ -411,6 +411,51 @@ class OperatorCompensator:
         self.last = {"S_y": s_y, "u_star": u_star, "d_hat": d_hat}
         return u
 
+    def feedforward_share(self, d) -> np.ndarray:
+        """The part of a plant-input disturbance ``d`` that this loop leaves to the feedforward.
+
+        A torque ``d`` lost at the plant input (the dead zone, friction: ``w = u - d`` reaches
+        the plant) is partly cancelled by the loop itself. With ``y = N_hat(w)``,
+        ``S(y) = F Delta (w)`` and ``S P_hat(u) = F Delta (u)``:
+
+        - ``"coprime"``: ``(1 - k) u + k F Delta (w) = r``, so ``w`` is unchanged by ``d`` when
+          ``r`` holds ``(1 - k) d``;
+        - ``"observer"``: ``d_hat = -F Delta (d)``, ``w = u* - (1 - F Delta)(d)``: it needs
+          ``(1 - F Delta)(d)``, the part of ``d`` the filtered observer misses;
+        - ``"both"``: ``(1 - k)(1 - F Delta)(d)``.
+
+        In each case adding ``G(d)`` to the torque command makes the nominal loop's output
+        exactly what it is without ``d`` (tested tick by tick); without the loop ``G(d) = d``.
+        A correction learned on the bare plant (PD data) is such a ``d`` in volts, so the
+        residual feedforward passes it through here (:mod:`viscoarm.learning.residual`).
+
+        Parameters
+        ----------
+        d : array_like, shape (n, 2)
+            Disturbance along a reference, from rest (tick 0) [any unit, e.g. V].
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            ``G(d)`` in the unit of ``d`` (the LTI operators applied from zero state).
+        """
+        d = np.asarray(d, float)
+        if self.structure == "coprime":
+            return (1.0 - self.k) * d
+        high = d - self.ops.SP.apply(d)                      # (1 - F Delta)(d)
+        return high if self.structure == "observer" else (1.0 - self.k) * high
+
+    def static_feedforward_share(self) -> float | None:
+        """``G`` as a number when it is a static gain (``"coprime"``: 1 - k), else None."""
+        return 1.0 - self.k if self.structure == "coprime" else None
+
+    def feedforward_share_text(self) -> str:
+        """``G`` in words (for descriptions)."""
+        return {"coprime": f"1 - k = {1.0 - self.k:g} (coprime)",
+                "observer": "1 - F Delta (observer: high-pass)",
+                "both": f"(1 - k)(1 - F Delta) = {1.0 - self.k:g} (1 - F Delta) (both)"
+                }[self.structure]
+
     def describe(self) -> dict:
         """JSON-serialisable description."""
         return {"structure": self.structure, "k": self.k, "fc_diff": self.ops.fc_diff,

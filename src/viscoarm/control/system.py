@@ -16,6 +16,7 @@ Per tick k (``q_meas`` the encoder angles [rad])::
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -124,6 +125,25 @@ class ControlSystem:
                  "q_est": q.copy(), "qd_est": qd_est}
         return volts, parts
 
+    def with_feedforward(self, feedforward) -> "ControlSystem":
+        """This controller with another feedforward member, placed in its operator loop as
+        :func:`make_controller` places it (``feedforward.in_loop(operator)`` if it has one).
+
+        The copy shares the feedback, velocity estimator and operator objects (``reset``
+        re-initialises their state), so a study can run many feedforwards through one
+        controller design without rebuilding the operator each time; run the copies one
+        after another, not at the same time.
+        """
+        expect(callable(getattr(feedforward, "plan", None)), "feedforward",
+               "an object with a plan() method", type(feedforward).__name__, ParameterError)
+        in_loop = getattr(feedforward, "in_loop", None)
+        out = copy.copy(self)
+        out.feedforward = in_loop(self.operator) if callable(in_loop) else feedforward
+        out.label = out._label()
+        out.meta = dict(self.meta)
+        out._plan = None
+        return out
+
     def describe(self) -> dict:
         """JSON-serialisable description of the controller (logged by the runner)."""
         d = {"label": self.label, "volt_limit": self.volt_limit.tolist(),
@@ -156,7 +176,10 @@ def make_controller(params: Params, traj, *, feedforward="none", feedback="visco
     params : Params
     traj : Trajectory
     feedforward : {"none", "mechanical"} or object
-        Feedforward member (an object with ``name``, ``plan``, ``voltage``).
+        Feedforward member (an object with ``name``, ``plan``, ``voltage``). A member with an
+        ``in_loop(operator)`` method (the residual SVR feedforward) is replaced by
+        ``in_loop(op)``, the operator loop built here or None: its learned correction then
+        passes through :meth:`OperatorCompensator.feedforward_share`.
     feedback : {"viscoelastic", "pd"} or object
         ``"viscoelastic"``: C(e) = D e_dot + R e with R, D (default: the human module's scaled
         gains, :func:`default_feedback_gains`). ``"pd"``: diagonal baseline with the
@@ -225,6 +248,9 @@ def make_controller(params: Params, traj, *, feedforward="none", feedback="visco
                "a number in [0, 1) or None", k, ParameterError)
         op = OperatorCompensator(params, float(k), structure=structure, fc_diff=fc_diff,
                                  nominal=nominal)
+    in_loop = getattr(ff, "in_loop", None)
+    if callable(in_loop):        # a learned residual: its correction passes through the loop
+        ff = in_loop(op)
     cs = ControlSystem(params, traj, feedback=fb, feedforward=ff, operator=op,
                        velocity=VelocityEstimator(params.sample_time, fc_velocity),
                        volt_limit=volt_limit)

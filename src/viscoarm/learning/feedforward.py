@@ -5,6 +5,10 @@ Implements the feedforward call shape of ``docs/ARCHITECTURE.md``: ``name``, ``p
 is the *target* angle, velocity (and, for the ``extended`` features, acceleration), not the
 measured state: a feedforward sees only the reference. Both calls go through the compiled fast
 path (:class:`~viscoarm.learning.fast.FastSVRPredictor`), which equals ``SVR.predict`` to 1e-9 V.
+
+A learner with an out-of-distribution gate (:mod:`viscoarm.learning.gate`) is gated here too:
+``plan`` applies the gate per movement of the reference (``gate_scope="movement"``) or
+pointwise, ``voltage`` pointwise.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ..errors import ParameterError
 from .features import state_matrix
+from .gate import per_movement
 from .svr import SVRFeedforward
 
 
@@ -61,10 +66,20 @@ class SVRFeedforwardController:
         ndarray, shape (n, 2)
             Voltages [V].
         """
+        out, gate = self.plan_parts(traj)
+        return out * gate
+
+    def plan_parts(self, traj) -> tuple[np.ndarray, np.ndarray]:
+        """The learner's output [V] and the gate it is multiplied by in :meth:`plan`, each
+        (n, 2), for every tick of ``traj`` (the gate per movement with
+        ``gate_scope="movement"``; ones without a gate)."""
         X = state_matrix(traj.q, traj.qd, traj.qdd)
         if not np.all(np.isfinite(X)):
             raise ParameterError("traj: expected finite q, qd, qdd, got NaN or inf")
-        return self.fast.predict(X)
+        out, gate = self.fast.predict_parts(X)
+        if getattr(self.model, "gate_scope", "point") == "movement" and self.fast.gated:
+            gate = per_movement(gate, traj.qd, traj.qdd)
+        return out, gate
 
     def voltage(self, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         """Feedforward voltage for one tick, shape (2,) [V].
@@ -86,7 +101,8 @@ class SVRFeedforwardController:
         return {"name": self.name, "features": m.features, "C": m.C_.tolist(),
                 "epsilon": m.epsilon_.tolist(), "gamma_rule": m.gamma if isinstance(m.gamma, str)
                 else "fixed", "gamma": m.gamma_.tolist(), "standardize": bool(m.standardize),
-                "n_support": m.n_support_.tolist()}
+                "n_support": m.n_support_.tolist(), "anchor": bool(m.anchor),
+                "gate": m.gate, "gate_scope": m.gate_scope}
 
     def __repr__(self) -> str:
         m = self.model
@@ -101,6 +117,11 @@ class PerLinkFeedforward:
 
     def __init__(self, members):
         self.members = members
+
+    def in_loop(self, operator) -> "PerLinkFeedforward":
+        """The members placed in ``operator``'s loop (see ``ResidualSVRFeedforward.in_loop``)."""
+        return PerLinkFeedforward([m.in_loop(operator) if hasattr(m, "in_loop") else m
+                                   for m in self.members])
 
     def plan(self, traj):
         plans = [m.plan(traj) for m in self.members]

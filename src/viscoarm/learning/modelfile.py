@@ -1,7 +1,7 @@
 """Model files of the SVR feedforward: arrays and JSON metadata, no pickle, with a checksum.
 
-Format ``viscoarm-svr-model``, version 1
-----------------------------------------
+Format ``viscoarm-svr-model``, version 2 (reads 1 and 2)
+--------------------------------------------------------
 A NumPy ``.npz`` archive (as ``np.savez`` writes: an uncompressed ZIP of ``.npy`` arrays,
 readable with ``np.load(path, allow_pickle=False)``; fixed member timestamps, so the same model
 gives the same bytes) with members
@@ -17,15 +17,23 @@ member                    shape, dtype  content
 ``link{l}_n_support``     (2,) i4       libsvm's support-vector count
 ``link{l}_x_mean``        (F,) f8       feature means [feature units]
 ``link{l}_x_scale``       (F,) f8       feature scales [feature units]
+``link{l}_gate_centres``  (G, F) f8     the gate's centres [standardised features]; version 2,
+                                        G = 0 without a gate
 ``X_probe``, ``y_probe``  (m, 6), (m, 2) f8  check rows [rad, rad/s, rad/s^2] and the
                                         original model's predictions there [V]
 ========================  ============  =====================================================
 
 for ``l`` = 1, 2. The metadata JSON holds ``format``, ``version``, ``estimator``,
-``hyperparameters`` (``get_params()``), ``feature_codes``, ``feature_names``, ``resolved``
-(per-link ``C``, ``epsilon``, ``gamma``), ``y_var`` [V^2], ``svr_state`` (libsvm fit status,
-iteration counts, training shape per link), ``created_with`` (package versions) and ``meta``
-(the caller's metadata: training dataset, sweep, ...).
+``hyperparameters`` (``get_params()``; version 2 adds ``mechanical``, ``anchor``, ``gate``,
+``gate_quantile``, ``gate_ratio``, ``gate_bandwidth``, ``gate_scope``), ``feature_codes``,
+``feature_names``, ``resolved`` (per-link ``C``, ``epsilon``, ``gamma``), ``y_var`` [V^2],
+``svr_state`` (libsvm fit status, iteration counts, training shape per link), ``gate``
+(version 2: ``kind``, per-link ``bandwidth`` and ``levels`` (rho_lo, rho_hi), ``quantile``,
+``ratio``, ``scope`` and ``reason``, the sentence :func:`gate_summary` prints), ``created_with``
+(package versions) and ``meta`` (the caller's metadata: training dataset, sweep, ...).
+
+A version 1 file (written before the gate existed) loads as a model without gate and anchor:
+its predictions are those it was saved with.
 
 Integrity: the ZIP archive comment (the last 80 bytes of the file) is ``viscoarm-sha256:``
 followed by the 64 hex digits of the SHA-256 of the whole file as it is without that comment
@@ -59,13 +67,29 @@ from .features import FEATURE_SETS, STATE_COLUMNS, feature_names
 from .svr import SVRFeedforward
 
 MODEL_FORMAT = "viscoarm-svr-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
+#: Versions this viscoarm reads.
+READABLE_VERSIONS = (1, 2)
 _PREFIX = b"viscoarm-sha256:"
 _TRAILER = len(_PREFIX) + 64          # bytes of the ZIP comment
 _EOCD = b"PK\x05\x06"                 # end-of-central-directory signature (22-byte record)
 _PROBE_ATOL = 1e-12                   # V
 _LINK_ARRAYS = ("support_vectors", "dual_coef", "intercept", "support", "n_support",
                 "x_mean", "x_scale")
+
+
+def gate_summary(model: SVRFeedforward) -> str:
+    """One sentence naming the gate of a fitted learner and its settings (printed by
+    ``viscoarm train``, stored in the model file)."""
+    if getattr(model, "gate", "none") == "none":
+        return "no out-of-distribution gate (the learner's output is used everywhere)"
+    bw = ", ".join(f"{b:.3g}" for b in model.gate_bandwidth_)
+    return (f"out-of-distribution gate 'density' (viscoarm.learning.gate): full output where "
+            f"the kernel density of the training inputs (bandwidth {bw}, "
+            f"{model.gate_bandwidth!r}) is at least its {model.gate_quantile:g} quantile over "
+            f"the training data, none where it is {model.gate_ratio:g} times lower, smooth in "
+            f"between; applied per {model.gate_scope} (assumed levels: the correction is "
+            f"trusted only where the data supports it)")
 
 
 def _sign(body: bytes) -> bytes:
@@ -113,10 +137,19 @@ def _write_model_file(path, arrays: dict, meta: dict) -> Path:
     return atomic_write_bytes(path, _pack(arrays, meta), make_parents=False)
 
 
+def _gate_info(model: SVRFeedforward) -> dict:
+    info = {"kind": model.gate, "quantile": model.gate_quantile, "ratio": model.gate_ratio,
+            "scope": model.gate_scope, "reason": gate_summary(model)}
+    if model.gate != "none":
+        info.update(bandwidth=model.gate_bandwidth_.tolist(), levels=model.gate_levels_.tolist())
+    return info
+
+
 def _hyperparameters(model: SVRFeedforward) -> dict:
     out = {}
     for k, v in model.get_params().items():
-        out[k] = list(v) if isinstance(v, (tuple, list, np.ndarray)) else v
+        out[k] = (np.asarray(v, dtype=object).tolist() if isinstance(v, np.ndarray)
+                  else list(v) if isinstance(v, (tuple, list)) else v)
     return out
 
 
@@ -157,6 +190,7 @@ def model_to_bytes(model: SVRFeedforward, meta: dict | None = None) -> bytes:
         state.append({"fit_status": int(e.fit_status_), "n_iter": int(e.n_iter_),
                       "num_iter": np.asarray(e._num_iter).tolist(),
                       "shape_fit": list(e.shape_fit_)})
+        arrays[p + "gate_centres"] = np.ascontiguousarray(model.gate_centres_[k], dtype=np.float64)
     arrays["X_probe"] = np.asarray(model.X_probe_, dtype=np.float64)
     arrays["y_probe"] = np.asarray(model.y_probe_, dtype=np.float64)
     info = {"format": MODEL_FORMAT, "version": MODEL_VERSION,
@@ -168,6 +202,7 @@ def model_to_bytes(model: SVRFeedforward, meta: dict | None = None) -> bytes:
                          "gamma": model.gamma_.tolist()},
             "y_var": np.asarray(model.y_var_).tolist(),
             "svr_state": state,
+            "gate": _gate_info(model),
             "created_with": {"viscoarm": __version__, "scikit-learn": sklearn.__version__,
                              "numpy": np.__version__},
             "meta": dict(meta or {})}
@@ -199,9 +234,10 @@ def _read(data: bytes, where: str) -> tuple[dict, dict]:
     if not isinstance(info, dict) or info.get("format") != MODEL_FORMAT:
         got = info.get("format") if isinstance(info, dict) else type(info).__name__
         raise InputFileError(f"{where} format: expected {MODEL_FORMAT!r}, got {got!r}")
-    if info.get("version") != MODEL_VERSION:
-        raise InputFileError(f"{where} version: expected {MODEL_VERSION} (this viscoarm reads "
-                             f"{MODEL_FORMAT} version {MODEL_VERSION}), "
+    if info.get("version") not in READABLE_VERSIONS:
+        raise InputFileError(f"{where} version: expected one of {READABLE_VERSIONS} (this "
+                             f"viscoarm reads {MODEL_FORMAT} versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}), "
                              f"got {info.get('version')!r}")
     return arrays, info
 
@@ -213,7 +249,8 @@ def read_model_meta(path) -> dict:
 
 #: JSON type of each metadata entry that ``model_from_bytes`` reads.
 _INFO_TYPES = {"hyperparameters": dict, "feature_codes": list, "resolved": dict,
-               "svr_state": list, "y_var": list, "created_with": dict, "meta": dict}
+               "svr_state": list, "y_var": list, "created_with": dict, "meta": dict,
+               "gate": dict}
 
 
 def _check_info_types(info: dict, where: str) -> None:
@@ -312,7 +349,7 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
             f"{where} resolved: expected per-link C, epsilon, gamma, got {res!r:.80}")
     _need(C.shape == eps.shape == gam.shape == (2,) and len(state) == 2, where, "resolved",
           "two values of C, epsilon, gamma and two svr_state entries", f"{res!r:.80}")
-    estimators, means, scales = [], [], []
+    estimators, means, scales, centres = [], [], [], []
     for k in range(2):
         p = f"link{k + 1}_"
         arr = {}
@@ -338,11 +375,32 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
             raise InputFileError(f"{where} svr_state: expected libsvm state per link, got {exc}")
         means.append(np.asarray(arr["x_mean"], dtype=float))
         scales.append(np.asarray(arr["x_scale"], dtype=float))
+        gc = arrays.get(p + "gate_centres", np.zeros((0, len(codes[k]))))
+        _need(gc.ndim == 2 and gc.shape[1] == len(codes[k]) and gc.dtype.kind == "f"
+              and (gc.shape[0] > 0) == (model.gate != "none"), where,
+              f"link {k + 1} gate centres", f"(G, {len(codes[k])}) floats, G > 0 exactly when "
+              f"gate is not 'none' ({model.gate!r})", f"{gc.dtype}{gc.shape}")
+        centres.append(np.ascontiguousarray(gc, dtype=float))
     Xp, yp = arrays.get("X_probe"), arrays.get("y_probe")
     _need(Xp is not None and yp is not None and Xp.ndim == 2 and Xp.shape[1] == len(STATE_COLUMNS)
           and yp.shape == (Xp.shape[0], 2), where, "probe arrays", "X_probe (m, 6), y_probe (m, 2)",
           None if Xp is None or yp is None else (Xp.shape, yp.shape))
     model.estimators_ = estimators
+    model.mechanical_coef_ = model._mechanical_coef(codes)
+    model.gate_centres_ = centres
+    gate = info.get("gate", {}) if model.gate != "none" else {}
+    try:
+        model.gate_bandwidth_ = np.asarray(gate.get("bandwidth", [np.nan, np.nan]), dtype=float)
+        model.gate_levels_ = np.asarray(gate.get("levels", np.full((2, 2), np.nan)), dtype=float)
+    except (TypeError, ValueError):
+        raise InputFileError(f"{where} gate: expected per-link bandwidth and levels, got "
+                             f"{gate!r:.80}")
+    _need(model.gate_bandwidth_.shape == (2,) and model.gate_levels_.shape == (2, 2)
+          and (model.gate == "none" or (np.all(model.gate_bandwidth_ > 0)
+                                        and np.all(model.gate_levels_[:, 0] > 0)
+                                        and np.all(model.gate_levels_[:, 1]
+                                                   > model.gate_levels_[:, 0]))),
+          where, "gate", "per-link bandwidth > 0 and levels 0 < lo < hi", f"{gate!r:.80}")
     model.feature_codes_ = codes
     model.feature_names_ = tuple(feature_names(c) for c in codes)
     model.x_mean_, model.x_scale_ = means, scales

@@ -25,6 +25,17 @@ float or (float, float)
 Standardisation uses :class:`sklearn.preprocessing.StandardScaler` statistics (mean and
 population standard deviation, scale 1 for a constant feature); the transform is
 ``z = (f - mean) / scale``.
+
+Beyond the paper, two options shape what :meth:`SVRFeedforward.predict` returns (both off by
+default, so the paper's learner is the plain SVR):
+
+- ``anchor=True``: ``f(x) - f(x_rest)``, ``x_rest`` the same angles with zero velocity and
+  acceleration. A horizontal arm at rest needs no voltage; the rest samples of PD data carry the
+  voltage the arm happened to stick at inside the dead band, which the SVR would otherwise
+  replay at every rest.
+- ``gate="density"``: the output times the out-of-distribution gate of
+  :mod:`viscoarm.learning.gate` (1 where the training data supports the input, smoothly 0 away
+  from it).
 """
 from __future__ import annotations
 
@@ -39,7 +50,9 @@ from sklearn.utils._param_validation import InvalidParameterError, Interval, Str
 from sklearn.utils.validation import check_is_fitted
 
 from ..errors import ParameterError
-from .features import STATE_COLUMNS, build_features, feature_codes, feature_names
+from . import gate as G
+from .features import (N_MECH, STATE_COLUMNS, build_features, feature_codes, feature_names,
+                       uses_mechanical)
 
 N_PROBE = 16   # training rows kept in a fitted model to check a reconstructed one (model files)
 
@@ -131,10 +144,11 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
 
     Parameters
     ----------
-    features : {"paper", "extended"}, default "paper"
+    features : {"paper", "extended", "mechanical"}, default "paper"
         Feature set (see :mod:`viscoarm.learning.features`): ``"paper"`` gives link i its own
         (theta_i, omega_i); ``"extended"`` gives both links (cos theta2, sin theta2, omega1,
-        omega2, alpha1, alpha2).
+        omega2, alpha1, alpha2); ``"mechanical"`` gives link i (v_mech_i, omega_i), the
+        mechanical model's voltage and its velocity (needs ``mechanical``).
     C : float or (float, float), default 0.1
         Regularisation constant (paper section 5.2; the paper chose 0.1 for both links), one for
         both links or one per link, > 0.
@@ -153,6 +167,28 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         Iteration limit of libsvm (-1: none).
     cache_size : float, default 200
         libsvm kernel cache [MB].
+    mechanical : array_like of 7 floats, optional
+        Coefficients of the mechanical model for the ``"mechanical"`` features
+        (:func:`~viscoarm.learning.features.mechanical_coefficients`: [kg m^2] x 3,
+        [N m s/rad] x 2, [N m/V] x 2).
+    anchor : bool, default False
+        Subtract the prediction at rest (module docstring). Off for the paper's learner; on for
+        the residual learner (:mod:`viscoarm.learning.residual`).
+    gate : {"none", "density"}, default "none"
+        Out-of-distribution gate (:mod:`viscoarm.learning.gate`). ``"none"`` is the paper's
+        learner as published; ``viscoarm train`` and the generalisation study use
+        ``"density"``.
+    gate_quantile : float, default 0.01
+        Density quantile of the training inputs above which the output is fully trusted
+        (assumed, :mod:`viscoarm.learning.gate`).
+    gate_ratio : float, default 20
+        The output is off where the density is this many times lower (assumed).
+    gate_bandwidth : "scott" or float, default "scott"
+        Kernel bandwidth of the density [standardised feature units]; ``"scott"``:
+        ``n^(-1/(F + 4))``.
+    gate_scope : {"movement", "point"}, default "movement"
+        How the feedforward adapters apply the gate along a reference: the smallest gate of each
+        movement, or pointwise (:mod:`viscoarm.learning.gate`). ``predict`` is pointwise.
 
     Attributes
     ----------
@@ -178,10 +214,17 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
     X_probe_, y_probe_ : ndarray, shapes (m, 6) and (m, 2)
         Up to 16 evenly spaced training rows and the model's predictions there, kept so that a
         model rebuilt from a file can be checked against the original (:mod:`.modelfile`).
+    gate_centres_ : list of ndarray, shape (n, F)
+        Per link, the standardised training inputs the gate's density sums over (empty
+        (0, F) without a gate).
+    gate_bandwidth_ : ndarray, shape (2,)
+        Bandwidth of each link's density (NaN without a gate).
+    gate_levels_ : ndarray, shape (2, 2)
+        Per link ``(rho_lo, rho_hi)`` [effective samples] (NaN without a gate).
     """
 
     _parameter_constraints: dict = {
-        "features": [StrOptions({"paper", "extended"})],
+        "features": [StrOptions({"paper", "extended", "mechanical"})],
         "C": [Interval(Real, 0.0, None, closed="neither"), "array-like"],
         "epsilon": [Interval(Real, 0.0, None, closed="left"), "array-like"],
         "gamma": [StrOptions({"paper", "scale"}), Interval(Real, 0.0, None, closed="neither"),
@@ -190,10 +233,20 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         "tol": [Interval(Real, 0.0, None, closed="neither")],
         "max_iter": [Interval(Integral, -1, None, closed="left")],
         "cache_size": [Interval(Real, 0.0, None, closed="neither")],
+        "mechanical": [None, "array-like"],
+        "anchor": ["boolean"],
+        "gate": [StrOptions(set(G.GATES))],
+        "gate_quantile": [Interval(Real, 0.0, 1.0, closed="left")],
+        "gate_ratio": [Interval(Real, 1.0, None, closed="neither")],
+        "gate_bandwidth": [StrOptions({"scott"}), Interval(Real, 0.0, None, closed="neither")],
+        "gate_scope": [StrOptions(set(G.SCOPES))],
     }
 
     def __init__(self, *, features="paper", C=0.1, epsilon=0.01, gamma="paper",
-                 standardize=True, tol=1e-3, max_iter=-1, cache_size=200):
+                 standardize=True, tol=1e-3, max_iter=-1, cache_size=200, mechanical=None,
+                 anchor=False, gate="none", gate_quantile=G.GATE_QUANTILE,
+                 gate_ratio=G.GATE_RATIO, gate_bandwidth=G.GATE_BANDWIDTH,
+                 gate_scope="movement"):
         self.features = features
         self.C = C
         self.epsilon = epsilon
@@ -202,6 +255,13 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         self.tol = tol
         self.max_iter = max_iter
         self.cache_size = cache_size
+        self.mechanical = mechanical
+        self.anchor = anchor
+        self.gate = gate
+        self.gate_quantile = gate_quantile
+        self.gate_ratio = gate_ratio
+        self.gate_bandwidth = gate_bandwidth
+        self.gate_scope = gate_scope
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -220,7 +280,28 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         eps = _per_link("epsilon", self.epsilon, strict=False)
         if not isinstance(self.gamma, str):
             _per_link("gamma", self.gamma, strict=True)
-        return C, eps, feature_codes(self.features)
+        codes = feature_codes(self.features)
+        self._mechanical_coef(codes)
+        G.check_gate_settings(self.gate, self.gate_quantile, self.gate_ratio,
+                              self.gate_bandwidth, self.gate_scope)
+        return C, eps, codes
+
+    def _mechanical_coef(self, codes):
+        """The ``mechanical`` coefficients as an array (7,), or None if the features need none."""
+        if self.mechanical is None:
+            if uses_mechanical(codes):
+                raise ParameterError(f"mechanical: expected the mechanical-model coefficients "
+                                     f"(viscoarm.learning.features.mechanical_coefficients) "
+                                     f"for features={self.features!r}, got None")
+            return None
+        try:
+            coef = np.asarray(self.mechanical, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            coef = np.full(0, np.nan)
+        if coef.shape != (N_MECH,) or not np.all(np.isfinite(coef)) or not np.all(coef[5:] != 0):
+            raise ParameterError(f"mechanical: expected {N_MECH} finite coefficients with "
+                                 f"non-zero chain gains, got {self.mechanical!r:.80}")
+        return coef
 
     def _link_gamma(self, link: int, Z: np.ndarray, y: np.ndarray) -> float:
         if isinstance(self.gamma, str) and self.gamma == "paper":
@@ -256,9 +337,10 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         if X.shape[0] < 2:
             raise ParameterError(f"X: expected at least 2 training rows, got {X.shape[0]}")
         y = _check_volts(y, X.shape[0])
-        estimators, means, scales, gammas = [], [], [], []
+        mech = self._mechanical_coef(codes)
+        estimators, means, scales, gammas, centres = [], [], [], [], []
         for link in range(2):
-            F = build_features(X, codes[link])
+            F = build_features(X, codes[link], mech)
             if self.standardize:
                 sc = StandardScaler().fit(F)
                 mean, scale = sc.mean_.copy(), sc.scale_.copy()
@@ -273,6 +355,10 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
             means.append(mean)
             scales.append(scale)
             gammas.append(g)
+            centres.append(np.ascontiguousarray(Z) if self.gate != "none"
+                           else np.zeros((0, Z.shape[1])))
+        self._fit_gate(centres)
+        self.mechanical_coef_ = mech
         self.estimators_ = estimators
         self.feature_codes_ = tuple(tuple(c) for c in codes)
         self.feature_names_ = tuple(feature_names(c) for c in codes)
@@ -288,15 +374,77 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         self.y_probe_ = self.predict(self.X_probe_)
         return self
 
+    def _fit_gate(self, centres) -> None:
+        """The gate's centres, bandwidths and density levels (``gate_*_`` attributes); the
+        training densities through the compiled kernel (equal to ``gate.density``, tested)."""
+        self.gate_centres_ = centres
+        self.gate_bandwidth_ = np.full(2, np.nan)
+        self.gate_levels_ = np.full((2, 2), np.nan)
+        if self.gate == "none":
+            return
+        from .fast import density_rows
+        for link, Z in enumerate(centres):
+            h = (G.scott_bandwidth(*Z.shape) if self.gate_bandwidth == "scott"
+                 else float(self.gate_bandwidth))
+            self.gate_bandwidth_[link] = h
+            hi = float(np.quantile(density_rows(Z, Z, h), self.gate_quantile))
+            self.gate_levels_[link] = (hi / self.gate_ratio, hi)
+
     def link_features(self, X, link: int) -> np.ndarray:
         """Standardised features of ``link`` (0 or 1) for the state rows ``X`` (n, 6)."""
         check_is_fitted(self)
         X = check_state_matrix(X, "X")
-        return standardise(build_features(X, self.feature_codes_[link]),
+        return standardise(build_features(X, self.feature_codes_[link],
+                                          getattr(self, "mechanical_coef_", None)),
                            self.x_mean_[link], self.x_scale_[link])
+
+    def _raw(self, X) -> np.ndarray:
+        return np.column_stack([self.estimators_[k].predict(self.link_features(X, k))
+                                for k in range(2)])
+
+    def predict_parts(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """The anchored SVR output and the gate, both (n, 2): ``predict = output * gate``.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, 6)
+            States in ``STATE_COLUMNS`` order [rad, rad/s, rad/s^2].
+
+        Returns
+        -------
+        output : ndarray, shape (n, 2)
+            ``f(x)`` [V], minus ``f(x_rest)`` with ``anchor=True`` (module docstring).
+        gate : ndarray, shape (n, 2)
+            The gate in [0, 1] (ones with ``gate="none"``).
+        """
+        check_is_fitted(self)
+        X = check_state_matrix(X, "X")
+        out = self._raw(X)
+        if self.anchor:
+            rest = X.copy()
+            rest[:, 2:] = 0.0
+            out = out - self._raw(rest)
+        return out, self.gate_values(X)
+
+    def gate_values(self, X) -> np.ndarray:
+        """The out-of-distribution gate of each link at the state rows ``X``, (n, 2) in [0, 1]
+        (:func:`viscoarm.learning.gate.gate_values`; ones with ``gate="none"``)."""
+        check_is_fitted(self)
+        X = check_state_matrix(X, "X")
+        g = np.ones((X.shape[0], 2))
+        if getattr(self, "gate", "none") == "none":
+            return g
+        for k in range(2):
+            lo, hi = self.gate_levels_[k]
+            g[:, k] = G.gate_values(self.link_features(X, k), self.gate_centres_[k],
+                                    self.gate_bandwidth_[k], lo, hi)
+        return g
 
     def predict(self, X) -> np.ndarray:
         """Feedforward voltage of each link through scikit-learn's ``SVR.predict``.
+
+        With the paper's settings (``anchor=False``, ``gate="none"``) this is the SVR's output;
+        else the anchored output times the gate (:meth:`predict_parts`).
 
         Parameters
         ----------
@@ -311,8 +459,10 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = check_state_matrix(X, "X")
-        return np.column_stack([self.estimators_[k].predict(self.link_features(X, k))
-                                for k in range(2)])
+        if not self.anchor and getattr(self, "gate", "none") == "none":
+            return self._raw(X)
+        out, g = self.predict_parts(X)
+        return out * g
 
     def link_arrays(self, link: int) -> dict:
         """The arrays that define ``link``'s fitted function (fast path, model files).
@@ -325,7 +475,9 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         dict
             ``codes`` (F,) int, ``mean``, ``scale`` (F,) [feature units], ``support_vectors``
             (S, F) [standardised], ``dual_coef`` (S,) [V], ``intercept`` float [V],
-            ``gamma`` float.
+            ``gamma`` float; the gate's ``gate_centres`` (m, F) [standardised; m = 0 without a
+            gate], ``gate_bandwidth`` float, ``gate_levels`` (2,) (lo, hi); ``anchor`` bool;
+            ``mechanical`` (7,) or None.
         """
         check_is_fitted(self)
         e = self.estimators_[link]
@@ -335,7 +487,13 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
                 "support_vectors": np.asarray(e.support_vectors_, dtype=float),
                 "dual_coef": np.asarray(e.dual_coef_, dtype=float).ravel(),
                 "intercept": float(e.intercept_[0]),
-                "gamma": float(self.gamma_[link])}
+                "gamma": float(self.gamma_[link]),
+                "gate_centres": np.asarray(self.gate_centres_[link], dtype=float),
+                "gate_bandwidth": float(self.gate_bandwidth_[link]),
+                "gate_levels": np.asarray(self.gate_levels_[link], dtype=float),
+                "anchor": bool(self.anchor),
+                "mechanical": (None if getattr(self, "mechanical_coef_", None) is None
+                               else np.asarray(self.mechanical_coef_, dtype=float))}
 
     def fast_predictor(self):
         """A compiled evaluator of this fitted model (:class:`~.fast.FastSVRPredictor`)."""

@@ -1,35 +1,36 @@
 """Beyond the paper: generalisation of the learned feedforward to trajectories it never saw.
 
-:func:`generalisation` trains learners *without* the test trajectories (an excitation set of
-reaches in other directions) beside the paper's learner trained on the target itself, and tests
-all of them on reaches they never saw (other directions, a faster reach, a curved hand path).
+:func:`generalisation` trains the learners of :data:`LEARNERS` -- the paper's learner on the
+target itself, the others *without* any test trajectory (on the excitation set of
+:mod:`viscoarm.studies.excitation`) -- and tests all of them, with their out-of-distribution gate
+(:mod:`viscoarm.learning.gate`), on reaches they never saw: the generalisation test set
+(:func:`test_trajectories`: other directions, a faster reach, a curved hand path, on the study's
+arm) and the held-out benchmark of 30 cases (:mod:`viscoarm.studies.heldout`, run by
+:mod:`viscoarm.studies.benchmark`), where each learner is also run without its gate.
+
+The residual learners are trained on zero-phase derivatives of the logged angles
+(:mod:`viscoarm.learning.smoothing`), the voltage learners on the paper's causal processing.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..control.system import DEFAULT_K
-from ..learning.train import DEFAULT_EPSILON, train_feedforward
+from ..learning.train import DEFAULT_EPSILON, DEFAULT_GATE, train_feedforward
 from ..trajectories import Q_START, curved_reach, default_trajectory, reach
+from .excitation import KEEP_EVERY, excitation_trajectories  # noqa: F401 (re-exported)
 from .parallel import run_tasks
 from .spec import RunSpec, execute
-from .training import collect_training_data
+from ..learning.dataset import concat
+from .training import collect_training_data, dataset_from_run
 
-#: Hand displacement of every reach of the generalisation study [m] (as the default reach).
+#: Hand displacement of every reach of the generalisation test set [m] (as the default reach).
 REACH_LENGTH = 0.06 * np.sqrt(2)
 
 
 def _direction(deg: float) -> tuple[float, float]:
     a = np.radians(deg)
     return (REACH_LENGTH * np.cos(a), REACH_LENGTH * np.sin(a))
-
-
-def excitation_trajectories(params, *, quick: bool = False) -> list:
-    """Training reaches that share no movement with the test set: from the default start
-    posture, 8.5 cm reaches towards 0, 90, 180 and 270 deg in 1.5 s (quick: 0 and 90 deg)."""
-    dirs = (0, 90) if quick else (0, 90, 180, 270)
-    return [reach(params, Q_START, _direction(d), 1.5, t_hold_before=1.0, t_hold_after=3.5,
-                  name=f"excite-{d}deg") for d in dirs]
 
 
 def test_trajectories(params, *, quick: bool = False) -> list:
@@ -58,41 +59,82 @@ LEARNERS = (
     ("residual/paper/excitation", "paper", "excitation", "paper", True),
     ("residual/extended/target", "extended", "target", "paper", True),
     ("residual/extended/excitation", "extended", "excitation", "paper", True),
+    ("residual/mechanical/excitation", "mechanical", "excitation", "paper", True),
 )
-#: The learner ``viscoarm train`` uses by default (best on unseen trajectories).
-DEFAULT_LEARNER = "residual/extended/excitation"
+#: The learner ``viscoarm train`` uses by default (best on the held-out benchmark).
+DEFAULT_LEARNER = "residual/mechanical/excitation"
+
+
+def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes=None, R=None,
+                   D=None, learners=LEARNERS, gate: str = DEFAULT_GATE) -> tuple[dict, dict]:
+    """Log the PD training runs and fit every learner of ``learners`` once.
+
+    Training data (``seed`` and ``seed + 100`` for the sensor noise): the target (the default
+    reach) and the excitation set, each processed causally (voltage learners) and with zero-phase
+    derivatives (residual learners; the excitation set thinned to every
+    :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row).
+
+    Returns
+    -------
+    members : dict
+        Learner name -> fitted feedforward member.
+    info : dict
+        Learner name -> (features, training set, gamma rule, residual).
+    """
+    target = default_trajectory(params)
+    excite = excitation_trajectories(params, quick=quick)
+    kw = dict(n_modes=n_modes, R=R, D=D)
+    runs, data = {}, {}
+
+    def dataset(training: str, residual: bool):
+        if training not in runs:             # one set of PD runs, processed both ways
+            trajs, s = (target, seed) if training == "target" else (excite, seed + 100)
+            runs[training] = collect_training_data(
+                params, trajs, seed=s, return_runs=True,
+                engine="reference" if training == "target" else "auto", **kw)[1]
+        key = (training, residual)
+        if key not in data:
+            keep = KEEP_EVERY if training == "excitation" else 1
+            parts = [dataset_from_run(r, derivatives="zero-phase" if residual else "causal",
+                                      keep_every=keep,
+                                      meta={"params": params.name, "controller": "pd"})
+                     for r in runs[training]]
+            data[key] = parts[0] if len(parts) == 1 else concat(parts)
+        return data[key]
+
+    members, info = {}, {}
+    for name, feats, training, gamma, resid in learners:     # fit once, test everywhere
+        members[name] = train_feedforward(dataset(training, resid), C=C, features=feats,
+                                          gamma=gamma, epsilon=DEFAULT_EPSILON, gate=gate,
+                                          residual_params=params if resid else None)
+        info[name] = (feats, training, gamma, resid)
+    return members, info
 
 
 def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = False,
                    n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
-                   D=None) -> dict:
-    """Train each learner of :data:`LEARNERS`, test all on :func:`test_trajectories`.
+                   D=None, heldout: bool = True) -> dict:
+    """Train each learner of :data:`LEARNERS`, test all on :func:`test_trajectories` and (with
+    ``heldout``) on the held-out benchmark.
 
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run and
     (their diagonals) of the PD training runs (``None``: :func:`viscoarm.human.default_gains`).
 
     Returns ``{"rows": [{"learner", "features", "training", "gamma", "trajectory", "seen",
-    "rmse"}], "train_trajectories", "test_trajectories", "runs": {(learner, traj): Run}}`` with
-    the baselines ``none`` and ``mechanical`` as learners too.
+    "rmse"}], "train_trajectories", "test_trajectories", "runs": {(learner, traj): Run},
+    "members", "heldout"}`` with the baselines ``none`` and ``mechanical`` as learners too;
+    ``heldout`` is :func:`viscoarm.studies.benchmark.heldout_benchmark`'s result (None without).
     """
     target = default_trajectory(params)
-    excite = excitation_trajectories(params, quick=quick)
     tests = test_trajectories(params, quick=quick)
-    ds_target = collect_training_data(params, target, seed=seed, n_modes=n_modes, R=R, D=D)
-    ds_excite = collect_training_data(params, excite, seed=seed + 100, n_modes=n_modes, R=R,
-                                      D=D)
-    members = {"none": "none", "mechanical": "mechanical"}
-    info = {"none": ("-", "-", "-"), "mechanical": ("-", "-", "-")}
-    for name, feats, training, gamma, resid in LEARNERS:   # fit once, test everywhere
-        ds = ds_target if training == "target" else ds_excite
-        members[name] = train_feedforward(ds, C=C, features=feats, gamma=gamma,
-                                          epsilon=DEFAULT_EPSILON,
-                                          residual_params=params if resid else None)
-        info[name] = (feats, training, gamma)
+    learned, info = train_learners(params, seed=seed, C=C, quick=quick, n_modes=n_modes, R=R,
+                                   D=D)
+    members = {"none": "none", "mechanical": "mechanical", **learned}
+    info = {"none": ("-", "-", "-", False), "mechanical": ("-", "-", "-", False), **info}
     specs, keys = [], []
     for traj in tests:
         for name, ff in members.items():
-            feats, training, gamma = info[name]
+            feats, training, gamma, _ = info[name]
             seen = (name in ("none", "mechanical") or
                     (training == "target" and traj.name == target.name))
             specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=k, seed=3000 + seed,
@@ -104,9 +146,17 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
         rows.append({"learner": name, "features": feats, "training": training, "gamma": gamma,
                      "trajectory": tname, "seen": bool(seen), "rmse": run.rmse().tolist()})
         out_runs[(name, tname)] = run
-    return {"rows": rows, "train_trajectories": [t.name for t in excite],
+    bench = None
+    if heldout:
+        from .benchmark import heldout_benchmark
+        done = len(specs)
+        bench = heldout_benchmark(
+            params, learned, k=k, quick=quick, n_jobs=n_jobs, scheduler=scheduler, R=R, D=D,
+            progress=None if progress is None else (lambda d: progress(done + d)))
+    return {"rows": rows, "train_trajectories": [t.name for t in
+                                                 excitation_trajectories(params, quick=quick)],
             "target_trajectory": target.name, "test_trajectories": [t.name for t in tests],
-            "runs": out_runs}
+            "runs": out_runs, "members": learned, "heldout": bench}
 
 
 def summarise_generalisation(result: dict) -> list[dict]:

@@ -8,24 +8,51 @@ excitation trajectories can be logged the same way and joined (``learning.datase
 from __future__ import annotations
 
 
+from ..errors import ParameterError
 from ..learning.dataset import DEFAULT_FC, Dataset, concat, dataset_from_arrays
 from ..loop.engine import simulate
 
 
-def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | None = None) -> Dataset:
+#: How the states of a training run are estimated: ``"causal"`` (the paper's RC-filtered
+#: backward differences, :func:`viscoarm.learning.dataset.dataset_from_arrays`) or
+#: ``"zero-phase"`` (offline Savitzky-Golay, :mod:`viscoarm.learning.smoothing`; the residual
+#: learner's).
+DERIVATIVES = ("causal", "zero-phase")
+
+
+def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | None = None,
+                     derivatives: str = "causal", keep_every: int = 1) -> Dataset:
     """Turn a logged :class:`~viscoarm.loop.run.Run` into a training :class:`Dataset`.
 
-    The velocity is the encoder backward difference (link 2's through the RC filter of cutoff
-    ``fc_link2`` [Hz]); the output is the commanded voltage [V] of every tick.
+    ``derivatives="causal"``: the velocity is the encoder backward difference (link 2's through
+    the RC filter of cutoff ``fc_link2`` [Hz]); ``"zero-phase"``: Savitzky-Golay derivatives of
+    the measured angles. Every ``keep_every``-th row of the processed run is kept. The output
+    is the commanded voltage [V] of every tick.
     """
     m = {"source": "PD run", "trajectory": run.meta.get("trajectory"), "seed": run.meta.get("seed")}
     m.update(meta or {})
-    return dataset_from_arrays(run.t, run.q, None, run.volts, fc_link2=fc_link2, meta=m)
+    if derivatives == "zero-phase":
+        from ..learning.smoothing import zero_phase_dataset
+        return zero_phase_dataset(run.t, run.q, run.volts, keep_every=keep_every, meta=m)
+    if derivatives != "causal":
+        raise ParameterError(f"derivatives: expected one of {', '.join(DERIVATIVES)}, got "
+                             f"{derivatives!r}")
+    ds = dataset_from_arrays(run.t, run.q, None, run.volts, fc_link2=fc_link2, meta=m)
+    if keep_every == 1:
+        return ds
+    if not (isinstance(keep_every, int) and keep_every >= 1):
+        raise ParameterError(f"keep_every: expected an integer >= 1, got {keep_every!r}")
+    sel = slice(None, None, keep_every)       # processed at the tick rate, then thinned
+    meta = {**ds.meta, "processing": {**ds.meta["processing"], "keep_every": keep_every}}
+    return Dataset(t=ds.t[sel], q=ds.q[sel], qd=ds.qd[sel], qdd=ds.qdd[sel],
+                   volts=ds.volts[sel], meta=meta)
 
 
 def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | None = DEFAULT_FC,
                           feedforward="none", n_modes: int | None = None,
-                          return_runs: bool = False, R=None, D=None):
+                          return_runs: bool = False, R=None, D=None,
+                          derivatives: str = "causal", keep_every: int = 1,
+                          engine: str = "reference"):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -45,6 +72,14 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
     R, D : array_like, shape (2, 2), optional
         Viscoelastic gains [N m/rad], [N m s/rad] whose diagonals are the PD gains (default
         :func:`viscoarm.human.default_gains`, through ``make_controller``).
+    derivatives : {"causal", "zero-phase"}
+        State estimation of each run (:func:`dataset_from_run`).
+    keep_every : int
+        Row decimation of the zero-phase datasets.
+    engine : {"reference", "fused", "auto"}
+        :func:`viscoarm.simulate` engine of the runs (the same numbers to 1e-9; "reference"
+        keeps the paper study's datasets as they were computed, the fused loop is about 3x
+        cheaper for the many short runs of an excitation set).
     """
     from ..control.system import make_controller
 
@@ -54,11 +89,12 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
     for i, traj in enumerate(trajs):
         ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
                                R=R, D=D)
-        run = simulate(params, ctrl, traj, engine="reference", seed=seed + i, n_modes=n_modes,
+        run = simulate(params, ctrl, traj, engine=engine, seed=seed + i, n_modes=n_modes,
                        label="PD (training)")
         runs.append(run)
         datasets.append(dataset_from_run(run, fc_link2=fc_link2,
-                                         meta={"params": params.name, "controller": "pd"}))
+                                         meta={"params": params.name, "controller": "pd"},
+                                         derivatives=derivatives, keep_every=keep_every))
     ds = datasets[0] if len(datasets) == 1 else concat(datasets)
     return (ds, runs) if return_runs else ds
 
