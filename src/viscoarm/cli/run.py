@@ -29,6 +29,23 @@ def _feedforward(kind: str, model_path, params):
     return SVRFeedforwardController(model)
 
 
+def _cutoff(text, what: str, *, none_ok: bool, nyquist: float):
+    """A filter cut-off option: a number in (0, Nyquist) [Hz] (or 'none' if allowed)."""
+    if text is None:
+        return None
+    if none_ok and str(text).lower() in ("none", "off"):
+        return "none"
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (0.0 < v < nyquist):
+        extra = " or 'none'" if none_ok else ""
+        raise ParameterError(f"{what}: expected a cut-off in (0, {nyquist:g}) Hz{extra}, got "
+                             f"{text!r}")
+    return v
+
+
 def _k(text: str):
     if text.lower() in ("none", "off", "0"):
         return None
@@ -53,6 +70,15 @@ def _k(text: str):
 @click.option("--preset", default="paper", show_default=True, help="Preset name or TOML file.")
 @click.option("--k", "k_text", default=None,
               help="Operator design parameter k in [0, 1), or 'none' (default 0.3, assumed).")
+@click.option("--structure", type=click.Choice(["coprime", "observer", "both"]), default=None,
+              help="Operator structure (viscoarm.control.operators; default coprime): the "
+                   "coprime loop of Figure 9b, the disturbance observer of eq. 54, or both. "
+                   "Needs a numeric --k (observer ignores its value).")
+@click.option("--fc-velocity", "fc_velocity_text", default=None,
+              help="Cut-off of the velocity estimator's RC filter [Hz] (default 10, assumed).")
+@click.option("--fc-diff", "fc_diff_text", default=None,
+              help="Cut-off of the operator's differentiation filter F [Hz], or 'none' "
+                   "(default 10, assumed).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Sensor-noise seed.")
 @click.option("--modes", type=click.IntRange(0, MAX_MODES), default=None,
@@ -68,23 +94,36 @@ def _k(text: str):
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
 @click.option("--log", "log_path", default=None,
               help="Crash-safe tick log for --realtime (default OUT.ticks.jsonl or run.ticks.jsonl).")
-def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, integrator,
-            out, as_json, realtime, device, log_path):
+def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
+            fc_velocity_text, fc_diff_text, seed, modes, integrator, out, as_json, realtime,
+            device, log_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
 
     Prints {"rmse": [link1, link2], ...} in rad with --json.
     """
+    from ..control.operators import FC_DIFF
     from ..control.system import make_controller
     from ..control.system import DEFAULT_K
+    from ..control.velocity import FC_VELOCITY
 
     params = load_preset(preset)
+    nyquist = 0.5 / params.sample_time
+    fc_velocity = _cutoff(fc_velocity_text, "--fc-velocity", none_ok=False, nyquist=nyquist)
+    fc_diff = _cutoff(fc_diff_text, "--fc-diff", none_ok=True, nyquist=nyquist)
     out_path = check_out_file(out)
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)
+    if k is None and (structure is not None or fc_diff is not None):
+        raise ParameterError(f"--{'structure' if structure is not None else 'fc-diff'}: "
+                             f"expected an operator loop (a numeric --k), got --k {k_text}")
     ff = _feedforward(feedforward, model, params)
+    loop = {"structure": structure or "coprime",
+            "fc_diff": FC_DIFF if fc_diff is None else (None if fc_diff == "none" else fc_diff),
+            "fc_velocity": FC_VELOCITY if fc_velocity is None else fc_velocity}
     try:
         with np.errstate(over="raise", invalid="raise"):     # an overflow is an error, not noise
-            ctrl = make_controller(params, traj, feedforward=ff, feedback=feedback, k=k)
+            ctrl = make_controller(params, traj, feedforward=ff, feedback=feedback, k=k,
+                                   **loop)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         if isinstance(exc, ParameterError):
             raise
@@ -115,6 +154,9 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         run.save(out_path)
     result = {"rmse": run.rmse().tolist(), "metrics": run.metrics(), "controller": ctrl.label,
               "feedforward": feedforward, "k": k, "preset": params.name, "seed": seed,
+              "structure": loop["structure"] if k is not None else None,
+              "fc_velocity": loop["fc_velocity"],
+              "fc_diff": loop["fc_diff"] if k is not None else None,
               "integrator": integrator,
               "trajectory": getattr(traj, "name", "trajectory"), "faults": run.faults}
     if as_json:

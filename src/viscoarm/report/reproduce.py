@@ -275,7 +275,8 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     _publish(out, entries)
     traj = cfg.target_trajectory()
     public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
-    results = build_results(cfg, traj, entries, public_records, time.perf_counter() - t_start)
+    results = build_results(cfg, traj, entries, public_records, time.perf_counter() - t_start,
+                            out=out)
     errors = validate(results, SCHEMA)
     if errors:      # our own bug: never write a results.json that breaks its schema
         raise ViscoarmError("results.json: expected a document valid against its schema, got "

@@ -50,7 +50,26 @@ def study_assumptions(cfg) -> list[dict]:
     return rows
 
 
-def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: float) -> dict:
+def best_tracking_command(cfg, data: dict, out) -> str:
+    """The ``viscoarm run`` line of the best configuration, runnable from any directory: the
+    model file as published under ``out/models`` and the preset and trajectory files as absolute
+    paths (:func:`viscoarm.studies.best_tracking.command_line`)."""
+    from pathlib import Path
+    from ..studies.best_tracking import command_line
+    out = Path("viscoarm-results" if out is None else out).resolve()
+    stem = data.get("model_stem")
+    model = None if stem is None else out / "models" / f"{stem}.npz"
+    preset = cfg.preset
+    if preset != "paper" and Path(preset).is_file():
+        preset = str(Path(preset).resolve())
+    traj = (str(Path(cfg.trajectory_file).resolve()) if cfg.trajectory_file is not None
+            else None)
+    return command_line(data["best"], model_path=model, preset=preset, trajectory=traj,
+                        seed=data["command_seed"])
+
+
+def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: float,
+                  out=None) -> dict:
     """The results.json document.
 
     Parameters
@@ -64,9 +83,12 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
         ``{"id", "number", "title", "status", "wall_s", "compute_s", "key", "error"}``.
     total_wall_s : float
         Wall time of this invocation so far [s].
+    out : str or Path, optional
+        The output folder (for the absolute model paths of the best-tracking command).
     """
     from ..control.system import DEFAULT_K
 
+    out_dir = out
     meta_keys = ("figures", "runs", "datasets", "models")
     d = {sid: {k: v for k, v in e.data.items() if k not in meta_keys}
          for sid, e in entries.items()}
@@ -108,9 +130,17 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
         cmp["operator"] = compare.operator(o["k_sweep"]["rows"], o["k_sweep"]["k_crit"],
                                            o["ablation"]["rows"], DEFAULT_K)
     beyond = {}
-    for sid in ("generalisation", "autotune", "refinement"):
+    for sid in ("generalisation", "autotune", "refinement", "best_tracking"):
         if sid in d:
             beyond[sid] = d[sid]
+    if "best_tracking" in d:
+        beyond["best_tracking"] = {**d["best_tracking"],
+                                   "command": best_tracking_command(cfg, d["best_tracking"],
+                                                                    out_dir)}
+        if cfg.viscoelasticity is not None:
+            beyond["best_tracking"]["command_note"] = (
+                "viscoarm run has no --viscoelasticity option: the command runs the default "
+                "feedback gains, the study used the chosen entry's")
     out["beyond"] = beyond
     if "generalisation" in d:
         cmp["generalisation"] = compare.generalisation(d["generalisation"])

@@ -22,7 +22,7 @@ FINDINGS = {"type": "array", "items": {
                    "verdict": {"enum": ["agree", "differ", "note"]},
                    "text": {"type": "string"}}}}
 STAGE_IDS = ["viscoelasticity", "training", "c_sweep", "feedforward", "hand_path", "operator",
-             "generalisation", "autotune", "refinement"]
+             "generalisation", "autotune", "refinement", "best_tracking"]
 FF_KINDS = ["none", "mechanical", "svr"]
 
 
@@ -33,6 +33,51 @@ def _obj(required: dict, optional: dict | None = None) -> dict:
 
 def _rows(item: dict) -> dict:
     return {"type": "array", "items": item}
+
+
+FRACTION = {"type": "number", "minimum": 0}
+HELDOUT_SUMMARY = _rows(_obj({"learner": {"type": "string"}, "variant": {"enum": ["gated", "raw"]},
+                             "n_cases": {"type": "integer", "minimum": 1},
+                             "beats_mechanical": FRACTION,
+                             "worst_ratio_mechanical": {"type": "number", "minimum": 0},
+                             "worst_ratio_mechanical_links": RMSE_PAIR,
+                             "mean_ratio_mechanical": RMSE_PAIR,
+                             "worst_case_mechanical": {"type": "string"},
+                             "beats_none": FRACTION,
+                             "worst_ratio_none": {"type": "number", "minimum": 0}}))
+HELDOUT = _obj({"cases": {"type": "array", "items": {"type": "string"}, "minItems": 1},
+                "seeds": {"type": "array", "items": {"type": "integer"}, "minItems": 1},
+                "n_modes": {"type": "integer", "minimum": 0},
+                "rows": _rows(_obj({"learner": {"type": "string"},
+                                    "variant": {"enum": ["gated", "raw", "-"]},
+                                    "trajectory": {"type": "string"}, "rmse": RMSE_PAIR})),
+                "summary": HELDOUT_SUMMARY, "summary_raw": HELDOUT_SUMMARY,
+                "default_learner": {"type": "string"},
+                "gate_example": {"anyOf": [{"type": "null"}, _obj({
+                    "learner": {"type": "string"}, "trajectory": {"type": "string"},
+                    "base": {"enum": ["mechanical", "none"]}, "rmse_raw": RMSE_PAIR,
+                    "rmse_gated": RMSE_PAIR, "rmse_base": RMSE_PAIR})]}})
+BEST_CONFIG = _obj({"feedforward": {"type": "string"},
+                    "feedback": {"enum": ["viscoelastic", "pd"]},
+                    "structure": {"enum": ["none", "coprime", "observer", "both"]},
+                    "k": {"type": "number", "minimum": 0},
+                    "fc_velocity": {"type": "number", "minimum": 0},
+                    "fc_diff": {"type": ["number", "null"]}})
+BEST_TRACKING = _obj({"command": {"type": "string"}, "rmse": RMSE_PAIR, "floor": RMSE_PAIR,
+                      "best": BEST_CONFIG, "ratio_to_floor": RMSE_PAIR,
+                      "rmse_test": _rows(RMSE_PAIR), "rmse_test_mean": RMSE_PAIR,
+                      "command_seed": {"type": "integer", "minimum": 0},
+                      "n_modes": {"type": "integer", "minimum": 0},
+                      "seeds": _obj({"search": {"type": "array", "minItems": 1},
+                                     "test": {"type": "array", "minItems": 1}})},
+                     {"heldout": {"anyOf": [{"type": "null"}, _obj({
+                         "ratio_to_floor_mean": RMSE_PAIR, "ratio_to_floor_max": RMSE_PAIR,
+                         "rows": _rows(_obj({"trajectory": {"type": "string"},
+                                             "rmse": RMSE_PAIR,
+                                             "ratio_to_floor": RMSE_PAIR}))})]},
+                      "command_note": {"type": "string"},
+                      "search": _obj({"criterion": {"type": "string"},
+                                      "step1": {"type": "array"}, "step2": {"type": "array"}})})
 
 
 SCHEMA = _obj({
@@ -117,7 +162,8 @@ SCHEMA = _obj({
         "generalisation": _obj({"rows": _rows(_obj({"learner": {"type": "string"},
                                                     "trajectory": {"type": "string"},
                                                     "seen": {"type": "boolean"},
-                                                    "rmse": RMSE_PAIR}))}),
+                                                    "rmse": RMSE_PAIR}))}, {"heldout": HELDOUT}),
+        "best_tracking": BEST_TRACKING,
         "autotune": _obj({"rows": _rows(_obj({"method": {"type": "string"}, "C": NUM_PAIR,
                                               "rmse_test": RMSE_PAIR,
                                               "cost_s": {"type": "number", "minimum": 0}}))}),

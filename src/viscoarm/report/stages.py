@@ -13,6 +13,8 @@
  7a    generalisation     learners on unseen trajectories                  (beyond)
  7b    autotune           automatic C, epsilon, kernel width               (beyond)
  7c    refinement         retrain on closed-loop data, iterate             (beyond)
+ 7d    best_tracking      the best combination of the building blocks      (beyond)
+                          against the encoder floor
 =====  =================  ===============================================  ==================
 
 A stage is a :class:`Stage`: its ``settings(cfg)`` (what decides its numbers; hashed into the
@@ -414,15 +416,21 @@ def _beyond_settings(cfg):
 
 
 def _generalisation_settings(cfg):
-    """7a keeps its own trajectories: the gains only, not the target trajectory file."""
+    """7a keeps its own trajectories: the gains only, not the target trajectory file; the
+    held-out benchmark's files by content."""
+    from ..studies.heldout import heldout_digest
     s = _beyond_settings(cfg)
     s.pop("trajectory_file")
+    s["heldout_sha256"] = heldout_digest()
     return s
 
 
 def _generalisation_units(cfg):
     from ..studies.generalisation import LEARNERS, test_trajectories
-    return len(test_trajectories(_beyond_params(cfg), quick=cfg.beyond_quick)) * (2 + len(LEARNERS))
+    from ..studies.heldout import heldout_index
+    n_cases = len(heldout_index()["cases"][::3] if cfg.beyond_quick else heldout_index()["cases"])
+    return (len(test_trajectories(_beyond_params(cfg), quick=cfg.beyond_quick))
+            * (2 + len(LEARNERS)) + n_cases)
 
 
 def _generalisation(ctx: StageContext) -> dict:
@@ -447,10 +455,78 @@ def _generalisation(ctx: StageContext) -> dict:
                             "test trajectory (columns); * marks the one trajectory a learner was "
                             "trained on. 'target' learners are trained on the default reach (the "
                             "paper's way), 'excitation' learners on reaches in other directions.")
-    return {"rows": rows, "summary": summary,
-            "train_trajectories": [str(t) for t in res.get("train_trajectories", [])],
-            "target_trajectory": str(res.get("target_trajectory", ctx.traj.name)),
-            "test_trajectories": tests, "n_modes": ctx.cfg.beyond_n_modes}
+    out = {"rows": rows, "summary": summary,
+           "train_trajectories": [str(t) for t in res.get("train_trajectories", [])],
+           "target_trajectory": str(res.get("target_trajectory", ctx.traj.name)),
+           "test_trajectories": tests, "n_modes": ctx.cfg.beyond_n_modes}
+    _save_learners(ctx, res["members"])
+    if res.get("heldout") is not None:
+        out["heldout"] = _heldout(ctx, res["heldout"], res["members"])
+    return out
+
+
+def _save_learners(ctx: StageContext, members: dict) -> None:
+    """Every learner as a model file (``models/gen_<learner>.npz``), for ``viscoarm run``."""
+    from ..studies.excitation import excitation_design
+    from ..studies.generalisation import LEARNERS
+    info = {name: (feats, training, gamma, resid) for name, feats, training, gamma, resid
+            in LEARNERS}
+    for name, member in members.items():
+        feats, training, gamma, resid = info[name]
+        meta = {"target": "residual" if resid else "voltage", "learner": name,
+                "features": feats, "data": training, "gamma": gamma, "stage": "generalisation",
+                "preset": ctx.params.name, "seed": ctx.cfg.beyond_seeds[0]}
+        if training == "excitation":
+            meta["excitation"] = excitation_design()
+        ctx.save_model(f"gen_{name}", member.model, meta=meta, learner=name,
+                       target=meta["target"])
+
+
+def _heldout(ctx: StageContext, h: dict, members: dict) -> dict:
+    """The held-out benchmark's tables, its figure and the figure of the gate at work."""
+    from ..learning.planned import plan_many
+    from ..studies.benchmark import example_runs, gate_example, summarise_heldout
+    from ..studies.generalisation import DEFAULT_LEARNER
+    from . import figures_tracking as FT
+    names = list(members)
+    summary = summarise_heldout(h, names)
+    summary_raw = summarise_heldout(h, names, variant="raw")
+    ctx.save_figure("fig_heldout", FT.fig_heldout(summary, summary_raw), paper_figure=None,
+                    title="Held-out benchmark",
+                    caption=f"Beyond the paper: each learner on the {len(h['cases'])} held-out "
+                            f"reaches and paths (viscoarm.studies.heldout; never used for "
+                            f"training or tuning), proposed controller (k = {h['k']:g}), rigid "
+                            f"arm, mean over noise seeds {h['seeds']}. Left: share of cases "
+                            f"with a smaller RMSE than the mechanical model on both links; "
+                            f"right: the worst RMSE ratio to the mechanical model over cases "
+                            f"and links; with the out-of-distribution gate (blue) and without "
+                            f"(red).")
+    ex = gate_example(h, members, prefer=DEFAULT_LEARNER)
+    if ex is not None:
+        runs = example_runs(h, ex, **_gains(ctx))
+        t = next(tr for tr in h["trajs"] if tr.name == ex["trajectory"])
+        gate = plan_many(members[ex["learner"]], [t])[0][2]
+        for key, run in runs.items():
+            ctx.save_run(f"heldout_gate_{key}", run, role=key, learner=ex["learner"],
+                         trajectory=ex["trajectory"])
+        base = "the mechanical model" if ex["base"] == "mechanical" else "no feedforward"
+        ctx.save_figure("fig_gate_example", FT.fig_gate_example(runs, gate, ex),
+                        paper_figure=None, title="The out-of-distribution gate at work",
+                        caption=f"Beyond the paper: {ex['learner']} on the held-out case "
+                                f"{ex['trajectory']} (noise seed {h['seeds'][0]}): without its "
+                                f"gate the learned correction makes tracking worse than its "
+                                f"base model ({base}); the gate (bottom, per link, 1 = full "
+                                f"correction) sees the reference leave its training data and "
+                                f"falls back to the base. Tracking errors [mrad] against time "
+                                f"[s].")
+    return {"cases": list(h["cases"]), "families": dict(h["families"]),
+            "seeds": list(h["seeds"]), "n_modes": int(h["n_modes"]), "k": float(h["k"]),
+            "rows": [{"learner": r["learner"], "variant": r["variant"],
+                      "trajectory": r["trajectory"], "rmse": _flist(r["rmse"]),
+                      "gate_min": None if r["gate_min"] is None else _flist(r["gate_min"])}
+                     for r in h["rows"]],
+            "summary": summary, "summary_raw": summary_raw, "default_learner": DEFAULT_LEARNER,
+            "gate_example": ex}
 
 
 def _autotune_settings(cfg):
@@ -517,6 +593,86 @@ def _refinement(ctx: StageContext) -> dict:
             "n_modes": ctx.cfg.beyond_n_modes}
 
 
+# 7d ------------------------------------------------------------------------------------
+def _best_tracking_settings(cfg):
+    from ..studies import best_tracking as B
+    return {**_beyond_settings(cfg), "seeds": {"search": list(B.SEARCH_SEEDS),
+                                               "test": list(B.TEST_SEEDS)},
+            "n_modes": B.N_MODES}
+
+
+def _best_tracking_units(cfg):
+    return None
+
+
+def _best_tracking(ctx: StageContext) -> dict:
+    from ..learning.modelfile import load_model
+    from ..learning.planned import plan_many
+    from ..studies.best_tracking import N_MODES, best_tracking
+    from ..studies.heldout import load_heldout
+    from . import figures_tracking as FT
+    p = _beyond_params(ctx.cfg)
+    gen = ctx.inputs["generalisation"]
+    members, stems = {}, {}
+    for stem, rec in gen.data.get("models", {}).items():   # as viscoarm run --model loads them
+        model = load_model(gen.path(rec["file"]))
+        members[rec["learner"]] = _member(p, model)
+        stems[rec["learner"]] = stem
+    held = load_heldout(p.replace(**{"arm.n_modes": N_MODES}), quick=ctx.cfg.beyond_quick)
+    ffs, held_plans = {}, {"none": [(t, "none") for t in held],
+                           "mechanical": [(t, "mechanical") for t in held]}
+    for name, m in members.items():
+        ffs[name] = plan_many(m, [ctx.traj], label=name)[0][1]
+        held_plans[name] = [(t, pl[1]) for t, pl in zip(held, plan_many(m, held, label=name))]
+    res = best_tracking(p, ctx.traj, ffs, heldout_plans=held_plans, quick=ctx.cfg.beyond_quick,
+                        n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress,
+                        **_gains(ctx))
+    best = res["best"]
+    run = _best_run(p, ctx, res, ffs)
+    ctx.save_run("best_tracking", run, **{k: v for k, v in best.items() if k != "feedforward"},
+                 feedforward=best["feedforward"])
+    ctx.save_figure("fig_best_tracking", FT.fig_best_tracking(run, res["floor"],
+                                                              res["search"]["step1"]),
+                    paper_figure=None, title="Best tracking against the encoder floor",
+                    caption=f"Beyond the paper: the best combination of the building blocks "
+                            f"found by the search (viscoarm.studies.best_tracking) on the "
+                            f"target trajectory, test seed {res['command_seed']}: tracking error "
+                            f"[mrad] against time [s] with the encoder quantisation floor "
+                            f"(LSB / sqrt 12) shaded; right: the best score (max over links of "
+                            f"RMSE / floor, search seeds) of each feedforward in the search's "
+                            f"first step.")
+    return {**{k: v for k, v in res.items() if k != "search"},
+            "search": {"criterion": res["search"]["criterion"],
+                       "step1": res["search"]["step1"], "step2": res["search"]["step2"]},
+            "model_stem": stems.get(best["feedforward"]), "trajectory": ctx.traj.name}
+
+
+def _member(params, model):
+    """The feedforward member of a loaded model file, as ``viscoarm run --model`` builds it."""
+    from ..learning.feedforward import SVRFeedforwardController
+    from ..learning.residual import ResidualSVRFeedforward
+    if (getattr(model, "meta_", {}) or {}).get("target") == "residual":
+        return ResidualSVRFeedforward(params, model)
+    return SVRFeedforwardController(model)
+
+
+def _best_run(p, ctx, res, ffs):
+    """The run of the best configuration with the command's seed (for the figure and files)."""
+    from ..control.system import make_controller
+    from ..loop.engine import simulate
+    from ..studies.best_tracking import N_MODES
+    best = res["best"]
+    pr = p.replace(**{"arm.n_modes": N_MODES, "equipment.integrator": "rk4"})
+    ff = ffs.get(best["feedforward"], best["feedforward"])
+    k = None if best["structure"] == "none" else best["k"]
+    ctrl = make_controller(pr, ctx.traj, feedforward=ff, feedback=best["feedback"], k=k,
+                           structure="coprime" if k is None else best["structure"],
+                           fc_diff=best["fc_diff"], fc_velocity=best["fc_velocity"],
+                           **_gains(ctx))
+    return simulate(pr, ctrl, ctx.traj, engine="fused", seed=res["command_seed"],
+                    describe=False, label="best tracking")
+
+
 STAGES = (
     Stage("viscoelasticity", "1", "Viscoelasticity, human and scaled (Figures 6, 7)", (),
           _base, _viscoelasticity, lambda c: 2),
@@ -539,6 +695,8 @@ STAGES = (
           lambda c: 3 * len(c.beyond_seeds)),
     Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("c_sweep",),
           _refinement_settings, _refinement, lambda c: 2 * (c.refinement_iterations + 1)),
+    Stage("best_tracking", "7d", "Beyond the paper: best tracking against the encoder floor",
+          ("generalisation",), _best_tracking_settings, _best_tracking, _best_tracking_units),
 )
 STAGE_IDS = tuple(s.id for s in STAGES)
 

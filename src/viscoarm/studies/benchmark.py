@@ -67,7 +67,7 @@ def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False
         ``trajs``, ``params`` (those of the runs) and ``plans`` ``{(learner, variant, case):
         feedforward}`` (for :func:`example_runs`).
     """
-    p = params.replace(**{"arm.n_modes": HELDOUT_N_MODES})
+    p = params.replace(**{"arm.n_modes": HELDOUT_N_MODES, "equipment.integrator": "rk4"})
     trajs = load_heldout(p, quick=quick)
     entries = [("none", "-", t, "none", None) for t in trajs]
     entries += [("mechanical", "-", t, "mechanical", None) for t in trajs]

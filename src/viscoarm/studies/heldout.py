@@ -160,3 +160,15 @@ def load_heldout(params, *, quick: bool = False) -> list:
 def heldout_path(name: str) -> str:
     """Absolute path of the shipped CSV of case ``name`` (for ``viscoarm run --trajectory``)."""
     return str(_folder().joinpath(f"{name}.csv"))
+
+
+def heldout_digest() -> str:
+    """SHA-256 of the shipped benchmark files (names and bytes), for cache keys."""
+    import hashlib
+    h = hashlib.sha256()
+    folder = _folder()
+    for name in sorted(p.name for p in folder.iterdir() if p.name.endswith((".csv", ".json"))):
+        h.update(name.encode())
+        h.update(b"\0")
+        h.update(folder.joinpath(name).read_bytes())
+    return h.hexdigest()
