@@ -171,3 +171,56 @@ def test_interrupted_save_keeps_old_file(tiny_model, tmp_path, monkeypatch):
     with pytest.raises(OSError):
         save_model(tiny_model, p, meta={"new": True})
     assert p.read_bytes() == before and os.listdir(tmp_path) == ["m.npz"]
+
+
+# ---- version 2: the gate, the anchor, the mechanical features; version 1 still read
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize("feats", ["paper", "extended"])
+def test_version_1_files_load_as_ungated_models_with_their_predictions(feats):
+    m = load_model(DATA / f"model_v1_{feats}.npz")
+    assert m.gate == "none" and m.anchor is False and m.features == feats
+    X = np.load(DATA / "model_v1_X.npy")
+    np.testing.assert_allclose(m.predict(X), np.load(DATA / f"model_v1_{feats}_pred.npy"),
+                               atol=1e-12, rtol=0)
+    np.testing.assert_allclose(m.fast_predictor().predict(X), m.predict(X), atol=1e-9)
+
+
+def _gated(small):
+    from viscoarm.learning.features import mechanical_coefficients
+    from viscoarm.params import load_params
+    mech = tuple(mechanical_coefficients(load_params("paper")).tolist())
+    X, y = from_dataset(small)
+    return SVRFeedforward(features="mechanical", mechanical=mech, anchor=True,
+                          gate="density", C=0.5).fit(X, y)
+
+
+def test_gated_model_round_trips_with_its_gate(tmp_path):
+    m = _gated(synthetic_dataset(80, seed=2))
+    p = save_model(m, tmp_path / "g.npz", meta={"target": "residual"})
+    r = load_model(p)
+    assert (r.gate, r.anchor, r.gate_scope) == ("density", True, "movement")
+    np.testing.assert_array_equal(r.gate_levels_, m.gate_levels_)
+    X = np.random.default_rng(0).normal(size=(50, 6)) * 2
+    for a, b in zip(r.predict_parts(X), m.predict_parts(X)):
+        np.testing.assert_allclose(a, b, atol=1e-12, rtol=0)
+    info = read_model_meta(p)
+    assert info["gate"]["kind"] == "density" and "gate" in info["gate"]["reason"]
+
+
+def test_changed_gate_arrays_or_levels_are_refused(tmp_path):
+    m = _gated(synthetic_dataset(80, seed=2))
+    c = m.gate_centres_[0].copy()
+    c[:, 0] += 3.0
+    p = _forge(m, tmp_path / "f1.npz", link1_gate_centres=c)
+    with pytest.raises(InputFileError, match="probe"):
+        load_model(p)
+    p = _forge(m, tmp_path / "f2.npz", link1_gate_centres=np.zeros((0, 2)))
+    with pytest.raises(InputFileError, match="gate centres"):
+        load_model(p)
+    p = _forge(m, tmp_path / "f3.npz", meta={"gate": {"kind": "density", "levels": [[1, 0.5],
+                                                                                    [1, 2]],
+                                                      "bandwidth": [0.3, 0.3]}})
+    with pytest.raises(InputFileError, match="gate"):
+        load_model(p)

@@ -20,9 +20,11 @@ def _make_folder(path, what: str) -> None:
 
 
 @cli.command("train")
-@click.option("--features", type=click.Choice(["paper", "extended"]), default="extended",
-              show_default=True, help="paper: (theta_i, omega_i) per link (section 4.2); "
-              "extended: cos/sin theta2, both velocities and accelerations.")
+@click.option("--features", type=click.Choice(["paper", "extended", "mechanical"]),
+              default="mechanical", show_default=True,
+              help="paper: (theta_i, omega_i) per link (section 4.2); extended: cos/sin theta2, "
+              "both velocities and accelerations; mechanical: the mechanical model's voltage "
+              "and the link's velocity (needs --target residual).")
 @click.option("--target", "target", type=click.Choice(["residual", "voltage"]), default="residual",
               show_default=True, help="residual: learn what the mechanical model misses (best "
               "on unseen trajectories); voltage: the whole voltage, as the paper.")
@@ -35,6 +37,10 @@ def _make_folder(path, what: str) -> None:
               help="SVR epsilon [V], one value or 'link1,link2'.")
 @click.option("--gamma", default="paper", show_default=True,
               help="Kernel width rule: paper (eq. 45), scale, or a positive number.")
+@click.option("--gate", type=click.Choice(["density", "none"]), default="density",
+              show_default=True, help="Out-of-distribution gate (viscoarm.learning.gate): "
+              "density shrinks the learned output to the base model where the training data "
+              "does not support the input; none uses it everywhere (the paper's learner).")
 @click.option("--trajectory", type=click.Path(dir_okay=False), default=None,
               help="Target trajectory CSV (t, theta1, theta2); default: the default reach.")
 @click.option("--preset", default="paper", show_default=True, help="Preset name or TOML file.")
@@ -44,14 +50,17 @@ def _make_folder(path, what: str) -> None:
 @click.option("--dataset-out", default=None, help="Also save the training dataset (CSV + JSON).")
 @click.option("--out", required=True, help="Model file to write (.npz).")
 @click.option("--json", "as_json", is_flag=True)
-def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, preset, seed, fc,
-              dataset_out, out, as_json):
+def train_cmd(features, target, data, C_text, eps_text, gamma, gate, trajectory, preset, seed,
+              fc, dataset_out, out, as_json):
     """Log PD runs on the simulated arm, fit the SVR feedforward, write a model file."""
-    from ..studies.generalisation import excitation_trajectories
-    from ..studies.training import collect_training_data
-    from ..learning.modelfile import save_model
-    from ..learning.svr import SVRFeedforward, from_dataset
+    from ..learning.dataset import concat
+    from ..learning.features import mechanical_coefficients
+    from ..learning.modelfile import gate_summary, save_model
     from ..learning.residual import residual_targets
+    from ..learning.svr import SVRFeedforward, from_dataset
+    from ..studies.excitation import (KEEP_EVERY, excitation_design, excitation_integrator,
+                                      excitation_trajectories)
+    from ..studies.training import collect_training_data
 
     params = load_preset(preset)
     out_path = check_out_file(out)
@@ -71,27 +80,56 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, prese
             raise ParameterError(f"--gamma: expected paper, scale or a positive number, got "
                                  f"{gamma!r}")
         gamma = g
+    if features == "mechanical" and target != "residual":
+        raise ParameterError("--features: expected paper or extended with --target voltage "
+                             "(the mechanical features serve the residual learner), got "
+                             "mechanical")
     traj = load_trajectory(trajectory, params)
-    trajs = {"excitation": excitation_trajectories(params),
-             "target": [traj], "both": excitation_trajectories(params) + [traj]}[data]
-    ds = collect_training_data(params, trajs, seed=seed, fc_link2=fc)
+    resid = target == "residual"
+    parts = []                              # the target as the paper logs it, the excitation
+    if data in ("excitation", "both"):      # set through the fused loop (many short runs)
+        parts.append(collect_training_data(
+            params, excitation_trajectories(params), seed=seed, fc_link2=fc, engine="auto",
+            integrator=excitation_integrator(params),
+            derivatives="zero-phase" if resid else "causal", keep_every=KEEP_EVERY))
+    if data in ("target", "both"):
+        parts.append(collect_training_data(params, [traj], seed=seed + 1000, fc_link2=fc,
+                                           derivatives="zero-phase" if resid else "causal"))
+    trajs = ((excitation_trajectories(params) if data != "target" else [])
+             + ([traj] if data != "excitation" else []))
+    ds = parts[0] if len(parts) == 1 else concat(parts)
     if ds_path is not None:
         _make_folder(ds_path, "--dataset-out")
         ds.save(ds_path)
     X, y = from_dataset(ds)
-    if target == "residual":
+    extra = {}
+    if resid:
         y = residual_targets(ds, params)
-    model = SVRFeedforward(features=features, C=C, epsilon=eps, gamma=gamma).fit(X, y)
+        extra["anchor"] = True
+        if features == "mechanical":
+            extra["mechanical"] = tuple(mechanical_coefficients(params).tolist())
+    model = SVRFeedforward(features=features, C=C, epsilon=eps, gamma=gamma, gate=gate,
+                           **extra).fit(X, y)
     meta = {"target": target, "data": data, "trajectories": [t.name for t in trajs],
-            "preset": params.name, "seed": seed, "fc_link2": fc, "n_samples": len(ds)}
+            "preset": params.name, "seed": seed, "fc_link2": fc, "n_samples": len(ds),
+            "derivatives": "zero-phase" if resid else "causal", "gate": gate_summary(model)}
+    if data != "target":
+        meta["excitation"] = excitation_design()
     _make_folder(out_path, "--out")
     path = save_model(model, out_path, meta=meta)
     summary = {"model": str(path), **meta, "features": features, "C": list(C),
-               "epsilon": list(eps), "gamma": gamma, "n_support": model.n_support_.tolist()}
+               "epsilon": list(eps), "gamma": gamma, "n_support": model.n_support_.tolist(),
+               "gate_settings": {"kind": gate, "quantile": model.gate_quantile,
+                                 "ratio": model.gate_ratio, "scope": model.gate_scope,
+                                 "bandwidth": (model.gate_bandwidth_.tolist()
+                                               if gate != "none" else None),
+                                 "levels": (model.gate_levels_.tolist()
+                                            if gate != "none" else None)}}
     if as_json:
         echo_json(summary)
     else:
         click.echo(f"wrote {path}: {target} SVR, {features} features, C = {C}, trained on "
                    f"{len(ds)} samples of {len(trajs)} run(s); support vectors "
                    f"{model.n_support_.tolist()}")
+        click.echo(f"gate: {gate_summary(model)}")
     return 0

@@ -83,7 +83,56 @@ def _module_constants(params: Params) -> list[dict]:
          "experiments each have their own measurement noise."),
     ]
     return [{"name": n, "value": v, "unit": u, "source": s, "why": w}
-            for n, v, u, s, w in rows]
+            for n, v, u, s, w in rows + _learning_constants()]
+
+
+def _learning_constants() -> list[tuple]:
+    """The assumptions of the learned feedforward's safety, the benchmarks and the search."""
+    from ..learning import gate, smoothing
+    from ..studies import benchmark, best_tracking, excitation, generalisation
+    return [
+        ("svr.gate", [gate.GATE_QUANTILE, gate.GATE_RATIO, gate.GATE_BANDWIDTH], "-",
+         "viscoarm.learning.gate",
+         "Out-of-distribution gate of every learned feedforward (quantile of the training "
+         "data's own kernel density above which the output is trusted, density ratio at which "
+         "it is off, bandwidth rule): a level set by the data; the correction fades out over a "
+         "few bandwidths. Applied per movement in a plan."),
+        ("svr.rest", [gate.REST_SPEED, gate.REST_ACCEL], "rad/s, rad/s^2",
+         "viscoarm.learning.gate.REST_SPEED",
+         "Below these reference speeds and accelerations the arm is at rest: a movement's "
+         "gate is its smallest; the residual learner is anchored to no correction at rest."),
+        ("training.zero_phase_window", smoothing.ZERO_PHASE_WINDOW, "s",
+         "viscoarm.learning.smoothing.ZERO_PHASE_WINDOW",
+         "Savitzky-Golay window of the residual learner's training derivatives: the paper's "
+         "causal processing mismeasures the acceleration by more than the residual itself."),
+        ("training.excitation", excitation.excitation_design(), "deg, m, s",
+         "viscoarm.studies.excitation",
+         "The excitation set of the learners that generalise: a star of reaches from three "
+         "postures covering the sizes and speeds of normal reaches."),
+        ("training.excitation_integrator", excitation.FLEXIBLE_INTEGRATOR, "-",
+         "viscoarm.studies.excitation.FLEXIBLE_INTEGRATOR",
+         "Integrator of the excitation runs on an arm with modes (within about 1 % of RK4 in "
+         "closed-loop RMSE at a tenth of the cost)."),
+        ("generalisation.default_learner", generalisation.DEFAULT_LEARNER, "-",
+         "viscoarm.studies.generalisation.DEFAULT_LEARNER",
+         "The learner of viscoarm train: the one that beats the mechanical model on the "
+         "held-out benchmark."),
+        ("heldout.arm", [benchmark.HELDOUT_N_MODES, list(benchmark.HELDOUT_SEEDS)],
+         "modes, seeds", "viscoarm.studies.benchmark",
+         "The held-out benchmark runs on the rigid arm (the first mode at 591.6 Hz changes the "
+         "RMSE by under 2 %) with two noise seeds of its own."),
+        ("best_tracking.seeds", {"search": list(best_tracking.SEARCH_SEEDS),
+                                 "test": list(best_tracking.TEST_SEEDS)}, "-",
+         "viscoarm.studies.best_tracking",
+         "The search chooses on its own seeds and reports on others (held out), on the rigid "
+         "arm."),
+        ("best_tracking.grids", {"k": list(best_tracking.KS),
+                                 "fc_velocity": list(best_tracking.FC_VELOCITY),
+                                 "fc_diff": [v for v in best_tracking.FC_DIFF]}, "-, Hz, Hz",
+         "viscoarm.studies.best_tracking",
+         "Grids of the coordinate descent around the defaults (k below the critical 0.68, "
+         "cut-offs below the Nyquist frequency)."),
+    ]
 
 
 def collect_assumptions(params: Params) -> list[dict]:

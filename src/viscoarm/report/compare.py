@@ -255,6 +255,77 @@ def generalisation(data: dict) -> list:
     return out
 
 
+def heldout(data: dict) -> list:
+    """Findings on the held-out benchmark: the default learner against the mechanical model
+    (the targets: better on at least 90 % of the cases, never worse than 1.1x) and the gate."""
+    out = []
+    summ = {s["learner"]: s for s in data.get("summary") or []}
+    raw = {s["learner"]: s for s in data.get("summary_raw") or []}
+    name = data.get("default_learner")
+    d = summ.get(name)
+    if d is None:
+        return out
+    ok = d["beats_mechanical"] >= 0.9 and d["worst_ratio_mechanical"] <= 1.1
+    out.append(_finding("heldout", "note",
+                        f"The default learner ({name}) is better than the mechanical model on "
+                        f"both links on {100 * d['beats_mechanical']:.0f} % of the "
+                        f"{d['n_cases']} held-out cases; its worst RMSE ratio to it is "
+                        f"{d['worst_ratio_mechanical']:.2f} ({d['worst_case_mechanical']}), its "
+                        f"mean ratio {d['mean_ratio_mechanical'][0]:.2f} / "
+                        f"{d['mean_ratio_mechanical'][1]:.2f} (link 1 / link 2): the targets "
+                        f"(>= 90 %, <= 1.1) are {'met' if ok else 'NOT met'}."))
+    helped = [n for n in summ if n in raw
+              and raw[n]["worst_ratio_mechanical"] > summ[n]["worst_ratio_mechanical"] + 1e-9]
+    if helped:
+        out.append(_finding("heldout", "note",
+                            "The out-of-distribution gate lowers the worst ratio to the "
+                            "mechanical model of " + ", ".join(
+                                f"{n} ({raw[n]['worst_ratio_mechanical']:.2f} -> "
+                                f"{summ[n]['worst_ratio_mechanical']:.2f})" for n in helped)
+                            + "."))
+    ex = data.get("gate_example")
+    if ex:
+        base = "the mechanical model" if ex["base"] == "mechanical" else "no feedforward"
+        out.append(_finding("heldout", "note",
+                            f"Gate at work: on {ex['trajectory']} {ex['learner']} without its "
+                            f"gate gives {ex['rmse_raw'][0]:.3g} / {ex['rmse_raw'][1]:.3g} rad "
+                            f"against {base}'s {ex['rmse_base'][0]:.3g} / "
+                            f"{ex['rmse_base'][1]:.3g} rad; gated "
+                            f"{ex['rmse_gated'][0]:.3g} / {ex['rmse_gated'][1]:.3g} rad."))
+    else:
+        out.append(_finding("heldout", "note", "No held-out case where a learner's raw "
+                                               "correction hurt and the gated one did not."))
+    return out
+
+
+def best_tracking(data: dict) -> list:
+    """Findings on the best-tracking study against the encoder floor (target: within 5x)."""
+    if not data or "best" not in data:
+        return []
+    b, r, m, f = data["best"], data["rmse"], data["rmse_test_mean"], data["floor"]
+    ratio = [m[j] / f[j] for j in range(2)]
+    ok = all(x <= 5.0 for x in ratio)
+    loop = ("no operator loop" if b["structure"] == "none" else
+            f"operator {b['structure']} (k = {b['k']:g}, F at "
+            f"{'no filter' if b['fc_diff'] is None else format(b['fc_diff'], 'g') + ' Hz'})")
+    out = [_finding("best_tracking", "note",
+                    f"Best configuration: feedforward {b['feedforward']}, {b['feedback']} "
+                    f"feedback, {loop}, velocity filter at {b['fc_velocity']:g} Hz: RMSE "
+                    f"{r[0]:.3g} / {r[1]:.3g} rad with the printed command's seed, "
+                    f"{m[0]:.3g} / {m[1]:.3g} rad over the {len(data['rmse_test'])} test seeds, "
+                    f"{ratio[0]:.2f}x / {ratio[1]:.2f}x the encoder floor ({f[0]:.2g} / "
+                    f"{f[1]:.2g} rad): within 5x {'met' if ok else 'NOT met'}.")]
+    h = data.get("heldout")
+    if h:
+        out.append(_finding("best_tracking", "note",
+                            f"The same configuration on the held-out cases: "
+                            f"{h['ratio_to_floor_mean'][0]:.1f}x / "
+                            f"{h['ratio_to_floor_mean'][1]:.1f}x the floor on average, at most "
+                            f"{h['ratio_to_floor_max'][0]:.1f}x / "
+                            f"{h['ratio_to_floor_max'][1]:.1f}x."))
+    return out
+
+
 def autotune(rows: list) -> list:
     out = []
     if not rows:

@@ -291,6 +291,8 @@ def _section_beyond(res, out_dir) -> str:
                                                            "RMSE link 2 [rad]"], rows, left=3)
                      + "</details>")
         parts.append(_findings(res["comparisons"].get("generalisation", [])))
+        parts.append(_heldout_table(g.get("heldout")))
+        parts.append(_findings(res["comparisons"].get("heldout", [])))
     parts.append(_figs(res, "generalisation", out_dir))
     parts.append('<h3 id="s7b">7b. Automatic hyperparameter choice</h3>')
     parts.append(_stage_status(res, "autotune"))
@@ -315,7 +317,56 @@ def _section_beyond(res, out_dir) -> str:
                                                  "RMSE link 2 [rad]"], rows))
         parts.append(_findings(res["comparisons"].get("refinement", [])))
     parts.append(_figs(res, "refinement", out_dir))
+    parts.append(_section_best_tracking(res, out_dir))
     return "".join(parts)
+
+
+def _heldout_table(h) -> str:
+    """The held-out benchmark per learner (7a)."""
+    if not h:
+        return ""
+    raw = {s["learner"]: s for s in h["summary_raw"]}
+    rows = [[e(s["learner"]), f"{100 * s['beats_mechanical']:.0f} %",
+             _num(s["worst_ratio_mechanical"]), _num(s["mean_ratio_mechanical"][0]),
+             _num(s["mean_ratio_mechanical"][1]), f"{100 * raw[s['learner']]['beats_mechanical']:.0f} %",
+             _num(raw[s["learner"]]["worst_ratio_mechanical"]), f"{100 * s['beats_none']:.0f} %"]
+            for s in h["summary"]]
+    return (f"<p>Held-out benchmark: {len(h['cases'])} reaches and paths never used for "
+            f"training or tuning (<code>viscoarm.studies.heldout</code>), rigid arm, noise seeds "
+            f"{e(', '.join(map(str, h['seeds'])))}; ratios are learner / mechanical model "
+            f"RMSE.</p>"
+            + _table("table-heldout", ["learner", "better than mechanical (gated)",
+                                       "worst ratio", "mean ratio link 1", "link 2",
+                                       "better (no gate)", "worst ratio (no gate)",
+                                       "better than none"], rows))
+
+
+def _section_best_tracking(res, out_dir) -> str:
+    parts = ['<h3 id="s7d">7d. Best tracking against the encoder floor</h3>',
+             _stage_status(res, "best_tracking")]
+    b = res.get("beyond", {}).get("best_tracking")
+    if b:
+        c = b["best"]
+        rows = [[e(LINK_NAMES[j]), _num(b["rmse"][j]), _num(b["rmse_test_mean"][j]),
+                 _num(b["floor"][j]), f"{b['rmse_test_mean'][j] / b['floor'][j]:.2f}"]
+                for j in range(2)]
+        parts.append(f"<p>Best configuration (search seeds {e(str(b['seeds']['search']))}, "
+                     f"reported on test seeds {e(str(b['seeds']['test']))}, rigid arm): "
+                     f"feedforward <code>{e(c['feedforward'])}</code>, {e(c['feedback'])} "
+                     f"feedback, operator structure {e(c['structure'])}, k = {c['k']:g}, "
+                     f"velocity filter {c['fc_velocity']:g} Hz, F "
+                     f"{'none' if c['fc_diff'] is None else format(c['fc_diff'], 'g') + ' Hz'}."
+                     f" Reproduce it with</p><pre>{e(b['command'])}</pre>")
+        parts.append(_table("table-best-tracking", ["link", "RMSE, command's seed [rad]",
+                                                    "mean over test seeds [rad]",
+                                                    "encoder floor [rad]", "mean / floor"],
+                            rows))
+        parts.append(_findings(res["comparisons"].get("best_tracking", [])))
+    parts.append(_figs(res, "best_tracking", out_dir))
+    return "".join(parts)
+
+
+LINK_NAMES = ("link 1", "link 2")
 
 
 def _value(v) -> str:

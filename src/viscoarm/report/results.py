@@ -144,6 +144,10 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
     out["beyond"] = beyond
     if "generalisation" in d:
         cmp["generalisation"] = compare.generalisation(d["generalisation"])
+        if d["generalisation"].get("heldout"):
+            cmp["heldout"] = compare.heldout(d["generalisation"]["heldout"])
+    if "best_tracking" in d:
+        cmp["best_tracking"] = compare.best_tracking(d["best_tracking"])
     if "autotune" in d:
         cmp["autotune"] = compare.autotune(d["autotune"]["rows"])
     if "refinement" in d:

@@ -597,6 +597,7 @@ def _refinement(ctx: StageContext) -> dict:
 def _best_tracking_settings(cfg):
     from ..studies import best_tracking as B
     return {**_beyond_settings(cfg), "seeds": {"search": list(B.SEARCH_SEEDS),
+                                               "confirm": list(B.CONFIRM_SEEDS),
                                                "test": list(B.TEST_SEEDS)},
             "n_modes": B.N_MODES}
 
@@ -619,11 +620,13 @@ def _best_tracking(ctx: StageContext) -> dict:
         members[rec["learner"]] = _member(p, model)
         stems[rec["learner"]] = stem
     held = load_heldout(p.replace(**{"arm.n_modes": N_MODES}), quick=ctx.cfg.beyond_quick)
-    ffs, held_plans = {}, {"none": [(t, "none") for t in held],
-                           "mechanical": [(t, "mechanical") for t in held]}
-    for name, m in members.items():
-        ffs[name] = plan_many(m, [ctx.traj], label=name)[0][1]
-        held_plans[name] = [(t, pl[1]) for t, pl in zip(held, plan_many(m, held, label=name))]
+    ffs = {name: plan_many(m, [ctx.traj], label=name)[0][1] for name, m in members.items()}
+
+    def held_plans(name):
+        if name in ("none", "mechanical"):
+            return [(t, name) for t in held]
+        return [(t, pl[1]) for t, pl in zip(held, plan_many(members[name], held, label=name))]
+
     res = best_tracking(p, ctx.traj, ffs, heldout_plans=held_plans, quick=ctx.cfg.beyond_quick,
                         n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress,
                         **_gains(ctx))
@@ -643,7 +646,8 @@ def _best_tracking(ctx: StageContext) -> dict:
                             f"first step.")
     return {**{k: v for k, v in res.items() if k != "search"},
             "search": {"criterion": res["search"]["criterion"],
-                       "step1": res["search"]["step1"], "step2": res["search"]["step2"]},
+                       "step1": res["search"]["step1"], "step2": res["search"]["step2"],
+                       "step3": res["search"]["step3"]},
             "model_stem": stems.get(best["feedforward"]), "trajectory": ctx.traj.name}
 
 

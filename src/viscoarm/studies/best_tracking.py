@@ -11,11 +11,14 @@ The search combines every building block of the controller:
 Score of a configuration: the larger over the two links of RMSE / quantisation floor
 (:func:`viscoarm.loop.metrics.quantisation_floor`: an ideal tracker seen through the encoders),
 mean over the *search* seeds, on the study's target trajectory (the default reach). The search
-is in two steps: (1) every feedforward x feedback x structure at the default k and cut-offs;
-(2) for the :data:`TOP` best of (1), coordinate descent over k, the velocity cut-off and F's
-cut-off on their grids (two passes). The best configuration is then run on fresh *test* seeds
-(never used in the search) on the target trajectory and, with the first test seed, on every
-held-out case (:mod:`viscoarm.studies.heldout`).
+is in three steps: (1) every feedforward x feedback x structure at the default k and
+cut-offs; (2) for the :data:`TOP` best of (1), coordinate descent over the velocity cut-off,
+F's cut-off and k on their grids (two passes); (3) the :data:`CONFIRM` best configurations of
+(1) and (2) again on :data:`CONFIRM_SEEDS` more search seeds, and the best mean score over all
+search seeds wins (near the optimum the scores differ by less than the seed-to-seed spread, so
+a choice on three seeds alone would mostly pick noise). The best configuration is then run on
+fresh *test* seeds (never used in the search) on the target trajectory and, with the first test
+seed, on every held-out case (:mod:`viscoarm.studies.heldout`).
 
 Runs are on the rigid arm of the preset (:data:`N_MODES`; see
 :mod:`viscoarm.studies.benchmark` for the measured difference to the one-mode arm) through the
@@ -36,19 +39,21 @@ from .parallel import run_tasks
 N_MODES = 0
 #: Sensor-noise seeds of the search and of the report (disjoint: the reported numbers come from
 #: seeds the search never saw).
-SEARCH_SEEDS = (4000, 4001)
-TEST_SEEDS = (5000, 5001, 5002)
+SEARCH_SEEDS = (4000, 4001, 4002)
+CONFIRM_SEEDS = (4100, 4101, 4102, 4103, 4104, 4105)
+TEST_SEEDS = (5000, 5001, 5002, 5003, 5004)
 FEEDBACKS = ("viscoelastic", "pd")
 STRUCTURES = ("none", "coprime", "observer", "both")
 #: Grids of the coordinate descent (assumed: around the defaults 0.3, 10 Hz, 10 Hz; k below the
 #: critical 0.68 of the default filter; cut-offs below the 50 Hz Nyquist frequency).
 KS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
-FC_VELOCITY = (3.0, 5.0, 7.0, 10.0, 15.0, 20.0)
-FC_DIFF = (5.0, 10.0, 20.0, 40.0, None)
+FC_VELOCITY = (3.0, 4.0, 5.0, 6.0, 7.0, 10.0, 15.0)
+FC_DIFF = (5.0, 7.0, 10.0, 14.0, 20.0, 30.0, 40.0, None)
 DEFAULTS = {"k": 0.3, "fc_velocity": 10.0, "fc_diff": 10.0}
 TOP = 3
+CONFIRM = 6
 QUICK = {"KS": (0.2, 0.4), "FC_VELOCITY": (5.0, 10.0), "FC_DIFF": (10.0, 20.0), "TOP": 1,
-         "passes": 1}
+         "passes": 1, "CONFIRM": 2}
 
 
 def _ff(ff, params):
@@ -106,9 +111,10 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
     feedforwards : dict
         Name -> feedforward for ``traj`` (a member or a planned one); ``"none"`` and
         ``"mechanical"`` are added.
-    heldout_plans : dict, optional
-        Name -> list of ``(Trajectory, feedforward)`` over the held-out cases, for the
-        evaluation of the best configuration there (mechanical and none need none).
+    heldout_plans : callable, optional
+        ``heldout_plans(name)`` -> list of ``(Trajectory, feedforward)`` over the held-out
+        cases for feedforward ``name``, for the evaluation of the best configuration there
+        (called once, for the best).
     quick : bool
         Reduced grids (:data:`QUICK`).
     R, D : array_like (2, 2), optional
@@ -126,7 +132,8 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
     floor = quantisation_floor(p.equipment.encoder_counts)
     names = ["none", "mechanical"] + [n for n in feedforwards if n not in ("none", "mechanical")]
     ffs = {"none": "none", "mechanical": "mechanical", **feedforwards}
-    grids = dict(KS=KS, FC_VELOCITY=FC_VELOCITY, FC_DIFF=FC_DIFF, TOP=TOP, passes=2)
+    grids = dict(KS=KS, FC_VELOCITY=FC_VELOCITY, FC_DIFF=FC_DIFF, TOP=TOP, passes=2,
+                 CONFIRM=CONFIRM)
     if quick:
         grids.update(QUICK)
     n_runs = 0
@@ -154,14 +161,13 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
     step1.sort(key=lambda r: r["score"])
     # step 2: coordinate descent around the best few
     tried = []
-    finalists = []
     for start in step1[:grids["TOP"]]:
         cfg = {k: start[k] for k in ("feedforward", "feedback", "structure", "k",
                                      "fc_velocity", "fc_diff")}
         best_sc = start["score"]
         for _ in range(grids["passes"]):
-            for param, grid in (("k", grids["KS"]), ("fc_velocity", grids["FC_VELOCITY"]),
-                                ("fc_diff", grids["FC_DIFF"])):
+            for param, grid in (("fc_velocity", grids["FC_VELOCITY"]),
+                                ("fc_diff", grids["FC_DIFF"]), ("k", grids["KS"])):
                 if param == "k" and cfg["structure"] in ("none", "observer"):
                     continue                 # k not used
                 if param == "fc_diff" and cfg["structure"] == "none":
@@ -182,14 +188,33 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
                     sc = scores.get(_key({**cfg, param: v}), math.inf)
                     if sc < best_sc:
                         best_sc, cfg = sc, {**cfg, param: v}
-        finalists.append((best_sc, cfg))
-    best_sc, best = min(finalists, key=lambda x: x[0])
+    # step 3: the best few on more seeds
+    pool = {}
+    for r in sorted(step1 + tried, key=lambda r: r["score"]):
+        cfg = {k: r[k] for k in ("feedforward", "feedback", "structure", "k", "fc_velocity",
+                                 "fc_diff")}
+        pool.setdefault(_key(cfg), (r["score"], cfg))
+        if len(pool) == grids["CONFIRM"]:
+            break
+    cands = [cfg for _, cfg in pool.values()]
+    tasks = [(p, traj, c, [ffs[c["feedforward"]]], CONFIRM_SEEDS, R, D) for c in cands]
+    out = run_tasks(run_design, tasks, n_jobs=n_jobs, scheduler=scheduler, progress=prog)
+    n_runs += len(cands) * len(CONFIRM_SEEDS)
+    n_s, n_c = len(SEARCH_SEEDS), len(CONFIRM_SEEDS)
+    confirmed = []
+    for (sc, c), rm in zip(pool.values(), out):
+        total = (n_s * sc + n_c * _score(rm[0], floor)) / (n_s + n_c)
+        confirmed.append({**c, "score_search": sc, "score": total})
+    confirmed.sort(key=lambda r: r["score"])
+    best = {k: confirmed[0][k] for k in ("feedforward", "feedback", "structure", "k",
+                                         "fc_velocity", "fc_diff")}
+    best_sc = confirmed[0]["score"]
     # the report: test seeds on the target, first test seed on the held-out cases
     rm_test = run_design((p, traj, best, [ffs[best["feedforward"]]], TEST_SEEDS, R, D))[0]
     n_runs += len(TEST_SEEDS)
     held = None
     if heldout_plans is not None:
-        plans = heldout_plans.get(best["feedforward"])
+        plans = heldout_plans(best["feedforward"])
         rows = []
         for t, ff in plans:
             rm = run_design((p, t, best, [ff], TEST_SEEDS[:1], R, D))[0][0]
@@ -203,9 +228,10 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
     return {"best": best, "score_search": best_sc, "rmse": rm_test[0].tolist(),
             "rmse_test": rm_test.tolist(), "rmse_test_mean": rm_test.mean(axis=0).tolist(),
             "floor": floor.tolist(), "ratio_to_floor": (rm_test[0] / floor).tolist(),
-            "search": {"step1": step1, "step2": tried, "criterion":
+            "search": {"step1": step1, "step2": tried, "step3": confirmed, "criterion":
                        "mean over the search seeds of max over links of RMSE / floor"},
-            "heldout": held, "seeds": {"search": list(SEARCH_SEEDS), "test": list(TEST_SEEDS)},
+            "heldout": held, "seeds": {"search": list(SEARCH_SEEDS),
+                                       "confirm": list(CONFIRM_SEEDS), "test": list(TEST_SEEDS)},
             "command_seed": TEST_SEEDS[0], "n_modes": N_MODES, "n_runs": n_runs}
 
 

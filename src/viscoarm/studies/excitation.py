@@ -32,8 +32,21 @@ SIZES = ((0.06, 0.8), (0.04, 1.4), (0.10, 0.6), (0.08, 1.0))
 #: voltage a movement needs).
 HOLD = (0.2, 0.6)
 #: Every n-th row of the processed runs is kept for fitting (the SVR's cost grows about with
-#: the square of the rows; consecutive ticks of a smoothed run say nearly the same).
-KEEP_EVERY = 3
+#: the square of the rows; consecutive ticks of a smoothed run say nearly the same). Assumed:
+#: 4 (every 0.04 s, six rows per smoothing window); on the tuning set of the generalisation
+#: study 3, 4 and 5 give the same tracking within 2 %, 4 fits in 60 % of the time of 3.
+KEEP_EVERY = 4
+#: Integrator of the excitation runs on an arm with modes (assumed: ROS2, the fused loop's fast
+#: path for the flexible arm, within about 1 % of RK4 in closed-loop RMSE
+#: (:mod:`viscoarm.loop.fused`) at a tenth of the cost; the rigid arm uses RK4).
+FLEXIBLE_INTEGRATOR = "ros2"
+
+
+def excitation_integrator(params, n_modes=None) -> str:
+    """The integrator of the excitation runs: :data:`FLEXIBLE_INTEGRATOR` with modes, else
+    RK4."""
+    nm = params.arm.n_modes if n_modes is None else n_modes
+    return FLEXIBLE_INTEGRATOR if nm >= 1 else "rk4"
 #: Shrink factors tried when a reach leaves the workspace.
 _SHRINK = (1.0, 0.75, 0.5)
 

@@ -18,7 +18,8 @@ import numpy as np
 from ..control.system import DEFAULT_K
 from ..learning.train import DEFAULT_EPSILON, DEFAULT_GATE, train_feedforward
 from ..trajectories import Q_START, curved_reach, default_trajectory, reach
-from .excitation import KEEP_EVERY, excitation_trajectories  # noqa: F401 (re-exported)
+from .excitation import (KEEP_EVERY, excitation_integrator,  # noqa: F401 (re-exported)
+                         excitation_trajectories)
 from .parallel import run_tasks
 from .spec import RunSpec, execute
 from ..learning.dataset import concat
@@ -70,9 +71,10 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
     """Log the PD training runs and fit every learner of ``learners`` once.
 
     Training data (``seed`` and ``seed + 100`` for the sensor noise): the target (the default
-    reach) and the excitation set, each processed causally (voltage learners) and with zero-phase
-    derivatives (residual learners; the excitation set thinned to every
-    :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row).
+    reach) and the excitation set (its runs through the fused loop with
+    :func:`~viscoarm.studies.excitation.excitation_integrator`), each processed causally
+    (voltage learners) and with zero-phase derivatives (residual learners; the excitation set
+    thinned to every :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row).
 
     Returns
     -------
@@ -89,9 +91,10 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
     def dataset(training: str, residual: bool):
         if training not in runs:             # one set of PD runs, processed both ways
             trajs, s = (target, seed) if training == "target" else (excite, seed + 100)
+            fast = training == "excitation"        # many short runs: the fused loop
             runs[training] = collect_training_data(
-                params, trajs, seed=s, return_runs=True,
-                engine="reference" if training == "target" else "auto", **kw)[1]
+                params, trajs, seed=s, return_runs=True, engine="auto" if fast else "reference",
+                integrator=excitation_integrator(params, n_modes) if fast else None, **kw)[1]
         key = (training, residual)
         if key not in data:
             keep = KEEP_EVERY if training == "excitation" else 1

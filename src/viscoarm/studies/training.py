@@ -52,7 +52,7 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
                           feedforward="none", n_modes: int | None = None,
                           return_runs: bool = False, R=None, D=None,
                           derivatives: str = "causal", keep_every: int = 1,
-                          engine: str = "reference"):
+                          engine: str = "reference", integrator: str | None = None):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -80,6 +80,8 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         :func:`viscoarm.simulate` engine of the runs (the same numbers to 1e-9; "reference"
         keeps the paper study's datasets as they were computed, the fused loop is about 3x
         cheaper for the many short runs of an excitation set).
+    integrator : {"rk4", "ros2"}, optional
+        The simulated arm's integrator (default ``params.equipment.integrator``).
     """
     from ..control.system import make_controller
 
@@ -90,7 +92,7 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
                                R=R, D=D)
         run = simulate(params, ctrl, traj, engine=engine, seed=seed + i, n_modes=n_modes,
-                       label="PD (training)")
+                       integrator=integrator, label="PD (training)")
         runs.append(run)
         datasets.append(dataset_from_run(run, fc_link2=fc_link2,
                                          meta={"params": params.name, "controller": "pd"},
