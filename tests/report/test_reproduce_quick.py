@@ -38,6 +38,9 @@ def tables(res: dict) -> dict:
         "generalisation": b["generalisation"]["rows"],
         "autotune": [{k: v for k, v in r.items() if k != "cost_s"} for r in b["autotune"]["rows"]],
         "refinement": b["refinement"]["rows"],
+        "heldout": b["generalisation"]["heldout"]["rows"],
+        "best_tracking": {k: b["best_tracking"][k] for k in ("best", "rmse", "rmse_test",
+                                                               "floor", "model_stem")},
         "comparisons": {k: v for k, v in res["comparisons"].items() if k != "autotune"},
     }
 
@@ -112,7 +115,8 @@ def test_report_has_every_table_and_figure_embedded(quick_study):
     page = (out / "report.html").read_text()
     for tid in ("table3", "table4", "table-k-sweep", "table-ablation", "table-generalisation",
                 "table-autotune", "table-refinement", "assumptions", "parameters", "timings",
-                "table-viscoelasticity", "table-training", "table-hand"):
+                "table-viscoelasticity", "table-training", "table-hand", "table-heldout",
+                "table-best-tracking"):
         assert f'id="{tid}"' in page, tid
     for f in res["figures"]:
         m = re.search(rf'<figure id="fig-{re.escape(f["id"])}"><img alt="[^"]*" '
@@ -235,3 +239,39 @@ def test_same_seed_same_numbers_other_seed_other_numbers(quick_study, tmp_path):
     assert [r["C"] for r in rows] == [r["C"] for r in cold["c_sweep"]["rows"]]
     assert all(r["rmse"] != c["rmse"] for r, c in zip(rows, cold["c_sweep"]["rows"]))
     assert entries["training"].data["rows"][0]["seed"] == 100
+
+
+def test_heldout_benchmark_and_the_gate_figure(quick_study):
+    from viscoarm.studies.generalisation import DEFAULT_LEARNER, LEARNERS
+    out, res, _ = quick_study
+    h = res["beyond"]["generalisation"]["heldout"]
+    assert [s["learner"] for s in h["summary"]] == [n for n, *_ in LEARNERS]
+    assert h["default_learner"] == DEFAULT_LEARNER and len(h["cases"]) == 10   # quick: 1/3
+    for s in h["summary"] + h["summary_raw"]:
+        assert 0 <= s["beats_mechanical"] <= 1 and s["worst_ratio_mechanical"] > 0
+    ids = {f["id"] for f in res["figures"]}
+    assert {"fig_heldout", "fig_best_tracking"} <= ids
+    assert (h["gate_example"] is None) == ("fig_gate_example" not in ids)
+    for name in (n for n, *_ in LEARNERS):          # every learner's model file, for run
+        from viscoarm.report.stages import slug
+        assert (out / "models" / f"{slug('gen_' + name)}.npz").is_file()
+
+
+def test_best_tracking_command_runs_as_printed_from_another_folder(quick_study, tmp_path):
+    import os
+    import shlex
+    import shutil
+    import subprocess
+    from viscoarm.loop.metrics import quantisation_floor
+    out, res, _ = quick_study
+    b = res["beyond"]["best_tracking"]
+    np.testing.assert_allclose(b["floor"], quantisation_floor([16384, 4096]))
+    argv = shlex.split(b["command"])
+    exe = shutil.which("viscoarm", path=os.path.dirname(sys.executable))
+    if exe is None:
+        pytest.skip("the viscoarm console script is not installed beside this Python")
+    done = subprocess.run([exe, *argv[1:], "--json"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    np.testing.assert_allclose(json.loads(done.stdout)["rmse"], b["rmse"], rtol=1e-9)
+    assert b["rmse_test"][0] == b["rmse"]

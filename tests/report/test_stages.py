@@ -21,7 +21,7 @@ def test_stage_graph_is_ordered():
     for s in STAGES:
         assert set(s.needs) <= seen, s.id
         seen.add(s.id)
-    assert [s.number for s in STAGES] == ["1", "2", "3", "4", "5", "6", "7a", "7b", "7c"]
+    assert [s.number for s in STAGES] == ["1", "2", "3", "4", "5", "6", "7a", "7b", "7c", "7d"]
 
 
 def test_assumptions_cover_params_and_module_constants():

@@ -673,8 +673,10 @@ def _best_run(p, ctx, res, ffs):
                            structure="coprime" if k is None else best["structure"],
                            fc_diff=best["fc_diff"], fc_velocity=best["fc_velocity"],
                            **_gains(ctx))
+    meta = {"feedback": ctrl.feedback.describe(), "gains_source": ctrl.meta.get("gains_source"),
+            "best": best}
     return simulate(pr, ctrl, ctx.traj, engine="fused", seed=res["command_seed"],
-                    describe=False, label="best tracking")
+                    describe=False, label="best tracking", meta=meta)
 
 
 STAGES = (

@@ -134,8 +134,11 @@ def example_runs(result: dict, example: dict, *, R=None, D=None) -> dict:
     ff = {"base": MechanicalFeedforward(p) if example["base"] == "mechanical" else NoFeedforward(),
           "raw": result["plans"][(example["learner"], "raw", t.name)],
           "gated": result["plans"][(example["learner"], "gated", t.name)]}
+    meta = {"feedback": base.feedback.describe(), "gains_source": base.meta.get("gains_source"),
+            "k": result["k"], "heldout": True, "learner": example["learner"]}
     return {key: simulate(p, base.with_feedforward(f), t, engine="fused",
-                          seed=result["seeds"][0], describe=False, label=key)
+                          seed=result["seeds"][0], describe=False, label=key,
+                          meta={**meta, "variant": key})
             for key, f in ff.items()}
 
 
