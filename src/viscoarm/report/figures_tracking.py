@@ -22,15 +22,16 @@ def fig_gate_example(runs: dict, gate, example: dict):
                              gridspec_kw={"height_ratios": [2, 2, 1]})
     base_label = ("mechanical model" if example["base"] == "mechanical"
                   else "no feedforward")
-    styles = {"base": ("k", "-", base_label), "raw": ("tab:red", "--", "learner, no gate"),
-              "gated": ("tab:blue", "-", "learner, gated")}
+    styles = {"base": ("0.6", "-", base_label, 3.0),
+              "raw": ("tab:red", "--", "learner, no gate", 1.2),
+              "gated": ("tab:blue", "-", "learner, gated", 1.2)}
     for j in range(2):
         ax = axes[j]
         for key in ("base", "raw", "gated"):
             r = runs[key]
-            c, ls, lab = styles[key]
+            c, ls, lab, lw = styles[key]
             rm = r.rmse()[j] * 1e3
-            ax.plot(r.t, (r.ref[:, j] - r.q[:, j]) * 1e3, color=c, ls=ls, lw=1.2,
+            ax.plot(r.t, (r.ref[:, j] - r.q[:, j]) * 1e3, color=c, ls=ls, lw=lw,
                     label=f"{lab} (RMSE {rm:.2f} mrad)")
         ax.set_ylabel(f"error {LINKS[j]}\n[mrad]")
         ax.grid(alpha=0.3)
@@ -67,7 +68,6 @@ def fig_heldout(summary: list, summary_raw: list):
                  color="tab:red", alpha=0.6, label="no gate")
     axes[1].axvline(1.0, color="k", lw=1)
     axes[1].axvline(1.1, color="k", ls=":", lw=1)
-    axes[1].set_xscale("log")
     axes[1].set_xlabel("worst RMSE ratio to the mechanical model [-]")
     axes[0].set_yticks(y, names, fontsize=8)
     axes[0].invert_yaxis()
@@ -102,7 +102,7 @@ def fig_best_tracking(run, floor, step1: list):
     axes[2].set_yticks(np.arange(len(names)), names, fontsize=7)
     axes[2].invert_yaxis()
     axes[2].axvline(5, color="k", ls=":", lw=1)
-    axes[2].set_xscale("log")
+    axes[2].set_xlim(0, min(60.0, 1.05 * max(best.values())))
     axes[2].set_xlabel("search step 1: best max RMSE / floor [-]")
     axes[2].grid(alpha=0.3, axis="x")
     fig.suptitle("Best tracking of the building blocks against the encoder floor", fontsize=11)

@@ -172,13 +172,14 @@ def gate_example(result: dict, members: dict, prefer: str | None = None) -> dict
     """The held-out case where a learner's raw correction hurt its base model most and the gated
     one does not (``None`` if there is none): the residual learners' base is the mechanical
     model, the voltage learners' no feedforward. A case of learner ``prefer`` wins if it has
-    one."""
+    one, then one of a residual learner (the issue's case: a correction that makes its own base
+    model worse), then the largest harm."""
     rows = result["rows"]
     rm = {(r["learner"], r["variant"], r["trajectory"]): np.asarray(r["rmse"]) for r in rows}
     best = None
     for name, member in members.items():
-        order = 0 if name == prefer else 1
         base = "mechanical" if hasattr(member, "mech") else "none"
+        order = 0 if name == prefer else 1 if base == "mechanical" else 2
         for c in result["cases"]:
             raw, gated = rm.get((name, "raw", c)), rm.get((name, "gated", c))
             b = rm[(base, "-", c)]
