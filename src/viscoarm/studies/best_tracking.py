@@ -14,9 +14,10 @@ mean over the *search* seeds, on the study's target trajectory (the default reac
 is in three steps: (1) every feedforward x feedback x structure at the default k and
 cut-offs; (2) for the :data:`TOP` best of (1), coordinate descent over the velocity cut-off,
 F's cut-off and k on their grids (two passes); (3) the :data:`CONFIRM` best configurations of
-(1) and (2) again on :data:`CONFIRM_SEEDS` more search seeds, and the best mean score over all
-search seeds wins (near the optimum the scores differ by less than the seed-to-seed spread, so
-a choice on three seeds alone would mostly pick noise). The best configuration is then run on
+(1) and (2) again on the twelve :data:`CONFIRM_SEEDS`, and the best mean score over all 15
+search seeds wins (near the optimum the scores of the best configurations differ by 2-5 %,
+less than the seed-to-seed spread of about 10 %, so a choice on three seeds alone would mostly
+pick noise; over 15 seeds the standard error is about 3 %). The best configuration is then run on
 fresh *test* seeds (never used in the search) on the target trajectory and, with the first test
 seed, on every held-out case (:mod:`viscoarm.studies.heldout`).
 
@@ -40,7 +41,7 @@ N_MODES = 0
 #: Sensor-noise seeds of the search and of the report (disjoint: the reported numbers come from
 #: seeds the search never saw).
 SEARCH_SEEDS = (4000, 4001, 4002)
-CONFIRM_SEEDS = (4100, 4101, 4102, 4103, 4104, 4105)
+CONFIRM_SEEDS = tuple(range(4100, 4112))
 TEST_SEEDS = (5000, 5001, 5002, 5003, 5004)
 FEEDBACKS = ("viscoelastic", "pd")
 STRUCTURES = ("none", "coprime", "observer", "both")
@@ -51,7 +52,7 @@ FC_VELOCITY = (3.0, 4.0, 5.0, 6.0, 7.0, 10.0, 15.0)
 FC_DIFF = (5.0, 7.0, 10.0, 14.0, 20.0, 30.0, 40.0, None)
 DEFAULTS = {"k": 0.3, "fc_velocity": 10.0, "fc_diff": 10.0}
 TOP = 3
-CONFIRM = 6
+CONFIRM = 8
 QUICK = {"KS": (0.2, 0.4), "FC_VELOCITY": (5.0, 10.0), "FC_DIFF": (10.0, 20.0), "TOP": 1,
          "passes": 1, "CONFIRM": 2}
 
