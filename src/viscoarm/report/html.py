@@ -326,10 +326,12 @@ def _heldout_table(h) -> str:
     if not h:
         return ""
     raw = {s["learner"]: s for s in h["summary_raw"]}
-    rows = [[e(s["learner"]), f"{100 * s['beats_mechanical']:.0f} %",
-             _num(s["worst_ratio_mechanical"]), _num(s["mean_ratio_mechanical"][0]),
-             _num(s["mean_ratio_mechanical"][1]), f"{100 * raw[s['learner']]['beats_mechanical']:.0f} %",
-             _num(raw[s["learner"]]["worst_ratio_mechanical"]), f"{100 * s['beats_none']:.0f} %"]
+    def pct(x):
+        return f"{100 * x:.0f} %"
+    rows = [[e(s["learner"]), pct(s["beats_mechanical"]), _num(s["worst_ratio_mechanical"]),
+             _num(s["mean_ratio_mechanical"][0]), _num(s["mean_ratio_mechanical"][1]),
+             pct(raw[s["learner"]]["beats_mechanical"]),
+             _num(raw[s["learner"]]["worst_ratio_mechanical"]), pct(s["beats_none"])]
             for s in h["summary"]]
     return (f"<p>Held-out benchmark: {len(h['cases'])} reaches and paths never used for "
             f"training or tuning (<code>viscoarm.studies.heldout</code>), rigid arm, noise seeds "
