@@ -26,6 +26,15 @@ class InputFileError(ViscoarmError, ValueError):
     """A data file (trajectory, dataset, log, model) is malformed."""
 
 
+class OutputError(ViscoarmError, OSError):
+    """An output cannot be written where it was asked to go: the path is a directory, a device
+    node, a FIFO or a socket, the folder is busy (locked by another study) or not writable, the
+    disk is full, a name is too long. Exit code 2; nothing that was there before is changed.
+
+    A subclass of :class:`OSError` too, so that code catching the operating system's error of a
+    failed write catches it."""
+
+
 class SafetyFault(ViscoarmError, RuntimeError):
     """The safety supervisor latched a fault during a run (exit code 3)."""
 

@@ -23,9 +23,8 @@ recorded angles give smooth velocities and accelerations.
 from __future__ import annotations
 
 import csv
+import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +34,7 @@ from scipy.interpolate import make_smoothing_spline
 from .dynamics.rigid import forward_kinematics, inverse_kinematics, jacobian
 from .csvinput import numeric_columns
 from .errors import InputFileError, ParameterError, expect
+from .fileio import atomic_write_text, read_input_text
 from .params import Params
 
 #: Default start posture (theta1, theta2) [rad] = (30 deg, 90 deg); assumed (REFERENCE.md s. 7).
@@ -47,6 +47,11 @@ MAX_DURATION = 3600.0
 #: Most controller ticks a trajectory file may give (assumed: 1 h at 100 Hz is 3.6e5; a million
 #: ticks already make a run file of about 0.5 GB).
 MAX_TICKS = 1_000_000
+#: Largest trajectory file read [bytes] and most data rows (assumed: 2e5 rows is over half an
+#: hour at 100 Hz or 200 s at 1 kHz; both are checked before any row is parsed, so a file of ten
+#: million rows is refused in milliseconds instead of parsed for minutes).
+MAX_CSV_BYTES = 16 << 20
+MAX_CSV_ROWS = 200_000
 
 
 @dataclass(frozen=True)
@@ -100,20 +105,12 @@ class Trajectory:
 
     def to_csv(self, path) -> Path:
         """Write columns ``t, theta1, theta2`` (s, rad) to ``path`` atomically; returns the path."""
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-        try:
-            with os.fdopen(fd, "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(CSV_COLUMNS)
-                for tk, (a, b) in zip(self.t, self.q):
-                    w.writerow([repr(float(tk)), repr(float(a)), repr(float(b))])
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(CSV_COLUMNS)
+        for tk, (a, b) in zip(self.t, self.q):
+            w.writerow([repr(float(tk)), repr(float(a)), repr(float(b))])
+        return atomic_write_text(path, buf.getvalue(), make_parents=False, what="trajectory file")
 
 
 # --------------------------------------------------------------------------- profiles
@@ -361,19 +358,12 @@ def curved_reach(params: Params, q_start, displacement, duration: float, *,
 # --------------------------------------------------------------------------- CSV input
 def _read_rows(path: Path) -> tuple[np.ndarray, int]:
     """Parse the CSV into an (m, 3) array in column order t, theta1, theta2."""
+    text = read_input_text(path, what="trajectory file", kind="CSV", max_bytes=MAX_CSV_BYTES,
+                           max_lines=MAX_CSV_ROWS + 1)
     try:
-        fh = open(path, newline="")
-    except OSError as exc:
-        raise InputFileError(f"trajectory file {path}: expected a readable CSV file, got "
-                             f"{type(exc).__name__}: {exc.strerror}") from None
-    with fh:
-        try:
-            rows = list(csv.reader(fh))
-        except UnicodeDecodeError as exc:
-            raise InputFileError(f"trajectory file {path}: expected a UTF-8 text CSV file, got "
-                                 f"undecodable bytes at byte {exc.start}") from None
-        except csv.Error as exc:
-            raise InputFileError(f"trajectory file {path}: expected CSV, got {exc}") from None
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise InputFileError(f"trajectory file {path}: expected CSV, got {exc}") from None
     rows = [r for r in rows if any(c.strip() for c in r)]
     data = numeric_columns(rows, CSV_COLUMNS, what=f"trajectory file {path}",
                            cell_prefix=f"trajectory file {path.name}",

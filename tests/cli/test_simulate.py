@@ -125,7 +125,7 @@ BAD_CASES = {
                             "row 3 column t: expected a time greater than the previous row"),
     "missing column": (["--voltages", "{cols_csv}"], "header: expected columns t, v1, v2"),
     "one row": (["--voltages", "{one_csv}"], "expected at least 2 data rows"),
-    "missing file": (["--voltages", "{missing}"], "expected a readable CSV text file"),
+    "missing file": (["--voltages", "{missing}"], "expected an existing, readable CSV file"),
     "both modes": (["--voltages", "{good_csv}", "--pd"], "expected exactly one of"),
     "neither mode": ([], "expected exactly one of --voltages FILE or --pd, got neither"),
     "kp with voltages": (["--voltages", "{good_csv}", "--kp", "1", "1"],

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from viscoarm.errors import InputFileError, ParameterError
+from viscoarm.errors import InputFileError, OutputError, ParameterError
 from viscoarm.loop.ticklog import TickLog, read_ticklog
 
 
@@ -80,7 +80,7 @@ def test_bad_files(tmp_path, content, words):
     path.write_bytes(content)
     with pytest.raises(InputFileError, match=words):
         read_ticklog(path)
-    with pytest.raises(InputFileError, match="readable"):
+    with pytest.raises(InputFileError, match="existing"):
         read_ticklog(tmp_path / "missing.jsonl")
 
 
@@ -151,8 +151,17 @@ def test_kill_9_loses_at_most_the_tick_in_flight(tmp_path):
     assert size == len(raw)
 
 
-def test_unwritable_path_is_a_parameter_error(tmp_path):
+def test_unwritable_path_is_a_one_line_output_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    with pytest.raises(ParameterError, match="writable"):
+    with pytest.raises(OutputError, match="in a folder"):
         TickLog(blocker / "run.jsonl", {})
+
+
+def test_an_existing_log_is_never_replaced(tmp_path):
+    path = tmp_path / "run.jsonl"
+    path.write_text("the user's file\n")
+    with pytest.raises(OutputError, match="never replaced"):
+        TickLog(path, {})
+    assert path.read_text() == "the user's file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.jsonl"]     # no temp file left

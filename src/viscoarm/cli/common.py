@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import click
 
 from ..errors import ParameterError
-from ..fileio import finite
+from ..fileio import check_output_path, finite
 
 
 def parse_pair(text: str, what: str, *, positive: bool = False) -> tuple[float, float]:
@@ -43,8 +44,13 @@ def load_trajectory(path, params):
     return load_trajectory_csv(path, params)
 
 
-def check_out_file(path: str | None, what: str = "--out") -> Path | None:
-    """An output path must not be an existing folder; its folder must be creatable."""
+def check_out_file(path: str | None, what: str = "--out", derived=None) -> Path | None:
+    """Check an output path before any work is done: it must not be an existing folder, its
+    nearest existing folder must be writable, and neither it nor the files derived from it
+    (``derived(path)``, e.g. :meth:`viscoarm.loop.run.Run.paths` for a run stem) may be a
+    device node, a FIFO, a
+    socket or another non-regular file (:func:`viscoarm.fileio.check_output_path`); one line,
+    exit code 2, otherwise."""
     if path is None:
         return None
     p = Path(path)
@@ -58,9 +64,14 @@ def check_out_file(path: str | None, what: str = "--out") -> Path | None:
         if anc.exists() and not anc.is_dir():
             raise ParameterError(f"{what}: expected a path in a folder, got {str(p)!r} "
                                  f"({str(anc)!r} is a file)")
+        if anc.is_dir() and not os.access(anc, os.W_OK | os.X_OK):
+            raise ParameterError(f"{what}: expected a path in a writable folder, got {str(p)!r} "
+                                 f"({str(anc)!r} is not writable)")
     except OSError as exc:     # e.g. a name too long for the file system
         raise ParameterError(f"{what}: expected a usable file path, got {str(p)[:200]!r} "
                              f"({exc.strerror or exc.__class__.__name__})") from None
+    for q in (derived(p) if derived is not None else (p,)):
+        check_output_path(q, what)
     return p
 
 

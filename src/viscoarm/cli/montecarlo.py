@@ -49,7 +49,8 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
 
     if out_path is not None and not out_path.endswith((".json", ".csv")):
         raise ParameterError(f"--out: expected a .json or .csv file name, got {out_path!r}")
-    check_out_file(out_path)                            # before the study, not after it
+    check_out_file(out_path, derived=lambda p: (p, p.with_suffix(".summary.json"))
+                   if p.suffix == ".csv" else (p,))      # before the study, not after it
     max_workers = 4 * max(1, os.cpu_count() or 1)
     if workers > max_workers:
         raise ParameterError(f"--workers: expected at most {max_workers} local processes (4 per "

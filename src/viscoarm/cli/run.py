@@ -1,6 +1,8 @@
 """``viscoarm run``: one closed-loop run of the control system, simulated or on a device."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 import numpy as np
 
@@ -21,7 +23,7 @@ def _feedforward(kind: str, model_path, params):
                              "--feedforward svr, got none")
     from ..learning.feedforward import SVRFeedforwardController
     from ..learning.modelfile import load_model
-    model = load_model(model_path)
+    model = load_model(model_path, max_volts=params.equipment.da_range)
     meta = getattr(model, "meta_", {}) or {}
     if meta.get("target") == "residual":
         from ..learning.residual import ResidualSVRFeedforward
@@ -39,6 +41,25 @@ def _k(text: str):
     if not (0.0 <= k < 1.0):
         raise ParameterError(f"--k: expected a number in [0, 1) or 'none', got {text!r}")
     return k
+
+
+def _log_path(log_path, out_path, say) -> Path:
+    """The tick log of a real-time run: ``--log`` (refused if the file exists: a log is never
+    replaced), else ``OUT.ticks.jsonl`` or ``run.ticks.jsonl``, numbered (``run-2.ticks.jsonl``,
+    ...) when taken, which ``say`` tells (the JSON result holds the name too)."""
+    from ..fileio import check_output_path, free_name
+    if log_path is not None:
+        p = check_output_path(log_path, "--log")
+        if p.exists():
+            raise ParameterError(f"--log: expected a new file name (a tick log is never "
+                                 f"replaced), got the existing {str(log_path)!r}")
+        return p
+    default = Path(str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
+                   else "run.ticks.jsonl")
+    p = free_name(check_output_path(default, "tick log"))
+    if p != default and say is not None:
+        say(f"{default} exists; writing the tick log to {p}")
+    return p
 
 
 @cli.command("run")
@@ -67,7 +88,8 @@ def _k(text: str):
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
 @click.option("--log", "log_path", default=None,
-              help="Crash-safe tick log for --realtime (default OUT.ticks.jsonl or run.ticks.jsonl).")
+              help="Crash-safe tick log for --realtime, a new file (default OUT.ticks.jsonl or "
+                   "run.ticks.jsonl, numbered run-2.ticks.jsonl, ... when taken).")
 def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, integrator,
             out, as_json, realtime, device, log_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
@@ -78,7 +100,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     from ..control.system import DEFAULT_K
 
     params = load_preset(preset)
-    out_path = check_out_file(out)
+    from ..loop.run import Run
+    out_path = check_out_file(out, derived=Run.paths)
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)
     ff = _feedforward(feedforward, model, params)
@@ -100,9 +123,10 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
             raise ParameterError("--integrator: expected none with --realtime (the device "
                                  f"integrates itself), got {integrator!r}")
         from ..loop.realtime import run_on_device
-        lp = log_path or (str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
-                          else "run.ticks.jsonl")
-        run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
+        say = None if as_json else (lambda line: click.echo(f"viscoarm run: {line}"))
+        lp = _log_path(log_path, out_path, say)
+        run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed,
+                            report=say)
     else:
         from ..loop.engine import SimulationBlowUp, simulate
         integrator = integrator or params.equipment.integrator
@@ -117,6 +141,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
               "feedforward": feedforward, "k": k, "preset": params.name, "seed": seed,
               "integrator": integrator,
               "trajectory": getattr(traj, "name", "trajectory"), "faults": run.faults}
+    if "preflight" in run.meta:
+        result.update(preflight=run.meta["preflight"], log=run.meta.get("log"))
     if as_json:
         echo_json(result)
     else:

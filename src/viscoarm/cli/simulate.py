@@ -29,6 +29,7 @@ exit code 2.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +39,9 @@ import numpy as np
 
 from ..csvinput import numeric_columns
 from ..errors import InputFileError, ParameterError, expect
+from ..fileio import read_input_text
 from ..params import MAX_MODES
+from ..loop.run import Run
 from .common import check_out_file
 from .main import cli
 
@@ -49,6 +52,10 @@ VOLTAGE_COLUMNS = ("t", "v1", "v2")
 MAX_DURATION = 3600.0
 #: Most ticks of an open-loop run (assumed: a million ticks already make a ~0.5 GB run file).
 MAX_TICKS = 1_000_000
+#: Largest voltage profile read [bytes] and most data rows (assumed, as the trajectory files':
+#: checked before parsing).
+MAX_CSV_BYTES = 16 << 20
+MAX_CSV_ROWS = 200_000
 #: Default PD design (assumed): closed-loop natural frequency [Hz] and damping ratio [-] of each
 #: joint on the nominal inertias (paper eq. 57). 3 Hz leaves the 10 Hz velocity filter and the
 #: one-sample delay of a 100 Hz loop a comfortable phase margin.
@@ -82,13 +89,10 @@ def load_voltage_profile(path) -> tuple[np.ndarray, np.ndarray, float]:
         what was expected and what was found.
     """
     path = Path(path)
+    text = read_input_text(path, what="voltage file", kind="CSV", max_bytes=MAX_CSV_BYTES,
+                           max_lines=MAX_CSV_ROWS + 1)
     try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if any(c.strip() for c in r)]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"voltage file {path}: expected a readable CSV text file, got "
-                             f"{type(exc).__name__}: {getattr(exc, 'strerror', None) or exc}"
-                             ) from None
+        rows = [r for r in csv.reader(io.StringIO(text, newline="")) if any(c.strip() for c in r)]
     except csv.Error as exc:
         raise InputFileError(f"voltage file {path}: expected CSV, got {exc}") from None
     data = numeric_columns(rows, VOLTAGE_COLUMNS, what=f"voltage file {path.name}",
@@ -225,7 +229,7 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
         raise ParameterError(f"--out: expected a file stem (OUT -> OUT.csv, OUT.json), got the "
                              f"folder {str(out)!r}")
     try:                          # a folder that can be made: fail before simulating, not after
-        check_out_file(str(out))
+        check_out_file(str(out), derived=Run.paths)
     except ParameterError as exc:
         raise ParameterError(f"--out: expected a writable file stem, got {str(out)[:200]!r} "
                              f"({str(exc).rsplit('(', 1)[-1]}") from None

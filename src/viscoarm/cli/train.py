@@ -55,7 +55,9 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, trajectory, prese
 
     params = load_preset(preset)
     out_path = check_out_file(out)
-    ds_path = check_out_file(dataset_out, "--dataset-out") if dataset_out else None
+    ds_path = (check_out_file(dataset_out, "--dataset-out",
+                              derived=lambda p: (p, p.with_suffix(".json")))
+               if dataset_out else None)
     if not math.isfinite(fc):
         raise ParameterError(f"--fc: expected a positive cut-off frequency [Hz], got {fc!r}")
     C = parse_pair(C_text, "--C", positive=True)

@@ -244,7 +244,7 @@ def simulate_cmd(out: str, seed: int, entry: str, duration: float) -> None:
     if not (np.isfinite(duration) and 0.1 < duration <= MAX_PERTURBATION_S):
         raise ParameterError(f"--duration: expected a time in (0.1, {MAX_PERTURBATION_S:g}] s, "
                              f"got {duration!r}")
-    out_path = check_out_file(out)
+    out_path = check_out_file(out, derived=lambda p: (p, p.with_suffix(".json")))
     ve = load_viscoelasticity(entry)          # a bad entry fails before the simulation
     log = simulate_perturbation(ve, seed=seed, design=PerturbationDesign(duration=duration))
     try:

@@ -36,6 +36,7 @@ naming the row (1 = first data row) and the column.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -44,10 +45,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
-from ..fileio import atomic_write_text, is_existing_file, require_file
+from ..fileio import (MAX_JSON_BYTES, atomic_write_text, is_existing_file, read_input_text,
+                      require_file)
 
 COLUMNS = ("t", "dq1", "dq2", "dqd1", "dqd2", "dqdd1", "dqdd2", "dtau1", "dtau2")
 FORMAT = "viscoarm-perturbation-log"
+#: Largest perturbation log read [bytes] and most data rows (assumed: 2e5 rows is half an hour at
+#: 100 Hz; checked before parsing).
+MAX_CSV_BYTES = 64 << 20
+MAX_CSV_ROWS = 200_000
 
 
 @dataclass
@@ -162,8 +168,11 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
     """
     path = require_file(path, "perturbation log", "CSV")
     name = path.name
+    content = read_input_text(path, what="perturbation log", kind="CSV",
+                              max_bytes=MAX_CSV_BYTES, max_lines=MAX_CSV_ROWS + 1,
+                              encoding="utf-8-sig")
     try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
+        with io.StringIO(content, newline="") as fh:
             reader = csv.reader(fh)
             try:
                 header = [h.strip() for h in next(reader)]
@@ -194,12 +203,8 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
                     vals.append(v)
                 rows.append(vals)
                 rownums.append(r)
-    except UnicodeDecodeError:
-        raise InputFileError(f"{name}: expected a UTF-8 text CSV file, got undecodable bytes")
     except csv.Error as exc:
         raise InputFileError(f"{name}: expected CSV, got {exc}")
-    except OSError as exc:
-        raise InputFileError(f"{name}: expected a readable CSV file, got {exc.__class__.__name__}")
     if len(rows) < 10:
         raise InputFileError(f"{name}: expected at least 10 data rows, got {len(rows)}")
     data = np.array(rows)
@@ -214,8 +219,9 @@ def read_log(path, *, require_sidecar: bool = False) -> PerturbationLog:
     side = sidecar_path(path)
     if is_existing_file(side):
         try:
-            meta = json.loads(side.read_text())
-        except (ValueError, OSError) as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits
+            meta = json.loads(read_input_text(side, what="perturbation log sidecar",
+                                              kind="JSON", max_bytes=MAX_JSON_BYTES))
+        except ValueError as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits
             raise InputFileError(f"{side.name}: expected a JSON object, got invalid JSON ({exc})")
         if not isinstance(meta, dict):
             raise InputFileError(f"{side.name}: expected a JSON object, got {type(meta).__name__}")

@@ -28,11 +28,16 @@ from scipy.signal import lfilter
 
 from ..control.velocity import rc_coefficient
 from ..errors import InputFileError, ParameterError
-from ..fileio import atomic_write_text, is_existing_file, jsonable, require_file
+from ..fileio import (MAX_JSON_BYTES, atomic_write_text, is_existing_file, jsonable,
+                      read_input_text, require_file)
 from .features import STATE_COLUMNS
 
 #: Columns of a dataset CSV file, in the order they are written.
 CSV_COLUMNS = ("t",) + STATE_COLUMNS + ("v1", "v2")
+#: Largest dataset CSV read [bytes] and most data rows (assumed: 2e5 samples is over half an
+#: hour of 100 Hz logs, twenty times the study's largest training set; checked before parsing).
+MAX_CSV_BYTES = 64 << 20
+MAX_CSV_ROWS = 200_000
 #: Unit of every CSV column.
 CSV_UNITS = {"t": "s", "theta1": "rad", "theta2": "rad", "omega1": "rad/s", "omega2": "rad/s",
              "alpha1": "rad/s^2", "alpha2": "rad/s^2", "v1": "V", "v2": "V"}
@@ -379,8 +384,9 @@ def _read_sidecar(path: Path) -> dict | None:
     if not is_existing_file(side):
         return None
     try:
-        info = json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits
+        info = json.loads(read_input_text(side, what="dataset sidecar", kind="JSON",
+                                          max_bytes=MAX_JSON_BYTES))
+    except ValueError as exc:   # JSONDecodeError, UnicodeDecodeError, > 4300 digits
         raise InputFileError(
             f"{side}: expected a JSON dataset sidecar, got unreadable JSON ({exc})")
     if not isinstance(info, dict) or info.get("format") != DATASET_FORMAT:
@@ -417,10 +423,8 @@ def load_dataset(path) -> Dataset:
         Naming the file, the row (1-based data row and file line) and the column at fault.
     """
     path = require_file(path, "dataset file", "CSV")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{path}: expected a readable UTF-8 CSV file, got {exc}")
+    text = read_input_text(path, what="dataset file", kind="CSV", max_bytes=MAX_CSV_BYTES,
+                           max_lines=MAX_CSV_ROWS + 1)
     try:
         rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text)))
                 if any(c.strip() for c in r)]

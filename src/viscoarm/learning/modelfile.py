@@ -27,6 +27,15 @@ for ``l`` = 1, 2. The metadata JSON holds ``format``, ``version``, ``estimator``
 iteration counts, training shape per link), ``created_with`` (package versions) and ``meta``
 (the caller's metadata: training dataset, sweep, ...).
 
+Limits (checked before the arrays are used): a file of at most :data:`MAX_MODEL_BYTES` (refused
+before it is read), at most :data:`MAX_SUPPORT_VECTORS` support vectors per link and
+:data:`MAX_PROBE_ROWS` probe rows (a model of millions of support vectors would spend minutes in
+every tick), and, when the caller gives the DA range (``load_model(path, max_volts=...)``, as
+``viscoarm run`` and ``viscoarm montecarlo`` do), outputs within it on the model's own training
+inputs: the probe rows and up to :data:`OUTPUT_CHECK_SAMPLES` of its support vectors (a model
+whose dual coefficients were scaled up and re-signed would otherwise drive the arm into its
+stops).
+
 Integrity: the ZIP archive comment (the last 80 bytes of the file) is ``viscoarm-sha256:``
 followed by the 64 hex digits of the SHA-256 of the whole file as it is without that comment
 (the end-of-central-directory record's comment length set to 0). Any changed, missing or added
@@ -42,6 +51,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import zipfile
 from pathlib import Path
 
@@ -52,8 +62,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .. import __version__
 from ..errors import InputFileError, ParameterError
-from ..fileio import require_file
-from ..fileio import atomic_write_bytes
+from ..fileio import atomic_write_bytes, read_input_bytes
 from .dataset import to_json
 from .features import FEATURE_SETS, STATE_COLUMNS, feature_names
 from .svr import SVRFeedforward
@@ -64,6 +73,16 @@ _PREFIX = b"viscoarm-sha256:"
 _TRAILER = len(_PREFIX) + 64          # bytes of the ZIP comment
 _EOCD = b"PK\x05\x06"                 # end-of-central-directory signature (22-byte record)
 _PROBE_ATOL = 1e-12                   # V
+#: Largest model file read [bytes] (assumed: the study's models are under 1 MiB; a file at the
+#: limit holds about 400000 support vectors of 9 features, far beyond MAX_SUPPORT_VECTORS).
+MAX_MODEL_BYTES = 64 << 20
+#: Most support vectors per link (assumed: about 20 times the study's largest fit, 8 minutes of
+#: 100 Hz training data; evaluating 50000 support vectors costs ~3 ms per tick in the fast path).
+MAX_SUPPORT_VECTORS = 50_000
+#: Most probe rows of a model file (``save_model`` writes at most a few hundred).
+MAX_PROBE_ROWS = 10_000
+#: Support vectors (a deterministic evenly spaced sample) evaluated by the output check.
+OUTPUT_CHECK_SAMPLES = 256
 _LINK_ARRAYS = ("support_vectors", "dual_coef", "intercept", "support", "n_support",
                 "x_mean", "x_scale")
 
@@ -175,16 +194,22 @@ def model_to_bytes(model: SVRFeedforward, meta: dict | None = None) -> bytes:
 
 
 def _read_file(path) -> bytes:
-    path = require_file(path, "model file", MODEL_FORMAT)
-    try:
-        return path.read_bytes()
-    except OSError as exc:
-        raise InputFileError(f"{path}: expected a readable model file, got {exc}")
+    return read_input_bytes(path, what="model file", kind=MODEL_FORMAT,
+                            max_bytes=MAX_MODEL_BYTES)
 
 
 def _read(data: bytes, where: str) -> tuple[dict, dict]:
     """Verified (arrays, metadata) of model-file bytes."""
     _verify(data, where)
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:       # no member may inflate (zip bomb)
+            infos = zf.infolist()
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise InputFileError(f"{where}: expected readable .npz arrays, got {exc}")
+    packed = [i.filename for i in infos if i.compress_type != zipfile.ZIP_STORED
+              or i.file_size > len(data)]
+    _need(not packed, where, "members", "stored (uncompressed) .npy arrays, as save_model "
+          "writes", f"{len(packed)} compressed or oversized, first {packed[:1]}")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
@@ -260,16 +285,20 @@ def _rebuild_svr(hp: dict, C: float, eps: float, gamma: float, arr: dict, state:
     return svr
 
 
-def load_model(path) -> SVRFeedforward:
+def load_model(path, *, max_volts: float | None = None) -> SVRFeedforward:
     """Read a model file into a fitted :class:`~viscoarm.learning.svr.SVRFeedforward`.
 
-    The file's checksum, format name and version are verified first; the arrays' shapes are
-    checked against the metadata; the rebuilt model must reproduce the stored probe predictions
-    to 1e-12 V. The caller's metadata is in the returned model's ``meta_`` attribute.
+    The file's size, checksum, format name and version are verified first; the arrays' shapes
+    and sizes are checked against the metadata and the limits (module docstring); the rebuilt
+    model must reproduce the stored probe predictions to 1e-12 V. The caller's metadata is in the
+    returned model's ``meta_`` attribute.
 
     Parameters
     ----------
     path : str or os.PathLike
+    max_volts : float, optional
+        The DA range [V] (``params.equipment.da_range``): refuse a model whose output on its own
+        training inputs exceeds it (:func:`check_model_outputs`).
 
     Returns
     -------
@@ -279,9 +308,61 @@ def load_model(path) -> SVRFeedforward:
     Raises
     ------
     InputFileError
-        Missing, truncated, altered (any byte), wrong-format or wrong-version file.
+        Missing, truncated, altered (any byte), wrong-format, wrong-version or oversized file,
+        or outputs beyond ``max_volts``.
     """
-    return model_from_bytes(_read_file(path), name=str(path))
+    model = model_from_bytes(_read_file(path), name=str(path))
+    if max_volts is not None:
+        check_model_outputs(model, max_volts, str(path))
+    return model
+
+
+def check_model_outputs(model: SVRFeedforward, max_volts: float, where: str) -> float:
+    """Refuse a model whose output would saturate the DA on its own training inputs.
+
+    Evaluated: the probe rows (training states the file stores with their predictions) and an
+    evenly spaced sample of at most :data:`OUTPUT_CHECK_SAMPLES` support vectors per link (each a
+    training input, in the link's standardised features). A model fitted to voltages the DA can
+    output predicts within a few epsilon of them there; one whose coefficients were scaled up
+    does not.
+
+    Parameters
+    ----------
+    model : SVRFeedforward
+        Fitted.
+    max_volts : float
+        DA range [V].
+    where : str
+        The model's name in the message.
+
+    Returns
+    -------
+    float
+        The largest output magnitude found [V].
+
+    Raises
+    ------
+    InputFileError
+        If an output is not finite or exceeds ``max_volts``.
+    """
+    worst = float(np.max(np.abs(model.y_probe_))) if np.size(model.y_probe_) else 0.0
+    what = "probe rows"
+    for k, est in enumerate(model.estimators_):
+        sv = est.support_vectors_
+        if sv.shape[0] == 0:
+            continue
+        idx = np.unique(np.linspace(0, sv.shape[0] - 1, min(OUTPUT_CHECK_SAMPLES, sv.shape[0]))
+                        .astype(int))
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = est.predict(sv[idx])
+        m = float(np.max(np.abs(out))) if np.all(np.isfinite(out)) else math.inf
+        if not m <= worst:
+            worst, what = m, f"link {k + 1} support vectors"
+    if not worst <= max_volts:
+        raise InputFileError(f"{where}: expected feedforward outputs within the DA range "
+                             f"+-{max_volts:g} V on the model's own training inputs, got "
+                             f"{worst:.4g} V on its {what} (a scaled or foreign model)")
+    return worst
 
 
 def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforward:
@@ -320,6 +401,9 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
             _need(p + name in arrays, where, "arrays", f"a member {p + name}", "none")
             arr[name] = arrays[p + name]
         S, F = arr["support_vectors"].shape if arr["support_vectors"].ndim == 2 else (-1, -1)
+        _need(S <= MAX_SUPPORT_VECTORS, where, f"link {k + 1} support vectors",
+              f"at most {MAX_SUPPORT_VECTORS} (viscoarm.learning.modelfile.MAX_SUPPORT_VECTORS)",
+              S)
         ok = (F == len(codes[k]) and arr["dual_coef"].shape == (1, S)
               and arr["intercept"].shape == (1,) and arr["support"].shape == (S,)
               and arr["x_mean"].shape == (F,) and arr["x_scale"].shape == (F,)
@@ -339,6 +423,8 @@ def model_from_bytes(data: bytes, *, name: str = "<model bytes>") -> SVRFeedforw
         means.append(np.asarray(arr["x_mean"], dtype=float))
         scales.append(np.asarray(arr["x_scale"], dtype=float))
     Xp, yp = arrays.get("X_probe"), arrays.get("y_probe")
+    _need(Xp is None or Xp.ndim < 1 or Xp.shape[0] <= MAX_PROBE_ROWS, where, "probe arrays",
+          f"at most {MAX_PROBE_ROWS} rows", None if Xp is None else Xp.shape)
     _need(Xp is not None and yp is not None and Xp.ndim == 2 and Xp.shape[1] == len(STATE_COLUMNS)
           and yp.shape == (Xp.shape[0], 2), where, "probe arrays", "X_probe (m, 6), y_probe (m, 2)",
           None if Xp is None or yp is None else (Xp.shape, yp.shape))

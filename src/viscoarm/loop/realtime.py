@@ -22,6 +22,18 @@ Miss policy (``miss_policy``):
 * ``"fault"``: the first miss faults.
 * ``"hold"``: never fault on misses (benchmarking only).
 
+Before a run on a device (:func:`run_on_device`) a **pre-flight** measures the link: it resets
+the device (outputs zero), then times :data:`PREFLIGHT_EXCHANGES` READ round trips paced as the
+loop paces them, and refuses to start (one line: what was measured, what the period needs) when
+the 99th percentile of a tick's two exchanges exceeds :data:`LINK_BUDGET` of the period. The
+stale-reply limit of the supervisor is then set from the measurement:
+:data:`STALE_FACTOR` times the worst round trip seen, kept within :data:`STALE_BOUNDS` of the
+period (2 to 5 ms at 100 Hz), instead of a fixed number that the scheduling jitter of an
+ordinary operating system exceeds at random ticks. A lockstep device (simulated time) is driven
+in its own time: the loop's clock is a :class:`SimulatedClock` (pacing, lateness and deadlines
+do not depend on the machine's speed), replies are waited for as long as the slow requests'
+timeout (nothing runs on the device meanwhile) and no round-trip limit applies.
+
 The loop always runs through a :class:`~viscoarm.equipment.supervisor.SafetySupervisor` (the
 device given is wrapped unless it already is one): the controller never sees the device.
 Garbage collection is paused during the loop (a full collection can take milliseconds). With
@@ -30,9 +42,11 @@ CAP_SYS_NICE) and goes back to its previous policy afterwards.
 """
 from __future__ import annotations
 
+import dataclasses
 import gc
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,6 +59,167 @@ from .run import Run
 from .ticklog import TickLog
 
 MISS_POLICIES = ("hold-then-fault", "fault", "hold")
+#: READ round trips timed by the pre-flight (assumed: a few hundred put about three samples
+#: beyond the 99th percentile; paced every quarter period, 0.64 s at 100 Hz).
+PREFLIGHT_EXCHANGES = 256
+#: Share of the period the two exchanges of a tick (READ, WRITE) may take at the 99th percentile
+#: of the pre-flight round trips (assumed: the rest is for the controller step and the pacing
+#: jitter).
+LINK_BUDGET = 0.5
+#: Stale-reply limit = STALE_FACTOR x the worst pre-flight round trip (assumed: the worst of a
+#: few hundred exchanges, with room for the rarer spikes of a longer run) ...
+STALE_FACTOR = 3.0
+#: ... kept within these fractions of the period (assumed: below a fifth of a period the limit
+#: would trip on ordinary scheduling jitter; a reply older than half a period is stale whatever
+#: the link).
+STALE_BOUNDS = (0.2, 0.5)
+
+
+class SimulatedClock:
+    """A host clock for the real-time loop that advances only when the loop sleeps, plus
+    ``resolution`` per reading (so a busy-wait ends): the loop's pacing, lateness and deadlines
+    in simulated time, independent of the machine's speed. Used for lockstep devices by
+    :func:`run_on_device`; ``run_realtime(..., clock=c, sleep=c.sleep, spin=0)``.
+
+    Parameters
+    ----------
+    resolution : float
+        Time one reading of the clock takes [s] (default 1 ns).
+    """
+
+    def __init__(self, resolution: float = 1e-9):
+        self.now = 0.0
+        self.resolution = float(resolution)
+
+    def __call__(self) -> float:
+        self.now += self.resolution
+        return self.now
+
+    def sleep(self, d: float) -> None:
+        """Advance by ``d`` [s] (negative: nothing)."""
+        self.now += max(float(d), 0.0)
+
+
+@dataclass(frozen=True)
+class LinkReport:
+    """What the pre-flight measured and decided (:func:`preflight`).
+
+    Attributes
+    ----------
+    url : str
+    n : int
+        Round trips timed.
+    p50, p99, max : float
+        Round-trip statistics [s].
+    period : float
+        Loop period [s].
+    lockstep : bool
+        The device runs in simulated time (no wall-clock requirement).
+    ok : bool
+        The link holds the period with margin (always True for a lockstep device).
+    stale_limit : float or None
+        Stale-reply limit set from the measurement [s] (None: none, a lockstep device).
+    """
+
+    url: str
+    n: int
+    p50: float
+    p99: float
+    max: float
+    period: float
+    lockstep: bool
+    ok: bool
+    stale_limit: float | None
+
+    @property
+    def needed(self) -> float:
+        """Largest p99 round trip the period allows [s]: ``LINK_BUDGET * period / 2``."""
+        return LINK_BUDGET * self.period / 2.0
+
+    def measured(self) -> str:
+        return (f"{self.n} round trips p50 {self.p50 * 1e3:.2f} ms, p99 {self.p99 * 1e3:.2f} ms, "
+                f"max {self.max * 1e3:.2f} ms")
+
+    def line(self) -> str:
+        """One line for the user (stdout)."""
+        if self.lockstep:
+            return (f"pre-flight {self.url}: {self.measured()}; lockstep device: the loop runs in "
+                    f"the device's simulated time, no round-trip limit")
+        lo, hi = (f * self.period * 1e3 for f in STALE_BOUNDS)
+        return (f"pre-flight {self.url}: {self.measured()}; period {self.period * 1e3:.1f} ms "
+                f"needs p99 <= {self.needed * 1e3:.2f} ms; stale-reply limit "
+                f"{self.stale_limit * 1e3:.2f} ms ({STALE_FACTOR:g} x max, within "
+                f"[{lo:.1f}, {hi:.1f}] ms)")
+
+    def refusal(self) -> str:
+        """The one-line error when the link cannot hold the period."""
+        return (f"device {self.url}: expected a link and machine that hold the "
+                f"{self.period * 1e3:.1f} ms period with margin (p99 round trip <= "
+                f"{self.needed * 1e3:.2f} ms, {LINK_BUDGET:g} of the period for a tick's two "
+                f"exchanges), got {self.measured()}; nothing was written to the device")
+
+    def to_dict(self) -> dict:
+        return {"url": self.url, "n": self.n, "rtt_p50_s": self.p50, "rtt_p99_s": self.p99,
+                "rtt_max_s": self.max, "period_s": self.period, "lockstep": self.lockstep,
+                "ok": self.ok, "stale_limit_s": self.stale_limit,
+                "needed_p99_s": self.needed}
+
+
+def stale_limit_from(rtt_max: float, period: float) -> float:
+    """``STALE_FACTOR * rtt_max`` within ``STALE_BOUNDS`` of ``period`` [s]."""
+    lo, hi = (f * period for f in STALE_BOUNDS)
+    return float(min(max(STALE_FACTOR * rtt_max, lo), hi))
+
+
+def preflight(dev, period: float, *, q0, seed=None, n: int = PREFLIGHT_EXCHANGES,
+              clock=time.perf_counter, sleep=time.sleep) -> LinkReport:
+    """Measure the link to ``dev`` before a run: RESET at ``q0`` (outputs zero), then ``n`` READ
+    round trips, each started a quarter period after the previous one (back to back for a
+    lockstep device); nothing is written.
+
+    Parameters
+    ----------
+    dev : UdpEquipment
+        Connected (HELLO done); its ``rtt`` is the last round trip [s].
+    period : float
+        Loop period [s].
+    q0 : array_like, shape (2,)
+        Reset posture [rad] (the run's start).
+    seed : int, optional
+        Passed to the reset.
+    n : int
+        Round trips timed (>= 10).
+    clock, sleep : callable
+        Pacing of the exchanges (wall clock).
+
+    Returns
+    -------
+    LinkReport
+
+    Raises
+    ------
+    LinkError
+        The device did not answer (the caller turns it into a one-line error).
+    """
+    dev.reset(q0=q0, seed=seed)
+    rtts = np.empty(n)
+    gap = 0.0 if dev.lockstep else period / 4.0
+    t_next = clock()
+    for i in range(n):
+        if gap:
+            pace_until(t_next, clock=clock, sleep=sleep)
+            t_next += gap
+        t_send = clock()
+        dev.read()                 # a retransmission counts with the time it cost
+        rtts[i] = clock() - t_send
+    dev.pop_link_events()          # the run starts with a clean slate of link events
+    p50, p99, worst = (float(x) for x in (np.percentile(rtts, 50), np.percentile(rtts, 99),
+                                          np.max(rtts)))
+    if dev.lockstep:
+        return LinkReport(dev.url, n, p50, p99, worst, period, True, True, None)
+    ok = bool(p99 <= LINK_BUDGET * period / 2.0)
+    return LinkReport(dev.url, n, p50, p99, worst, period, False, ok,
+                      stale_limit_from(worst, period))
 
 
 def set_rt_priority(priority: int | None):
@@ -369,13 +544,17 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
                   limits: SafetyLimits | None = None, period: float | None = None,
                   miss_policy: str = "hold-then-fault", seed: int | None = 0,
                   timeout: float = 0.004, retries: int = 1, fsync="end",
-                  rt_priority: int | None = None, meta: dict | None = None) -> Run:
+                  rt_priority: int | None = None, meta: dict | None = None, key=None,
+                  report=None) -> Run:
     """Drive the device at ``url`` in real time with ``controller`` (``viscoarm run --realtime
     --device URL``).
 
     Connects :class:`~viscoarm.equipment.udp.UdpEquipment` (HELLO: counts per revolution checked
-    against ``params``), wraps it in a :class:`SafetySupervisor`, runs :func:`run_realtime` with a
-    crash-safe log at ``log_path``, and always zeroes the outputs and closes the socket.
+    against ``params``), runs the pre-flight (:func:`preflight`: refuses a link that cannot hold
+    the period, sets the stale-reply limit from the measurement), wraps the device in a
+    :class:`SafetySupervisor`, runs :func:`run_realtime` with a crash-safe log at ``log_path``
+    (a lockstep device in its simulated time, :class:`SimulatedClock`), and always zeroes the
+    outputs, releases the device and closes the socket.
 
     Parameters
     ----------
@@ -384,42 +563,69 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
     controller, traj, period, miss_policy, seed, fsync, rt_priority, meta
         As :func:`run_realtime`.
     log_path : str or Path
-        Tick log (JSON Lines; metadata first, one line per tick).
+        Tick log (JSON Lines; metadata first, one line per tick); a new file.
     params : Params, optional
         For limits, kinematics and the counts-per-revolution check (default
         ``controller.params``).
     limits : SafetyLimits, optional
-        Default ``SafetyLimits.from_params(params)``.
+        Default ``SafetyLimits.from_params(params)`` with ``max_latency`` from the pre-flight;
+        given limits are used as they are (the pre-flight still refuses a link too slow).
     timeout, retries : float [s], int
-        Reply timeout and retransmissions of the UDP client.
+        Reply timeout and retransmissions of the UDP client (a lockstep device: the slow
+        timeout).
+    key : str or Path, optional
+        Shared key file of an authenticating device (docs/PROTOCOL.md).
+    report : callable, optional
+        Called with the pre-flight's one-line summary before the run starts.
 
     Returns
     -------
     Run
-        See :func:`run_realtime`; call :func:`raise_if_faulted` to turn a safety fault into exit
-        code 3 after saving it.
+        See :func:`run_realtime`; ``meta["preflight"]`` holds :meth:`LinkReport.to_dict`. Call
+        :func:`raise_if_faulted` to turn a safety fault into exit code 3 after saving it.
 
     Raises
     ------
     ParameterError
-        Bad URL, or no device answering there (exit code 2).
+        Bad URL, no device answering there, or a link that cannot hold the period (exit code 2;
+        nothing was written to the device).
     SafetyFault
         A fault before the first tick completed (exit code 3).
     """
     params = params if params is not None else getattr(controller, "params", None)
     cpr = tuple(params.equipment.encoder_counts) if params is not None else None
+    dt = _tick_period(traj, period)
     try:
-        dev = UdpEquipment(url, timeout=timeout, retries=retries, counts_per_rev=cpr)
+        dev = UdpEquipment(url, timeout=timeout, retries=retries, counts_per_rev=cpr, key=key)
     except LinkError as exc:
         detail = str(exc).split(": ", 1)[-1]          # drop the repeated "device URL: "
         raise ParameterError(f"device {url}: expected a device answering HELLO, got: {detail}")
     try:
-        lim = limits or (SafetyLimits.from_params(params) if params is not None else SafetyLimits())
-        sup = SafetySupervisor(dev, lim)
-        m = {"device_url": url, "device_lockstep": dev.lockstep, "device_watchdog_s": dev.watchdog}
+        if dev.lockstep:             # nothing runs on the device while the host waits
+            dev.timeout = max(dev.timeout, dev.slow_timeout)
+        try:
+            link = preflight(dev, dt, q0=np.asarray(traj.q[0], float), seed=seed)
+        except LinkError as exc:
+            raise ParameterError(f"device {url}: expected answers to the pre-flight's READ "
+                                 f"requests, got: {str(exc).split(': ', 1)[-1]}") from None
+        if not link.ok:
+            raise ParameterError(link.refusal())
+        if report is not None:
+            report(link.line())
+        if limits is None:
+            lim = SafetyLimits.from_params(params) if params is not None else SafetyLimits()
+            lim = dataclasses.replace(lim, max_latency=link.stale_limit)
+        else:
+            lim = limits
+        clock = SimulatedClock() if dev.lockstep else time.perf_counter
+        sleep = clock.sleep if dev.lockstep else time.sleep
+        sup = SafetySupervisor(dev, lim, clock=clock)
+        m = {"device_url": url, "device_lockstep": dev.lockstep, "device_watchdog_s": dev.watchdog,
+             "preflight": link.to_dict()}
         m.update(meta or {})
         return run_realtime(sup, controller, traj, period=period, log=log_path,
                             miss_policy=miss_policy, seed=seed, params=params, meta=m, fsync=fsync,
-                            rt_priority=rt_priority)
+                            rt_priority=rt_priority, clock=clock, sleep=sleep,
+                            spin=0.0 if dev.lockstep else 1e-3)
     finally:
         dev.close()

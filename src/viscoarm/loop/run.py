@@ -21,8 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
-from ..fileio import atomic_write_json, atomic_write_text
+from ..fileio import (MAX_JSON_BYTES, atomic_write_json, atomic_write_text, check_output_path,
+                      read_input_text)
 
+
+#: Largest run CSV :meth:`Run.load` reads [bytes] (assumed: about 500 bytes per tick, so two
+#: million ticks, the most any runner makes being a million).
+MAX_RUN_BYTES = 1 << 30
 
 @dataclass
 class Run:
@@ -111,18 +116,25 @@ class Run:
             w.writerow([repr(float(x)) for x in row])
         return buf.getvalue()
 
-    def save(self, path) -> tuple[Path, Path]:
-        """Write ``path`` with suffix .csv and .json (atomically); returns both paths."""
+    @staticmethod
+    def paths(path) -> tuple[Path, Path]:
+        """The CSV and JSON files of the run stem ``path`` (either file or the common stem)."""
         path = Path(path)
         base = path.with_suffix("") if path.suffix in (".csv", ".json") else path
-        csv_path, json_path = base.with_suffix(".csv"), base.with_suffix(".json")
+        return base.with_suffix(".csv"), base.with_suffix(".json")
+
+    def save(self, path) -> tuple[Path, Path]:
+        """Write ``path`` with suffix .csv and .json (atomically); returns both paths."""
+        csv_path, json_path = self.paths(path)
         meta = dict(self.meta)
         meta["faults"] = self.faults
         meta["parts"] = list(self.parts)
         # strict JSON: an open-loop run has no reference, its RMSE is null rather than NaN
         meta["rmse"] = [x if np.isfinite(x) else None for x in self.rmse().tolist()]
-        atomic_write_text(csv_path, self.to_csv_text())
-        atomic_write_json(json_path, meta)
+        for p in (csv_path, json_path):        # both refused or both written
+            check_output_path(p, "run file")
+        atomic_write_text(csv_path, self.to_csv_text(), what="run file")
+        atomic_write_json(json_path, meta, what="run file")
         return csv_path, json_path
 
     @classmethod
@@ -132,9 +144,12 @@ class Run:
         base = path.with_suffix("") if path.suffix in (".csv", ".json") else path
         csv_path, json_path = base.with_suffix(".csv"), base.with_suffix(".json")
         try:
-            meta = json.loads(json_path.read_text())
-            raw = np.genfromtxt(csv_path, delimiter=",", names=True)
-        except (OSError, ValueError) as exc:
+            meta = json.loads(read_input_text(json_path, what="run file", kind="JSON",
+                                              max_bytes=MAX_JSON_BYTES))
+            raw = np.genfromtxt(io.StringIO(read_input_text(
+                csv_path, what="run file", kind="CSV", max_bytes=MAX_RUN_BYTES)),
+                delimiter=",", names=True)
+        except ValueError as exc:
             raise InputFileError(f"run {base}: expected readable {csv_path.name} and "
                                  f"{json_path.name}, got {exc.__class__.__name__}: {exc}")
         raw = np.atleast_1d(raw)

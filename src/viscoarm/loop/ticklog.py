@@ -12,8 +12,11 @@ accept them with an option).
 
 Guarantees:
 
-* The header is written to a temporary file in the same folder, fsynced and renamed into place:
-  if the log exists, its first line is a complete header.
+* The header is written to a temporary file in the same folder, fsynced and linked into place
+  (:func:`viscoarm.fileio.create_new_file`): if the log exists, its first line is a complete
+  header. An existing file is never replaced: a log path that is taken, or is a directory, a
+  device, a FIFO or a socket, is refused with one line (the CLI picks a free numbered name for
+  its default log and says so).
 * Each record is one ``os.write`` of a complete line on an ``O_APPEND`` descriptor (no user-space
   buffer): once :meth:`TickLog.tick` returns, the line is in the kernel and survives the death of
   the process (``kill -9``). A kill can only lose the record being written at that moment.
@@ -21,24 +24,27 @@ Guarantees:
   survive a process crash but not a power loss or kernel crash. ``"every"`` fsyncs every record
   (survives power loss; costs one disk flush per tick: measure it on your disk before using it at
   100 Hz). An integer N fsyncs every N ticks.
-* :func:`read_ticklog` loads a partial log: a torn last line (no newline, or not valid JSON) is
+* :func:`read_ticklog` reads at most :data:`MAX_LOG_BYTES` (checked before reading) and loads a
+  partial log: a torn last line (no newline, or not valid JSON) is
   ignored and reported; anything malformed before it is an :class:`InputFileError`.
 """
 from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputFileError, ParameterError
-from ..fileio import jsonable
+from ..errors import InputFileError, OutputError, ParameterError
+from ..fileio import create_new_file, jsonable, read_input_bytes
 
 FORMAT = "viscoarm-ticklog"
 VERSION = 1
+#: Largest tick log read [bytes] (assumed: a tick line is about 1 kB, so 1 GiB is about three
+#: hours at 100 Hz).
+MAX_LOG_BYTES = 1 << 30
 
 
 def _line(obj) -> bytes:
@@ -54,7 +60,7 @@ class TickLog:
     Parameters
     ----------
     path : str or Path
-        Log file (created or replaced).
+        Log file (created; an existing file is refused, never replaced).
     meta : dict
         Run metadata, written first (parameters, seed, controller, trajectory, ...).
     fsync : {"end", "every"} or int
@@ -70,25 +76,7 @@ class TickLog:
         self.fsync = fsync
         self.n_ticks = 0
         header = _line({"type": "header", "format": FORMAT, "version": VERSION, "meta": meta or {}})
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
-                                       suffix=".tmp")
-        except OSError as exc:
-            raise ParameterError(f"tick log {self.path}: expected a writable file path, got "
-                                 f"{exc.__class__.__name__}: {exc.strerror or exc}")
-        try:
-            try:
-                os.write(fd, header)
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-            os.replace(tmp, self.path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        self._fd = create_new_file(self.path, header, what="tick log")
 
     @property
     def closed(self) -> bool:
@@ -97,12 +85,17 @@ class TickLog:
     def _write(self, data: bytes, sync: bool) -> None:
         if self._fd is None:
             raise ParameterError(f"tick log {self.path}: expected an open log, got a closed one")
-        view = memoryview(data)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
-        if sync:
-            os.fsync(self._fd)
+        try:
+            view = memoryview(data)
+            while view:
+                n = os.write(self._fd, view)
+                view = view[n:]
+            if sync:
+                os.fsync(self._fd)
+        except OSError as exc:         # disk full, I/O error: one line, the lines so far kept
+            raise OutputError(f"tick log {self.path}: expected the record appended, got "
+                              f"{exc.__class__.__name__}: {exc.strerror or exc} (the log holds "
+                              f"every record before it)") from None
 
     def tick(self, record: dict) -> None:
         """Append one tick record (``"type": "tick"`` is added)."""
@@ -191,11 +184,7 @@ def read_ticklog(path) -> TickLogData:
         Missing/unreadable file, missing header, or a malformed line before the last.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputFileError(f"tick log {path}: expected a readable file, "
-                             f"got {exc.__class__.__name__}")
+    raw = read_input_bytes(path, what="tick log", kind="JSON Lines", max_bytes=MAX_LOG_BYTES)
     lines = raw.split(b"\n")
     torn = False
     if lines and lines[-1] == b"":

@@ -48,7 +48,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ParameterError, expect
-from ..fileio import is_existing_file, jsonable
+from ..fileio import MAX_TOML_BYTES, is_existing_file, jsonable, read_input_bytes
 from ..dynamics.validation import check_arm
 from ..params import INTEGRATORS, Params, load_params
 
@@ -202,12 +202,11 @@ def default_jobs(quick: bool) -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
-def _sha256_file(path: Path, what: str) -> str:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError as exc:
-        raise ParameterError(f"{what}: expected a readable file, got {str(path)!r} "
-                             f"({exc.__class__.__name__})") from None
+def _sha256_file(path: Path, what: str, max_bytes: int) -> str:
+    """SHA-256 of a user input file, read through the bounded reader (a regular file of at most
+    ``max_bytes``: the limit of the loader that reads it)."""
+    return hashlib.sha256(read_input_bytes(path, what=what, kind="input", max_bytes=max_bytes,
+                                           error=ParameterError)).hexdigest()
 
 
 def load_gains(viscoelasticity, params: Params):
@@ -247,7 +246,7 @@ def load_gains(viscoelasticity, params: Params):
     human = load_viscoelasticity(given)          # validates (one-line ParameterError)
     path = Path(given)
     if is_existing_file(path):
-        digest = _sha256_file(path, "--viscoelasticity")
+        digest = _sha256_file(path, "--viscoelasticity", MAX_TOML_BYTES)
     else:
         res = resources.files("viscoarm.human").joinpath("data", f"{given}.toml")
         digest = hashlib.sha256(res.read_bytes()).hexdigest()
@@ -266,15 +265,15 @@ def load_target(trajectory, params: Params):
         outside the arm's limits (one line naming the row and column).
     """
     from ..errors import InputFileError
-    from ..trajectories import load_trajectory_csv
+    from ..trajectories import MAX_CSV_BYTES, load_trajectory_csv
 
     if trajectory is None:
         return None, None
     path = Path(trajectory)
     expect(is_existing_file(path), "--trajectory", "an existing CSV file with columns t, theta1, "
            "theta2 (s, rad)", str(trajectory), InputFileError)
-    digest = _sha256_file(path, "--trajectory")
-    return load_trajectory_csv(path, params), digest
+    traj = load_trajectory_csv(path, params)
+    return traj, _sha256_file(path, "--trajectory", MAX_CSV_BYTES)
 
 
 def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputFileError
+from ...fileio import MAX_TOML_BYTES, read_input_text
 from ...params import INTEGRATORS, ArmParams, EquipmentParams
 from ...params.loader import MAX_MODES
 
@@ -246,11 +247,7 @@ def load_config(path=None) -> MonteCarloConfig:
         source = DEFAULT_CONFIG
     else:
         p = Path(path)
-        try:
-            text = p.read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputFileError(f"config {path}: expected a readable TOML file, got "
-                                 f"{exc.__class__.__name__}: {exc}") from None
+        text = read_input_text(p, what="config", kind="TOML", max_bytes=MAX_TOML_BYTES)
         source = p.name
     try:
         data = tomllib.loads(text)

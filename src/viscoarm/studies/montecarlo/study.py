@@ -61,7 +61,7 @@ def build_controller(name: str, params: Params, traj, config: MonteCarloConfig |
         from ...learning.feedforward import SVRFeedforwardController
         if isinstance(model, (str, Path)):
             from ...learning.modelfile import load_model
-            model = load_model(model)
+            model = load_model(model, max_volts=params.equipment.da_range)
         ff = SVRFeedforwardController(model)
     kw = {}
     if spec["operator"]:
