@@ -1268,7 +1268,7 @@ _F64 = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 @given(typ=st.integers(0, 255), flags=st.integers(0, 2**16 - 1), seq=st.integers(0, 2**32 - 1),
        arg=st.integers(0, 2**32 - 1), x0=_F64, x1=_F64,
        c=st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1)),
-       version=st.sampled_from([1, 1, 1, 0, 2, 255]), magic=st.sampled_from([b"VARM", b"VARN"]))
+       version=st.sampled_from([2, 2, 2, 0, 1, 255]), magic=st.sampled_from([b"VARM", b"VARN"]))
 def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, seq, arg, x0, x1, c,
                                                                   version, magic):
     """Packets with a valid CRC but any header and field values (random bytes rarely get past
@@ -1277,7 +1277,7 @@ def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, se
     req = _crc_packet("<4sBBHIIdd", magic, version, typ, flags, seq, arg, x0, x1)
     t = x0
     rep = _crc_packet("<4sBBHIIdii", magic, version, typ, flags, seq, arg, t, *c)
-    valid_header = magic == b"VARM" and version == 1
+    valid_header = magic == b"VARM" and version == 2
     for data, decode, kinds in ((req, udp.decode_request, udp.REQUEST_TYPES),
                                 (rep, udp.decode_reply, udp.REPLY_TYPES)):
         try:
@@ -1327,14 +1327,16 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
             _, typ, flags, arg, x0, x1, addr = op
             if typ == udp.REQ_ADVANCE and math.isfinite(x0):
                 x0 = device._t + abs(x0) % 0.02        # keep the simulated time short
-            data = _crc_packet("<4sBBHIIdd", b"VARM", 1, typ, flags, i, arg, x0, x1)
+            data = _crc_packet("<4sBBHIIdd", b"VARM", 2, typ, flags, i, arg, x0, x1)
         rep = device.handle(data, addr)
         assert rep is None or isinstance(rep, udp.Reply)
         if rep is not None:
             udp.decode_reply(udp.encode_reply(rep))
     hello = device.handle(udp.encode_request(udp.Request(udp.REQ_HELLO, 1)), ("127.0.0.1", 5000))
     assert hello is not None and hello.type == udp.REP_HELLO
-    reset = device.handle(udp.encode_request(udp.Request(udp.REQ_RESET, 2)), ("127.0.0.1", 5000))
+    time.sleep(device.watchdog)        # whoever owns it now has been silent for its watchdog
+    newcomer = ("127.0.0.1", 5002)
+    reset = device.handle(udp.encode_request(udp.Request(udp.REQ_RESET, 2)), newcomer)
     assert reset is not None and reset.type == udp.REP_STATE
 
 

@@ -17,8 +17,11 @@ def test_run_json_has_rmse(capsys):
 
 
 def test_realtime_run_fault_exits_3_and_keeps_the_log(tmp_path, capsys):
+    """The real-time path's logic (pre-flight, supervisor, log, exit code) against a lockstep
+    device: the loop runs in the device's simulated time, so the outcome does not depend on how
+    loaded the machine is (the in-process device shares this interpreter)."""
     p = load_params("paper")
-    srv = DeviceServer(SimulatedArm(p.replace(**{"arm.n_modes": 0}), seed=1),
+    srv = DeviceServer(SimulatedArm(p.replace(**{"arm.n_modes": 0}), seed=1), clock="lockstep",
                        faults=[parse_fault("glitch:2000,at=0.3")]).start()
     try:
         log = tmp_path / "rt.ticks.jsonl"
@@ -27,11 +30,38 @@ def test_realtime_run_fault_exits_3_and_keeps_the_log(tmp_path, capsys):
     finally:
         srv.stop()
         srv.close()
-    err = capsys.readouterr().err.strip().splitlines()
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
     assert code == 3
-    assert len(err) == 1 and err[0].startswith("viscoarm: error: safety fault")
+    assert len(err) == 1 and err[0].startswith("viscoarm: error: safety fault (speed) at tick 30")
+    assert "pre-flight" in cap.out and "lockstep device" in cap.out
     data = read_ticklog(log)
-    assert data.faults and len(data.ticks) >= 25        # every tick up to the fault at 0.3 s
+    assert data.faults and [t["k"] for t in data.ticks] == list(range(30))   # every tick to 0.3 s
+    assert data.meta["preflight"]["lockstep"] is True and data.meta["preflight"]["n"] == 256
+    assert json.loads((tmp_path / "rt.json").read_text())["faults"][0]["kind"] == "speed"
+
+
+def test_realtime_log_is_never_replaced(tmp_path, capsys, monkeypatch):
+    """An existing --log is refused before the device is touched; the default log name is
+    numbered when taken, and said."""
+    p = load_params("paper")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "run.ticks.jsonl").write_text("an earlier run's log\n")
+    srv = DeviceServer(SimulatedArm(p.replace(**{"arm.n_modes": 0}), seed=1),
+                       clock="lockstep").start()
+    try:
+        code = main(["run", "--realtime", "--device", srv.url, "--log", "run.ticks.jsonl"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and "never replaced" in err[0]
+        assert srv.stats["requests"] == 0                        # nothing reached the device
+        code = main(["run", "--realtime", "--device", srv.url, "--json"])
+        out = json.loads(capsys.readouterr().out)
+    finally:
+        srv.stop()
+        srv.close()
+    assert code == 0 and out["log"] == "run-2.ticks.jsonl"
+    assert (tmp_path / "run.ticks.jsonl").read_text() == "an earlier run's log\n"
+    assert read_ticklog(tmp_path / "run-2.ticks.jsonl").complete
 
 
 def test_json_output_is_strict(capsys):

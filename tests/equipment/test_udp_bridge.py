@@ -234,8 +234,11 @@ class GarbageDevice:
                 data, addr = self.sock.recvfrom(512)
             except (socket.timeout, OSError):
                 continue
-            from viscoarm.equipment.packets import decode_request
-            req = decode_request(data)
+            from viscoarm.equipment.packets import PacketError, decode_request
+            try:
+                req = decode_request(data)
+            except PacketError:           # e.g. the client's version 1 probe
+                continue
             for g in self.garbage:
                 self.sock.sendto(g, addr)
             if self.then_valid:

@@ -16,23 +16,29 @@ from viscoarm.errors import ParameterError, ViscoarmError
 
 
 def test_golden_bytes_match_protocol_doc():
-    # the worked example of docs/PROTOCOL.md, byte for byte
-    w = encode_request(Request(REQ_WRITE, 7, 0, 0, 1.5, -0.25))
-    assert w.hex(" ") == ("56 41 52 4d 01 04 00 00 07 00 00 00 00 00 00 00 00 00 00 00 00 00 f8 3f "
-                          "00 00 00 00 00 00 d0 bf 54 02 77 bc")
-    r = encode_reply(Reply(REP_STATE, 7, 0, 0, 0.07, (1304, -978)))
-    assert r.hex(" ") == ("56 41 52 4d 01 82 00 00 07 00 00 00 00 00 00 00 ec 51 b8 1e 85 eb b1 3f "
-                          "18 05 00 00 2e fc ff ff 97 a2 b3 c5")
+    # the worked example of docs/PROTOCOL.md (version 2), byte for byte
+    w = encode_request(Request(REQ_WRITE, 7, 0, 0x2A, 1.5, -0.25))
+    assert w.hex(" ") == ("56 41 52 4d 02 04 00 00 07 00 00 00 2a 00 00 00 00 00 00 00 00 00 f8 3f "
+                          "00 00 00 00 00 00 d0 bf 46 f5 40 f3")
+    r = encode_reply(Reply(REP_STATE, 7, 0, 0x2A, 0.07, (1304, -978)))
+    assert r.hex(" ") == ("56 41 52 4d 02 82 00 00 07 00 00 00 2a 00 00 00 ec 51 b8 1e 85 eb b1 3f "
+                          "18 05 00 00 2e fc ff ff 85 55 84 8a")
     h = encode_request(Request(REQ_HELLO, 1))
-    assert h[:12].hex(" ") == "56 41 52 4d 01 01 00 00 01 00 00 00"
-    assert h[12:32] == bytes(20) and h[32:].hex(" ") == "6c 88 72 2b"
+    assert h[:12].hex(" ") == "56 41 52 4d 02 01 00 00 01 00 00 00"
+    assert h[12:32] == bytes(20) and h[32:].hex(" ") == "4b 8f ac 29"
+    key = bytes.fromhex("00112233445566778899aabbccddeeff")
+    wa = encode_request(Request(REQ_WRITE, 7, 0, 0x2A, 1.5, -0.25), key)
+    assert wa[:36] == w and wa[36:].hex(" ") == ("b9 10 6a 60 f7 4c 85 55 95 12 81 83 95 ef 0d f4")
 
 
 def test_layout_by_hand():
-    """Decode the golden packet with an independent struct reading of the documented offsets."""
+    """Decode the golden packet with an independent struct reading of the documented offsets,
+    and the MAC with the standard library's hmac."""
+    import hashlib
+    import hmac
     w = encode_request(Request(REQ_WRITE, 7, 3, 9, 1.5, -0.25))
     assert len(w) == PACKET_SIZE == 36
-    assert w[0:4] == b"VARM" and w[4] == 1 and w[5] == 0x04
+    assert w[0:4] == b"VARM" and w[4] == 2 and w[5] == 0x04
     assert struct.unpack_from("<H", w, 6)[0] == 3
     assert struct.unpack_from("<I", w, 8)[0] == 7
     assert struct.unpack_from("<I", w, 12)[0] == 9
@@ -42,6 +48,27 @@ def test_layout_by_hand():
     r = encode_reply(Reply(REP_STATE, 7, 5, 0, 0.07, (1304, -978)))
     assert struct.unpack_from("<ii", r, 24) == (1304, -978)
     assert zlib.crc32(b"123456789") == 0xCBF43926       # the CRC the doc names
+    key = b"k" * 32
+    wa = encode_request(Request(REQ_WRITE, 7, 3, 9, 1.5, -0.25), key)
+    assert len(wa) == udp.AUTH_PACKET_SIZE == 52
+    assert wa[36:] == hmac.new(key, w, hashlib.sha256).digest()[:16]
+    assert decode_request(wa, key) == decode_request(w)
+    for bad_key, data in ((None, wa), (key, w), (b"j" * 32, wa)):
+        with pytest.raises(udp.AuthError):
+            decode_request(data, bad_key)
+
+
+def _reseal(body32: bytes) -> bytes:
+    return body32 + struct.pack("<I", zlib.crc32(body32))
+
+
+def test_version_1_packets_are_refused_naming_both_versions():
+    v1 = _reseal(b"VARM" + b"\x01" + encode_request(Request(REQ_HELLO, 1))[5:32])
+    with pytest.raises(udp.VersionError, match="expected protocol version 2, got version 1") as e:
+        decode_request(v1)
+    assert e.value.version == 1
+    old = encode_reply(Reply(udp.REP_ERROR, 5, 0, udp.ERR_VERSION), version=1)
+    assert old[4] == 1 and struct.unpack_from("<I", old, 12)[0] == udp.ERR_VERSION
 
 
 @given(typ=st.sampled_from(udp.REQUEST_TYPES), seq=st.integers(0, 2**32 - 1),
@@ -86,7 +113,7 @@ def test_any_single_byte_corruption_is_rejected(pos, xor):
     (lambda b: b[:35], "36 bytes"),
     (lambda b: b + b"\0", "36 bytes"),
     (lambda b: b"XARM" + b[4:], "magic"),
-    (lambda b: b[:4] + b"\x02" + b[5:], "version"),
+    (lambda b: _reseal(b[:4] + b"\x03" + b[5:32]), "version"),
     (lambda b: b[:32] + b"\0\0\0\0", "CRC"),
 ])
 def test_malformed_messages_name_the_problem(mutate, words):

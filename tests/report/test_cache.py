@@ -68,14 +68,15 @@ def _entry(cache, tmp):
     folder = cache.begin("s", "k" * 64)
     (folder / "runs").mkdir()
     (folder / "runs" / "a.csv").write_text("t,q\n0,1\n")
-    (folder / "fig.png").write_bytes(b"\x89PNG")
+    (folder / "figures").mkdir()
+    (folder / "figures" / "fig.png").write_bytes(b"\x89PNG")
     return cache.commit("s", "k" * 64, {"x": [1, 2]}, 0.5)
 
 
 def test_commit_load_roundtrip(tmp_path):
     cache = StageCache(tmp_path / "cache")
     e = _entry(cache, tmp_path)
-    assert e.artefacts == ["fig.png", "runs/a.csv"]
+    assert e.artefacts == ["figures/fig.png", "runs/a.csv"]
     got, why = cache.load("s", "k" * 64)
     assert why == "cached" and got.data == {"x": [1, 2]} and got.compute_s == 0.5
     assert got.artefacts == e.artefacts

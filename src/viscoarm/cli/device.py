@@ -38,7 +38,10 @@ from .main import cli
               help="Stop after this many seconds (default: until killed).")
 @click.option("--rt-priority", type=int, default=None,
               help="Serve under SCHED_FIFO at this priority, 1-99 (Linux, root or CAP_SYS_NICE).")
-def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, rt_priority) -> int:
+@click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
+              help="Shared key file: every packet must carry its MAC (docs/PROTOCOL.md).")
+def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, rt_priority,
+               key_path) -> int:
     """Serve the simulated arm as a device on udp://HOST:PORT (docs/PROTOCOL.md)."""
     import math
 
@@ -57,10 +60,12 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
     if duration is not None and (not math.isfinite(duration) or duration <= 0):
         raise ParameterError(f"--duration: expected a positive number of seconds, got {duration!r}")
     specs = [parse_fault(f) for f in faults]
+    from ..equipment.packets import load_key
+    key = load_key(key_path) if key_path is not None else None
     params = load_preset(preset)
     arm = SimulatedArm(params, seed=seed)      # DeviceServer warms its integrator up
     server = DeviceServer(arm, host=host, port=port, clock=clock, watchdog=watchdog_ms * 1e-3,
-                          faults=specs, seed=seed)
+                          faults=specs, seed=seed, key=key)
     try:
         set_rt_priority(rt_priority)
     except ParameterError:
@@ -73,8 +78,9 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
     old = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         fault_txt = f", faults {', '.join(faults)}" if faults else ""
+        auth = ", authenticated" if key is not None else ""
         click.echo(f"viscoarm device-sim: serving SimulatedArm (preset {params.name}, clock "
-                   f"{clock}, watchdog {watchdog_ms:g} ms{fault_txt}) on {server.url}")
+                   f"{clock}, watchdog {watchdog_ms:g} ms{fault_txt}{auth}) on {server.url}")
         sys.stdout.flush()
         server.serve(duration)
     finally:

@@ -7,6 +7,7 @@ import click
 import numpy as np
 
 from ..errors import ParameterError
+from ..loop.run import Run
 from ..params import INTEGRATORS, MAX_MODES
 from .common import check_out_file, echo_json, load_preset, load_trajectory
 from .main import cli
@@ -87,11 +88,13 @@ def _log_path(log_path, out_path, say) -> Path:
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
+@click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
+              help="Shared key file of a device that authenticates (with --realtime).")
 @click.option("--log", "log_path", default=None,
               help="Crash-safe tick log for --realtime, a new file (default OUT.ticks.jsonl or "
                    "run.ticks.jsonl, numbered run-2.ticks.jsonl, ... when taken).")
 def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, integrator,
-            out, as_json, realtime, device, log_path):
+            out, as_json, realtime, device, key_path, log_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
 
     Prints {"rmse": [link1, link2], ...} in rad with --json.
@@ -100,7 +103,6 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
     from ..control.system import DEFAULT_K
 
     params = load_preset(preset)
-    from ..loop.run import Run
     out_path = check_out_file(out, derived=Run.paths)
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)
@@ -122,12 +124,17 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         if integrator is not None:
             raise ParameterError("--integrator: expected none with --realtime (the device "
                                  f"integrates itself), got {integrator!r}")
+        from ..equipment.packets import load_key
+        key = load_key(key_path) if key_path is not None else None
         from ..loop.realtime import run_on_device
         say = None if as_json else (lambda line: click.echo(f"viscoarm run: {line}"))
         lp = _log_path(log_path, out_path, say)
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed,
-                            report=say)
+                            report=say, key=key)
     else:
+        if key_path is not None or log_path is not None:
+            raise ParameterError(f"{'--key' if key_path is not None else '--log'}: expected only "
+                                 f"with --realtime --device, got it without")
         from ..loop.engine import SimulationBlowUp, simulate
         integrator = integrator or params.equipment.integrator
         try:

@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from ..dynamics.flexible import FlexibleModel
+from ..dynamics.validation import check_work
 from ..errors import ParameterError
 from ..params import INTEGRATORS, Params
 from . import chain
@@ -94,10 +95,9 @@ class SimulatedArm:
         self._fric_j = self._fric.copy()        # ROS2's Jacobian: viscous friction only
         self._fric_j[2:4] = 0.0
         w = self.model.highest_frequency()
-        h = eq.max_step
-        if w > 0:
-            h = min(h, eq.mode_step_factor / w)
-        self.h_target = h if integrator == "rk4" else eq.max_step
+        # the step rule (h <= max_step, w h <= mode_step_factor for RK4), refused with one line
+        # naming the fields when it would need absurdly many steps
+        self.h_target = check_work(params, n_modes=n_modes, integrator=integrator, w=w)
         # per-joint constants of the drive chain as plain floats for the scalar fast path of
         # write() (the numpy functions of .chain are the reference; a test compares the two)
         self._lsb = 2.0 * eq.da_range / 2**eq.da_bits

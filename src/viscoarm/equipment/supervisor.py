@@ -49,8 +49,9 @@ from .protocol import (STATUS_CURRENT_LIMIT, STATUS_DEVICE_FAULT, STATUS_NOT_HOM
 from .udp import LinkError
 # link events that end a run at once (kind -> fault kind)
 _LINK_FAULTS = {"duplicate": "duplicate", "out_of_order": "out_of_order", "unexpected": "link",
-                "malformed": "link", "retransmit": "link"}
-_PRIORITY = ("duplicate", "out_of_order", "unexpected", "malformed", "retransmit")
+                "malformed": "link", "old_version": "link", "retransmit": "link"}
+_PRIORITY = ("duplicate", "out_of_order", "unexpected", "malformed", "old_version",
+             "retransmit")
 
 
 def _pair(value, what: str, unit: str, positive: bool = False) -> tuple:
@@ -82,9 +83,12 @@ class SafetyLimits:
         Joint speed limits [rad/s], checked on encoder differences (default 10 rad/s, assumed).
     max_gap : float
         Longest device time between two readings [s] (default 0.03 s: three 10 ms periods).
-    max_latency : float
-        Longest reply round trip [s] when the device reports one (``Reading.info["rtt"]``).
-        Default 3 ms: 30 % of a period, above any healthy loopback or direct-Ethernet link.
+    max_latency : float or None
+        Longest reply round trip [s] when the device reports one (``Reading.info["rtt"]``);
+        None: no round-trip check (a lockstep device, whose time does not run while the host
+        waits). Default 3 ms: 30 % of a period, above any healthy loopback or direct-Ethernet
+        link; :func:`viscoarm.loop.realtime.run_on_device` replaces it by a limit from its
+        pre-flight measurement of the link unless it is given limits.
     saturation_ticks : int
         Consecutive readings with ``STATUS_CURRENT_LIMIT`` that fault (default 10 = 0.1 s).
     freeze_ticks : int
@@ -120,6 +124,8 @@ class SafetyLimits:
                                      f"{self.q_max[j]}, got {self.q_min[j]}")
         for name in ("max_gap", "max_latency", "freeze_volts"):
             v = getattr(self, name)
+            if v is None and name == "max_latency":
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
                 raise ParameterError(f"safety limit {name}: expected a positive number, got {v!r}")
@@ -270,6 +276,7 @@ class SafetySupervisor:
                                 "request",
                 "unexpected": "unexpected packet: reply to seq {1}, never sent",
                 "malformed": "malformed packet: {2}",
+                "old_version": "packet of another protocol version: {2}",
                 "retransmit": "missing reply to seq {1} ({2}); retransmitted"}[first[0]]
         raise self.trip(_LINK_FAULTS[first[0]], text.format(*first), events)
 
@@ -357,7 +364,8 @@ class SafetySupervisor:
         if status & STATUS_DEVICE_FAULT:
             raise self.trip("device", f"device reports a fault (status {status:#06x})")
         rtt = r.info.get("rtt") if isinstance(r.info, dict) else None
-        if rtt is not None and math.isfinite(rtt) and rtt > lim.max_latency:
+        if rtt is not None and lim.max_latency is not None and math.isfinite(rtt) \
+                and rtt > lim.max_latency:
             raise self.trip("stale", f"stale reply: round trip {rtt * 1e3:.2f} ms > "
                                      f"{lim.max_latency * 1e3:.2f} ms")
         q = counts_to_angle(counts, self.counts_per_rev)

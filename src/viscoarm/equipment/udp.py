@@ -14,15 +14,19 @@ import math
 import os
 import select
 import socket
+import struct
 import time
+import zlib
 from urllib.parse import urlsplit
 
 import numpy as np
 
 from ..errors import ParameterError
-from .packets import (CAP_LOCKSTEP, ERROR_NAMES, FLAG_Q0, FLAG_SEED, REP_ERROR, REP_HELLO,
-                      REP_STATE, REQ_ADVANCE, REQ_HELLO, REQ_READ, REQ_RESET, REQ_WRITE, U32_MAX,
-                      PacketError, Reply, Request, decode_reply, encode_request)
+from .packets import (CAP_AUTH, CAP_LOCKSTEP, ERR_AUTH, ERROR_NAMES, FLAG_Q0, FLAG_SEED,
+                      PACKET_SIZE, REP_ACK, REP_ERROR, REP_HELLO, REP_STATE, REQ_ADVANCE, REQ_HELLO,
+                      REQ_READ, REQ_RELEASE, REQ_RESET, REQ_WRITE, SESSION_TYPES, U32_MAX,
+                      AuthError, PacketError, Reply, Request, VersionError, decode_reply,
+                      encode_request, load_key, VERSION)
 from .protocol import Reading
 
 
@@ -132,6 +136,9 @@ class UdpEquipment:
         Expected counts per revolution; checked against the device's HELLO reply.
     spin : float
         Busy-wait stretch of the wall-clock pacing in :meth:`wait_until` [s].
+    key : bytes or str or Path, optional
+        Shared key, or the path of its key file (:func:`~viscoarm.equipment.packets.load_key`),
+        of a device that authenticates: every packet then carries a MAC and every reply must.
 
     Attributes
     ----------
@@ -148,8 +155,10 @@ class UdpEquipment:
     """
 
     def __init__(self, url: str, *, timeout: float = 0.004, retries: int = 1,
-                 slow_timeout: float = 2.0, counts_per_rev=None, spin: float = 1e-3):
+                 slow_timeout: float = 2.0, counts_per_rev=None, spin: float = 1e-3,
+                 key=None):
         host, port = parse_device_url(url)
+        self.key = key if key is None or isinstance(key, bytes) else load_key(key)
         for name, v in (("timeout", timeout), ("slow_timeout", slow_timeout)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"UdpEquipment {name}: expected a positive number [s], "
@@ -163,6 +172,8 @@ class UdpEquipment:
         self._consumed_upto = 0        # every seq <= this was answered or abandoned
         self._answered: set[int] = set()   # recent answered seqs (for duplicate detection)
         self._origin = None            # host perf_counter at the device's t = 0 (free-running)
+        self.session = 0               # id of the session the last RESET started
+        self._want_session = 0         # session a reply must name (0: any)
         try:
             infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
         except socket.gaierror as exc:
@@ -173,6 +184,20 @@ class UdpEquipment:
             self._sock.connect(addr)
             self._sock.setblocking(False)
             rep = self._transact(REQ_HELLO, timeout=slow_timeout, retries=max(retries, 2))
+        except DeviceError as exc:
+            self._sock.close()
+            if exc.code == ERR_AUTH:
+                need = "the device's key file (--key)" if self.key is None else "the same key"
+                raise ParameterError(f"device {url}: expected {need}, got a refusal: "
+                                     f"{ERROR_NAMES[ERR_AUTH]}") from None
+            raise
+        except LinkTimeout as exc:
+            old = [e for e in self.link_events if e[0] == "old_version"] or self._probe_v1()
+            self._sock.close()
+            if old:
+                raise ParameterError(f"device {url}: expected a device speaking protocol "
+                                     f"version {VERSION}, got {old[0][2]}") from None
+            raise exc
         except BaseException:
             self._sock.close()
             raise
@@ -183,6 +208,7 @@ class UdpEquipment:
         self.link_events.clear()       # retransmitted HELLOs while the device starts are harmless
         self.counts_per_rev = (int(rep.counts[0]), int(rep.counts[1]))
         self.lockstep = bool(rep.arg & CAP_LOCKSTEP)
+        self.authenticated = bool(rep.arg & CAP_AUTH)
         self.watchdog = float(rep.t)
         if counts_per_rev is not None \
                 and tuple(int(c) for c in counts_per_rev) != self.counts_per_rev:
@@ -193,6 +219,35 @@ class UdpEquipment:
         self.status = 0
 
     # ---- transport ----
+    def _probe_v1(self, timeout: float = 0.2) -> list:
+        """After an unanswered HELLO: ask in protocol version 1 (which a version 1 device answers
+        and a version 2 one refuses in version 1); ``[("old_version", None, detail)]`` if a
+        version 1 device answered, else []."""
+        body = struct.pack("<4sBBHIIdd", b"VARM", 1, REQ_HELLO, 0, U32_MAX, 0, 0.0, 0.0)
+        try:
+            self._sock.send(body + struct.pack("<I", zlib.crc32(body)))
+        except OSError:
+            return []
+        end = time.perf_counter() + timeout
+        while (left := end - time.perf_counter()) > 0:
+            r, _, _ = select.select([self._sock], [], [], left)
+            if not r:
+                break
+            try:
+                data = self._sock.recv(512)
+            except OSError:
+                return []
+            try:
+                decode_reply(data, self.key)
+            except VersionError as exc:
+                if exc.version == 1 and data[5] != REP_ERROR:
+                    return [("old_version", None, "a version 1 device (update its firmware to "
+                                                  "version 2: docs/PROTOCOL.md)")]
+            except PacketError:
+                pass
+        return []
+
+
     def _next_seq(self) -> int:
         self._seq = (self._seq + 1) & U32_MAX
         if self._seq == 0:          # 0 is never used; a wrap resets the bookkeeping
@@ -203,11 +258,31 @@ class UdpEquipment:
     def _classify(self, data: bytes, want: int | None) -> Reply | None:
         """Decode one received datagram; returns it if it answers ``want``, else logs it."""
         try:
-            rep = decode_reply(data)
+            rep = decode_reply(data, self.key)
+        except VersionError as exc:
+            self.link_events.append(("old_version", None, str(exc)))
+            return None
+        except AuthError as exc:
+            # an unauthenticated ERROR 10 can only make the host stop: accept it as a reason
+            if self.key is not None and len(data) == PACKET_SIZE:
+                try:
+                    rep = decode_reply(data)
+                except PacketError:
+                    rep = None
+                if rep is not None and rep.type == REP_ERROR and rep.arg == ERR_AUTH \
+                        and want is not None and rep.seq == want:
+                    return rep
+            self.link_events.append(("malformed", None, str(exc)))
+            return None
         except PacketError as exc:
             self.link_events.append(("malformed", None, str(exc)))
             return None
         if want is not None and rep.seq == want:
+            if self._want_session and rep.type in (REP_STATE, REP_ACK) \
+                    and rep.arg != self._want_session:
+                self.link_events.append(("unexpected", rep.seq, f"reply of another session "
+                                         f"({rep.arg:#010x}, expected {self._want_session:#010x})"))
+                return None
             return rep
         if rep.seq in self._answered:
             self.link_events.append(("duplicate", rep.seq, "reply to an answered request"))
@@ -253,9 +328,13 @@ class UdpEquipment:
         timeout = self.timeout if timeout is None else timeout
         retries = self.retries if retries is None else retries
         self._drain()
+        if typ in SESSION_TYPES:             # session requests carry its id
+            arg = self._want_session = self.session
+        else:
+            self._want_session = 0
         for attempt in range(retries + 1):
             seq = self._next_seq()
-            pkt = encode_request(Request(typ, seq, flags, arg, x0, x1))
+            pkt = encode_request(Request(typ, seq, flags, arg, x0, x1), self.key)
             t_send = time.perf_counter()
             try:
                 self._sock.send(pkt)
@@ -308,6 +387,7 @@ class UdpEquipment:
             flags, arg = flags | FLAG_SEED, int(seed)
         rep = self._transact(REQ_RESET, flags=flags, arg=arg, x0=x0, x1=x1,
                              timeout=self.slow_timeout)
+        self.session = rep.arg
         self._origin = time.perf_counter() - rep.t
         return self._reading(rep)
 
@@ -351,13 +431,24 @@ class UdpEquipment:
                 raise LinkError(f"device {self.url}: wait_until before reset")
             pace_until(self._origin + float(t), spin=self.spin)
 
+    def release(self) -> None:
+        """End the session: the device zeroes its outputs and is free for another host."""
+        if self._origin is not None:
+            self._transact(REQ_RELEASE, retries=2)
+            self._origin, self.session = None, 0
+
     def close(self) -> None:
-        """Command zero voltage (best effort) and close the socket; safe to call twice."""
+        """Command zero voltage, release the device (best effort each) and close the socket;
+        safe to call twice."""
         if self._sock.fileno() < 0:
             return
         try:
             if self._origin is not None:
                 self._transact(REQ_WRITE, x0=0.0, x1=0.0, retries=2)
+        except (LinkError, OSError):
+            pass
+        try:
+            self.release()
         except (LinkError, OSError):
             pass
         finally:

@@ -12,33 +12,66 @@ stored. Then publishes the outputs::
     DIR/datasets/*.csv        training datasets (+ JSON sidecars)
     DIR/models/*.npz          SVR model files (viscoarm.learning.save_model format)
     DIR/cache/                the stage cache (safe to delete: everything is recomputed)
+    DIR/.viscoarm-manifest.json  every file the study published, with its SHA-256
+    DIR/.viscoarm.lock        held while a study writes the folder
 
-Killed at any point, the folder never holds a ``results.json`` or ``report.html`` that looks
-complete and is not: both are removed before the outputs are republished and written
-atomically at the end (report first, results.json last). A stage that fails (an exception in
-its building blocks) is recorded with its error, the stages that need it are skipped, the
-others still run, and ``results.json`` says ``"complete": false``.
+Nothing lost: the study removes and replaces only files it wrote itself, those its manifest
+lists with the content it gave them. A file of yours in ``figures/``, ``runs/``, ``datasets/``
+or ``models/`` (or at the name of one of ours, with other content) is left as it is: a name
+the new study needs and that holds a file it did not write stops the study before anything is
+published (one line, exit code 2), a stale file of an earlier study that was changed since is
+kept. A folder written before manifests existed is adopted from the files its ``results.json``
+lists. A second study into a folder that another one is writing stops at once (the lock), with
+one line and nothing touched.
+
+The previous ``results.json`` and ``report.html`` stay in place until the new ones are complete:
+the new results are built and checked against their schema before anything is published, then
+the artefacts are published, then ``report.html`` and, last, ``results.json`` replace the old
+ones atomically. Killed or failing (an operating-system error on an output ends in one line,
+exit code 2) at any point before that, the folder keeps the last complete study's documents. A
+stage that fails (an exception in its building blocks) is recorded with its error, the stages
+that need it are skipped, the others still run, and ``results.json`` says
+``"complete": false``.
+
+A cache entry that is tampered with, truncated or malformed (:mod:`.cache`; also one whose
+tables do not build a valid results document on their own) is computed again, with a one-line
+warning naming the entry and the reason.
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import time
 import traceback
+import warnings
 from pathlib import Path
 
-from ..errors import ParameterError, ViscoarmError
-from ..fileio import atomic_write_json, atomic_write_text
-from .cache import StageCache, make_readable, publish
+from ..errors import OutputError, ParameterError, ViscoarmError
+from ..fileio import (MAX_JSON_BYTES, atomic_write_bytes, atomic_write_json, atomic_write_text,
+                      folder_lock, read_input_text)
+from .cache import StageCache, make_readable, publish, safe_artefact_path, sha256_file
 from .config import StudyConfig, make_config, stage_key
 from .stages import STAGES, StageContext
 
 RESULTS = "results.json"
 REPORT = "report.html"
 SCHEMA_FILE = "results.schema.json"
+MANIFEST = ".viscoarm-manifest.json"
+MANIFEST_FORMAT = "viscoarm-manifest"
 MANAGED = ("figures", "runs", "datasets", "models")
+#: The documents of a study, in the order they are written (results.json last).
+DOCS = (SCHEMA_FILE, REPORT, RESULTS)
+
+
+class StudyWarning(UserWarning):
+    """Something the study worked around (a damaged cache entry recomputed, a changed file
+    kept); the CLI prints it as one line ``viscoarm: warning: ...``."""
 
 
 class NullReporter:
-    """Progress sink that shows nothing (the API default)."""
+    """Progress sink that shows nothing but warnings (the API default: :class:`StudyWarning`
+    through :mod:`warnings`)."""
 
     def stage_start(self, stage, total):
         pass
@@ -48,6 +81,17 @@ class NullReporter:
 
     def stage_end(self, stage, record):
         pass
+
+    def warning(self, message: str) -> None:
+        warnings.warn(message, StudyWarning, stacklevel=3)
+
+
+def _warn(reporter, message: str) -> None:
+    fn = getattr(reporter, "warning", None)
+    if callable(fn):
+        fn(message)
+    else:
+        NullReporter().warning(message)
 
 
 def check_out_dir(out) -> Path:
@@ -110,6 +154,7 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
     reporter = reporter or NullReporter()
     cache = StageCache(out / "cache")
     traj = cfg.target_trajectory()
+    checked = {}                       # entries validated so far (the upstream of later ones)
     wanted = None
     if only is not None:
         wanted = set()
@@ -143,6 +188,13 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
         rec["key"] = key
         entry, why = cache.load(stage.id, key)
         if entry is not None:
+            problem = entry_problem(cfg, traj, entry)
+            if problem is not None:
+                entry, why = None, problem
+        if entry is None and why != "not cached":
+            _warn(reporter, f"cache entry {cache.folder(stage.id, key).name}: {why}; computing "
+                            f"the stage again")
+        if entry is not None:
             reporter.stage_start(stage, 1)
             reporter.stage_progress(stage, 1)
             rec.update(status="cached", compute_s=entry.compute_s)
@@ -159,7 +211,7 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
                         "datasets": ctx.datasets, "models": ctx.models}
                 entry = cache.commit(stage.id, key, _finite(data), time.perf_counter() - t0)
                 rec.update(status="computed", compute_s=entry.compute_s)
-            except KeyboardInterrupt:
+            except (KeyboardInterrupt, OutputError):    # an output cannot be written: stop
                 raise
             except Exception as exc:      # recorded, reported, the study goes on
                 msg = " ".join(str(exc).split()) or exc.__class__.__name__
@@ -167,7 +219,7 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
                 rec["traceback"] = traceback.format_exc(limit=6)
                 entry = None
         if entry is not None:
-            entries[stage.id] = entry
+            entries[stage.id] = checked[stage.id] = entry
         rec["wall_s"] = time.perf_counter() - t0
         records[stage.id] = rec
         reporter.stage_end(stage, rec)
@@ -179,26 +231,187 @@ def _finite(obj):
     return finite(obj)
 
 
-def _publish(out: Path, entries: dict) -> None:
-    """Link every artefact of the study into the output folder; drop stale managed files."""
-    keep = set()
+def _referenced_files(data: dict) -> list[str]:
+    """Every artefact a stage's data points to (figures, runs' CSV and JSON, datasets and
+    their sidecars, models)."""
+    files = []
+    for kind in ("figures", "runs", "datasets", "models"):
+        recs = data.get(kind, [] if kind == "figures" else {})
+        items = recs if kind == "figures" else list(recs.values()) if isinstance(recs, dict) \
+            else None
+        if items is None:
+            raise TypeError(f"{kind}: expected {'a list' if kind == 'figures' else 'an object'}")
+        for r in items:
+            f = r.get("file") if isinstance(r, dict) else None
+            if not isinstance(f, str):
+                raise TypeError(f"{kind} record without a file name")
+            if kind == "runs":
+                files += [f + ".csv", f + ".json"]
+            elif kind == "datasets":
+                files += [f, f.rsplit(".", 1)[0] + ".json"]
+            else:
+                files.append(f)
+    return files
+
+
+def entry_problem(cfg: StudyConfig, traj, entry) -> str | None:
+    """Why a cached entry whose hashes check cannot be used, or None: every file its data
+    refers to must be one of its checked artefacts, and its tables alone must build a results
+    document valid against the schema and a report page (so a malformed entry is recomputed
+    instead of failing the study after a long run, or on every rerun)."""
+    from .html import render
+    from .results import build_results
+    from .schema import SCHEMA, validate
+    try:
+        arts = set(entry.artefacts)
+        for f in _referenced_files(entry.data):
+            if safe_artefact_path(f) is None or f not in arts:
+                return f"malformed entry: it refers to {f[:80]!r}, not one of its checked files"
+        res = build_results(cfg, traj, {entry.stage: entry}, [], 0.0)
+        errors = validate(res, SCHEMA)
+        if errors:
+            return f"malformed entry: {errors[0][:160]}"
+        render(res, entry.folder)
+    except Exception as exc:     # noqa: BLE001  (whatever the data makes the builders raise)
+        return f"malformed entry ({exc.__class__.__name__}: {' '.join(str(exc).split())[:120]})"
+    return None
+
+
+# ------------------------------------------------------------------------------ publication
+def _read_manifest(out: Path, reporter) -> dict:
+    """``{relative path: [sha256, ...]}`` of the files earlier studies published here (a folder
+    without a manifest: the files its results.json lists, adopted with their present content)."""
+    path = out / MANIFEST
+    if os.path.lexists(path):
+        try:
+            info = json.loads(read_input_text(path, what="manifest", kind="JSON",
+                                              max_bytes=MAX_JSON_BYTES))
+            files = info["files"] if info.get("format") == MANIFEST_FORMAT else None
+            if isinstance(files, dict) and all(
+                    isinstance(k, str) and isinstance(v, list)
+                    and all(isinstance(x, str) for x in v) for k, v in files.items()):
+                return files
+        except (ViscoarmError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
+            pass
+        _warn(reporter, f"{path}: unreadable manifest; the files it listed are treated as "
+                        f"yours (kept, never replaced)")
+        return {}
+    return _legacy_manifest(out)
+
+
+def _legacy_manifest(out: Path) -> dict:
+    res_path = out / RESULTS
+    try:
+        res = json.loads(read_input_text(res_path, what="results", kind="JSON",
+                                         max_bytes=MAX_JSON_BYTES))
+    except (ViscoarmError, ValueError, RecursionError):
+        return {}
+    if not isinstance(res, dict) or res.get("format") != "viscoarm-results":
+        return {}
+    rels = [RESULTS, REPORT, SCHEMA_FILE]
+    try:
+        rels += [f["file"] for f in res.get("figures", [])]
+        rels += [r["file"] + ext for r in res.get("runs", []) for ext in (".csv", ".json")]
+        for d in res.get("datasets", []):
+            rels += [d["file"], d["file"].rsplit(".", 1)[0] + ".json"]
+        rels += [m["file"] for m in (res.get("feedforward") or {}).get("models", [])]
+    except (TypeError, KeyError, AttributeError):
+        return {}
+    files = {}
+    for rel in rels:
+        p = out / rel
+        if isinstance(rel, str) and (rel in (RESULTS, REPORT, SCHEMA_FILE)
+                                     or safe_published_path(rel)) and p.is_file():
+            files[rel] = [sha256_file(p)]
+    return files
+
+
+def safe_published_path(rel: str) -> bool:
+    """A path the study may publish: under :data:`MANAGED` (a run's stage folder included)."""
+    return safe_artefact_path(rel) is not None
+
+
+def _plan(out: Path, entries: dict) -> dict:
+    """``{relative destination: source path}`` of every artefact of the study."""
+    plan = {}
     for sid, e in entries.items():
         for rel in e.artefacts:
-            top = rel.split("/", 1)[0]
-            if top == "runs":
-                dst = out / "runs" / sid / rel.split("/", 1)[1]
-            else:
-                dst = out / rel
-            publish(e.path(rel), dst)
-            keep.add(dst.resolve())
-    for sub in MANAGED:
-        root = out / sub
-        if not root.is_dir():
+            top, rest = rel.split("/", 1)
+            dst = f"runs/{sid}/{rest}" if top == "runs" else rel
+            plan[dst] = e.path(rel)
+    return plan
+
+
+def _ours(out: Path, rel: str, old: dict, src=None) -> bool:
+    """True if the file at ``out/rel`` may be replaced: absent, written by an earlier study
+    (its content is one the manifest recorded), or already the same content as ``src``."""
+    p = out / rel
+    if not os.path.lexists(p):
+        return True
+    if os.path.islink(p) or not p.is_file():
+        return False
+    if src is not None:
+        try:
+            if os.path.samefile(src, p):
+                return True
+        except OSError:
+            pass
+    digest = sha256_file(p)
+    return digest in old.get(rel, ()) or (src is not None and digest == sha256_file(src))
+
+
+def _publish(out: Path, entries: dict, make_docs, reporter) -> None:
+    """Publish the study into ``out`` (module docstring): refuse before anything is written if a
+    name we need holds a file we did not write; record the intent in the manifest; link every
+    artefact; remove the stale files of earlier studies that are still as they wrote them; write
+    the documents ``make_docs()`` returns (``{name: bytes}`` in order, results.json last, built
+    once the artefacts are in place); write the final manifest."""
+    old = _read_manifest(out, reporter)
+    plan = _plan(out, entries)
+    foreign = [rel for rel, src in plan.items() if not _ours(out, rel, old, src)]
+    foreign += [name for name in DOCS if not _ours(out, name, old)]
+    if foreign:
+        raise OutputError(f"--out {out}: expected names this study may write (free, or files an "
+                          f"earlier study wrote there), got {len(foreign)} file(s) it did not "
+                          f"write, first {foreign[0]!r}; move them or choose another folder "
+                          f"(nothing was published)")
+    new = {rel: [sha256_file(src)] for rel, src in plan.items()}
+    intent = {rel: sorted(set(old.get(rel, [])) | set(new.get(rel, [])))
+              for rel in set(old) | set(new)}
+    atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": intent},
+                      what="--out")
+    for rel, src in plan.items():
+        publish(src, out / rel)
+    for rel in sorted(set(old) - set(new) - set(DOCS)):
+        p = out / rel
+        if not (safe_published_path(rel) and os.path.lexists(p)):
             continue
-        for p in root.rglob("*"):
-            if p.is_file() and p.suffix in (".csv", ".json", ".png", ".npz", ".tmp") \
-                    and p.resolve() not in keep:
+        if _ours(out, rel, old):
+            try:
                 p.unlink()
+            except OSError as exc:
+                raise OutputError(f"--out: expected to remove the stale {str(p)!r}, got "
+                                  f"{exc.__class__.__name__}: {exc.strerror or exc}") from None
+            _prune_empty(p.parent, out)
+        else:
+            _warn(reporter, f"kept {p}: an earlier study wrote it, it was changed since")
+    for name, data in make_docs().items():          # results.json is last
+        atomic_write_bytes(out / name, data, what="--out")
+        make_readable(out / name)
+        new[name] = [hashlib.sha256(data).hexdigest()]
+    atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": new},
+                      what="--out")
+
+
+def _prune_empty(folder: Path, out: Path) -> None:
+    """Remove ``folder`` and its parents up to (not including) the managed roots, while empty."""
+    roots = {out / m for m in MANAGED}
+    while folder not in roots and out in folder.parents:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        folder = folder.parent
 
 
 def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
@@ -262,31 +475,32 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
                       integrator=integrator)
     if cfg.scheduler is not None:
         check_scheduler(cfg.scheduler)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"--out: expected a folder that can be created, got {str(out)!r} "
-                             f"({exc.__class__.__name__}: {exc.strerror or exc})")
-    entries, records = run_stages(cfg, out, reporter=reporter, only=only)
-    for name in (RESULTS, REPORT):          # nothing complete-looking while republishing
-        p = out / name
-        if p.exists():
-            p.unlink()
-    _publish(out, entries)
-    traj = cfg.target_trajectory()
-    public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
-    results = build_results(cfg, traj, entries, public_records, time.perf_counter() - t_start)
-    errors = validate(results, SCHEMA)
-    if errors:      # our own bug: never write a results.json that breaks its schema
-        raise ViscoarmError("results.json: expected a document valid against its schema, got "
-                            f"{len(errors)} error(s), first: {errors[0]}")
-    atomic_write_json(out / SCHEMA_FILE, SCHEMA)
-    for r in records:                        # tracebacks of failed stages, for debugging
-        if "traceback" in r:
-            atomic_write_text(out / "cache" / "errors" / f"{r['id']}.txt", r["traceback"])
-    results["wall_time_s"] = results["timings"]["total_wall_s"] = time.perf_counter() - t_start
-    atomic_write_text(out / REPORT, render(results, out))
-    atomic_write_json(out / RESULTS, results)
-    for name in (SCHEMA_FILE, REPORT, RESULTS):
-        make_readable(out / name)
+    reporter = reporter or NullReporter()
+    with folder_lock(out, "--out"):          # a second study into this folder stops here
+        entries, records = run_stages(cfg, out, reporter=reporter, only=only)
+        traj = cfg.target_trajectory()
+        public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
+        results = build_results(cfg, traj, entries, public_records,
+                                time.perf_counter() - t_start)
+        errors = validate(results, SCHEMA)
+        if errors:      # our own bug: never write a results.json that breaks its schema
+            raise ViscoarmError("results.json: expected a document valid against its schema, "
+                                f"got {len(errors)} error(s), first: {errors[0]}")
+        for r in records:                        # tracebacks of failed stages, for debugging
+            if "traceback" in r:
+                atomic_write_text(out / "cache" / "errors" / f"{r['id']}.txt", r["traceback"],
+                                  what="--out")
+
+        def documents() -> dict:
+            results["wall_time_s"] = results["timings"]["total_wall_s"] = \
+                time.perf_counter() - t_start
+            return {SCHEMA_FILE: _json_bytes(SCHEMA), REPORT: render(results, out).encode(),
+                    RESULTS: _json_bytes(results)}
+
+        _publish(out, entries, documents, reporter)
     return results
+
+
+def _json_bytes(obj) -> bytes:
+    from ..fileio import jsonable
+    return (json.dumps(obj, indent=2, default=jsonable) + "\n").encode()

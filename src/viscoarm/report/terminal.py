@@ -36,6 +36,11 @@ class RichReporter:
         if t is not None:
             self.progress.update(t, completed=done)
 
+    def warning(self, message: str) -> None:
+        """One line ``viscoarm: warning: ...`` (above the progress bars)."""
+        self.console.print(f"viscoarm: warning: {' '.join(str(message).split())}",
+                           highlight=False, markup=False, soft_wrap=True)
+
     def stage_end(self, stage, rec):
         t = self.tasks.get(stage.id)
         status = rec["status"] + (f" ({rec['error']})" if rec.get("error") else "")
