@@ -25,6 +25,7 @@ import functools
 import hashlib
 import importlib
 import io
+import itertools
 import json
 import math
 import os
@@ -1313,6 +1314,9 @@ _REQUEST = st.one_of(
               st.sampled_from([("127.0.0.1", 5000), ("127.0.0.1", 5001)])))
 
 
+_NEWCOMERS = itertools.count()
+
+
 @settings(max_examples=40, deadline=None)
 @given(ops=st.lists(_REQUEST, min_size=1, max_size=25))
 def test_malformed_packets_never_crash_the_device_loop(device, ops):
@@ -1335,7 +1339,7 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
     hello = device.handle(udp.encode_request(udp.Request(udp.REQ_HELLO, 1)), ("127.0.0.1", 5000))
     assert hello is not None and hello.type == udp.REP_HELLO
     time.sleep(device.watchdog)        # whoever owns it now has been silent for its watchdog
-    newcomer = ("127.0.0.1", 5002)
+    newcomer = ("127.0.0.1", 6000 + next(_NEWCOMERS))       # a socket never seen before
     reset = device.handle(udp.encode_request(udp.Request(udp.REQ_RESET, 2)), newcomer)
     assert reset is not None and reset.type == udp.REP_STATE
 

@@ -160,7 +160,15 @@ def test_changed_deleted_or_truncated_cache_files_are_recomputed(quick_study, st
     entry.unlink()
     (hand,) = cache.glob("hand_path-*/entry.json")
     hand.write_text(hand.read_text()[:100])
-    res = reproduce(out, quick=True)
+    from viscoarm.report.reproduce import StudyWarning
+    with pytest.warns(StudyWarning) as warned:
+        res = reproduce(out, quick=True)
+    said = [str(w.message) for w in warned]
+    assert any(m.startswith("cache entry c_sweep-") and "changed runs/svr_C1.csv" in m
+               for m in said), said
+    assert any(m.startswith("cache entry hand_path-") and "unreadable entry.json" in m
+               for m in said), said
+    assert not any("operator" in m for m in said)          # a missing entry is no warning
     status = {s["id"]: s["status"] for s in res["stages"]}
     assert status.pop("c_sweep") == "computed"
     assert status.pop("operator") == "computed"
