@@ -52,7 +52,7 @@ import numpy as np
 
 from ..equipment.protocol import counts_to_angle
 from ..equipment.supervisor import SafetyLimits, SafetySupervisor
-from ..equipment.udp import LinkError, UdpEquipment, pace_until
+from ..equipment.udp import LinkError, LinkTimeout, UdpEquipment, pace_until
 from ..errors import ParameterError, SafetyFault
 from .recorder import Recorder, run_meta
 from .run import Run
@@ -119,6 +119,8 @@ class LinkReport:
         The link holds the period with margin (always True for a lockstep device).
     stale_limit : float or None
         Stale-reply limit set from the measurement [s] (None: none, a lockstep device).
+    lost : int
+        Exchanges without a reply within the client's timeout and retransmission.
     """
 
     url: str
@@ -130,6 +132,7 @@ class LinkReport:
     lockstep: bool
     ok: bool
     stale_limit: float | None
+    lost: int = 0
 
     @property
     def needed(self) -> float:
@@ -137,8 +140,9 @@ class LinkReport:
         return LINK_BUDGET * self.period / 2.0
 
     def measured(self) -> str:
+        lost = f" ({self.lost} without a reply)" if self.lost else ""
         return (f"{self.n} round trips p50 {self.p50 * 1e3:.2f} ms, p99 {self.p99 * 1e3:.2f} ms, "
-                f"max {self.max * 1e3:.2f} ms")
+                f"max {self.max * 1e3:.2f} ms{lost}")
 
     def line(self) -> str:
         """One line for the user (stdout)."""
@@ -162,7 +166,7 @@ class LinkReport:
         return {"url": self.url, "n": self.n, "rtt_p50_s": self.p50, "rtt_p99_s": self.p99,
                 "rtt_max_s": self.max, "period_s": self.period, "lockstep": self.lockstep,
                 "ok": self.ok, "stale_limit_s": self.stale_limit,
-                "needed_p99_s": self.needed}
+                "needed_p99_s": self.needed, "lost": self.lost}
 
 
 def stale_limit_from(rtt_max: float, period: float) -> float:
@@ -172,10 +176,12 @@ def stale_limit_from(rtt_max: float, period: float) -> float:
 
 
 def preflight(dev, period: float, *, q0, seed=None, n: int = PREFLIGHT_EXCHANGES,
-              clock=time.perf_counter, sleep=time.sleep) -> LinkReport:
+              clock=time.perf_counter, sleep=time.sleep, spin: float = 1e-3) -> LinkReport:
     """Measure the link to ``dev`` before a run: RESET at ``q0`` (outputs zero), then ``n`` READ
     round trips, each started a quarter period after the previous one (back to back for a
-    lockstep device); nothing is written.
+    lockstep device); nothing is written. An exchange without a reply counts with the time it
+    took to give up; the measurement stops early once four exchanges exceeded the budget (the
+    99th percentile of the full count would then exceed it too).
 
     Parameters
     ----------
@@ -190,7 +196,9 @@ def preflight(dev, period: float, *, q0, seed=None, n: int = PREFLIGHT_EXCHANGES
     n : int
         Round trips timed (>= 10).
     clock, sleep : callable
-        Pacing of the exchanges (wall clock).
+        Pacing of the exchanges (wall clock; tests give a :class:`SimulatedClock`).
+    spin : float
+        Busy-wait stretch of the pacing [s] (0 with a simulated clock).
 
     Returns
     -------
@@ -202,24 +210,35 @@ def preflight(dev, period: float, *, q0, seed=None, n: int = PREFLIGHT_EXCHANGES
         The device did not answer (the caller turns it into a one-line error).
     """
     dev.reset(q0=q0, seed=seed)
-    rtts = np.empty(n)
+    rtts = []
+    lost = 0
+    budget = LINK_BUDGET * period / 2.0
     gap = 0.0 if dev.lockstep else period / 4.0
     t_next = clock()
-    for i in range(n):
+    for _ in range(n):
         if gap:
-            pace_until(t_next, clock=clock, sleep=sleep)
-            t_next += gap
+            pace_until(t_next, spin=spin, clock=clock, sleep=sleep)
+            t_next = max(t_next + gap, clock())
         t_send = clock()
-        dev.read()                 # a retransmission counts with the time it cost
-        rtts[i] = clock() - t_send
+        try:
+            dev.read()             # a retransmission counts with the time it cost
+        except LinkTimeout:
+            lost += 1              # measured as the time it took to give up
+        rtts.append(clock() - t_send)
+        if not dev.lockstep and sum(r > budget for r in rtts) >= 4:
+            break                  # four exchanges beyond the budget: p99 of 256 is too
     dev.pop_link_events()          # the run starts with a clean slate of link events
+    rtts = np.asarray(rtts)
     p50, p99, worst = (float(x) for x in (np.percentile(rtts, 50), np.percentile(rtts, 99),
                                           np.max(rtts)))
     if dev.lockstep:
-        return LinkReport(dev.url, n, p50, p99, worst, period, True, True, None)
-    ok = bool(p99 <= LINK_BUDGET * period / 2.0)
-    return LinkReport(dev.url, n, p50, p99, worst, period, False, ok,
-                      stale_limit_from(worst, period))
+        if lost:
+            raise LinkTimeout(f"device {dev.url}: {lost} of {len(rtts)} pre-flight READs "
+                              f"unanswered")
+        return LinkReport(dev.url, len(rtts), p50, p99, worst, period, True, True, None, 0)
+    ok = bool(p99 <= budget and lost == 0 and len(rtts) == n)
+    return LinkReport(dev.url, len(rtts), p50, p99, worst, period, False, ok,
+                      stale_limit_from(worst, period), lost)
 
 
 def set_rt_priority(priority: int | None):
