@@ -21,6 +21,7 @@ def _module_constants(params: Params) -> list[dict]:
     from ..studies import operator as operator_study
     from ..human import library, scaling
     from ..learning import dataset, train
+    from ..dynamics import validation
 
     traj_defaults = {k: v.default for k, v in
                      inspect.signature(trajectories.default_trajectory).parameters.items()
@@ -78,6 +79,11 @@ def _module_constants(params: Params) -> list[dict]:
          "viscoarm.studies.operator.UNSTABLE_RMSE",
          "A run of the operator study counts as unstable above this RMSE, or when more than 5 % "
          "of its commands sit at the DA limit (analysis threshold, not a paper value)."),
+        ("simulation.max_steps_per_second", validation.MAX_STEPS_PER_SECOND, "1/s",
+         "viscoarm.dynamics.validation.MAX_STEPS_PER_SECOND",
+         "Parameter sets whose integration needs more internal steps per simulated second are "
+         "refused (a tiny max_step or mode_step_factor, or many stiff modes, would never "
+         "finish); the shipped presets need 1e3 to 1.2e6."),
         ("study.test_seed", "1000 + training seed", "-", "viscoarm.studies.paper_tables",
          "Test runs use a sensor-noise seed different from their training run's; the paper's "
          "experiments each have their own measurement noise."),
