@@ -25,7 +25,6 @@ so a test that returns shows neither was read; an alarm turns a hang into a fail
 """
 from __future__ import annotations
 
-import contextlib
 import errno
 import hashlib
 import io
@@ -50,7 +49,7 @@ from viscoarm.equipment.faults import parse_fault
 from viscoarm.equipment.protocol import STATUS_DA_SATURATED
 from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.equipment.udp import DeviceError, UdpEquipment
-from viscoarm.errors import InputFileError, OutputError, ParameterError, ViscoarmError
+from viscoarm.errors import InputFileError, OutputError, ParameterError
 from viscoarm.fileio import folder_lock
 from viscoarm.params import load_params
 

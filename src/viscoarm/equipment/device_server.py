@@ -56,7 +56,7 @@ from .packets import (CAP_AUTH, CAP_LOCKSTEP, ERR_AUTH, ERR_BAD_VALUE, ERR_DEVIC
                       ERR_NOT_OWNER, ERR_NOT_RESET, ERR_REPLAY, ERR_SESSION, ERR_UNSUPPORTED,
                       ERR_VERSION, FLAG_Q0, FLAG_SEED, I32_MAX, I32_MIN, KNOWN_FLAGS, REP_ACK,
                       REP_ERROR, REP_HELLO, REP_STATE, REQ_ADVANCE, REQ_HELLO, REQ_READ,
-                      REQ_RELEASE, REQ_RESET, REQ_WRITE, SESSION_TYPES, AuthError, PacketError,
+                      REQ_RELEASE, REQ_RESET, REQ_WRITE, AuthError, PacketError,
                       Reply, VersionError, decode_request, encode_reply, peek_seq)
 from .protocol import STATUS_DA_SATURATED, STATUS_NOT_HOMED, STATUS_WATCHDOG
 from .udp import is_loopback

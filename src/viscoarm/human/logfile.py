@@ -45,8 +45,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputFileError
-from ..fileio import (MAX_JSON_BYTES, atomic_write_text, is_existing_file, read_input_text,
-                      require_file)
+from ..fileio import (MAX_JSON_BYTES, atomic_write_text, check_output_path, is_existing_file,
+                      read_input_text, require_file)
 
 COLUMNS = ("t", "dq1", "dq2", "dqd1", "dqd2", "dqdd1", "dqdd2", "dtau1", "dtau2")
 FORMAT = "viscoarm-perturbation-log"
@@ -115,8 +115,11 @@ class PerturbationLog:
         path = Path(path)
         data = np.column_stack([self.t, self.dq, self.dqd, self.dqdd, self.dtau])
         lines = [",".join(COLUMNS)] + [",".join(repr(float(v)) for v in row) for row in data]
-        atomic_write_text(path, "\n".join(lines) + "\n")
-        atomic_write_text(sidecar_path(path), json.dumps(self.sidecar(), indent=1) + "\n")
+        for p in (path, sidecar_path(path)):       # both refused, or both written
+            check_output_path(p, "perturbation log")
+        atomic_write_text(path, "\n".join(lines) + "\n", what="perturbation log")
+        atomic_write_text(sidecar_path(path), json.dumps(self.sidecar(), indent=1) + "\n",
+                          what="perturbation log")
         return path
 
     @classmethod

@@ -28,8 +28,8 @@ from scipy.signal import lfilter
 
 from ..control.velocity import rc_coefficient
 from ..errors import InputFileError, ParameterError
-from ..fileio import (MAX_JSON_BYTES, atomic_write_text, is_existing_file, jsonable,
-                      read_input_text, require_file)
+from ..fileio import (MAX_JSON_BYTES, atomic_write_text, check_output_path, is_existing_file,
+                      jsonable, read_input_text, require_file)
 from .features import STATE_COLUMNS
 
 #: Columns of a dataset CSV file, in the order they are written.
@@ -374,8 +374,11 @@ def save_dataset(ds: Dataset, path) -> Path:
     buf = io.StringIO()
     np.savetxt(buf, ds.table(), fmt="%.17g", delimiter=",", header=",".join(CSV_COLUMNS),
                comments="")
-    atomic_write_text(path, buf.getvalue(), make_parents=False)
-    atomic_write_text(sidecar_path(path), side_text + "\n", make_parents=False)
+    for p in (path, sidecar_path(path)):       # both refused, or both written
+        check_output_path(p, "dataset file")
+    atomic_write_text(path, buf.getvalue(), make_parents=False, what="dataset file")
+    atomic_write_text(sidecar_path(path), side_text + "\n", make_parents=False,
+                      what="dataset file")
     return path
 
 

@@ -401,6 +401,7 @@ def _publish(out: Path, entries: dict, make_docs, reporter) -> None:
         new[name] = [hashlib.sha256(data).hexdigest()]
     atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": new},
                       what="--out")
+    make_readable(out / MANIFEST)
 
 
 def _prune_empty(folder: Path, out: Path) -> None:

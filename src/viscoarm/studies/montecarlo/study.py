@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import ParameterError
-from ...fileio import atomic_write_json, atomic_write_text
+from ...fileio import atomic_write_json, atomic_write_text, check_output_path
 from ...loop.fused import OUTCOMES, ControllerPack, fast_run_many, pack_controller
 from ...dynamics.validation import check_arm
 from ...params import Params, load_params
@@ -171,10 +171,13 @@ class MonteCarloResult:
             rows = self.runs()
             keys = list(rows[0]) if rows else ["index"]
             lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-            atomic_write_text(path, "\n".join(lines) + "\n")
-            atomic_write_json(path.with_suffix(".summary.json"), self.summary())
+            for p in (path, path.with_suffix(".summary.json")):    # both refused, or both
+                check_output_path(p, "--out")
+            atomic_write_text(path, "\n".join(lines) + "\n", what="--out")
+            atomic_write_json(path.with_suffix(".summary.json"), self.summary(), what="--out")
         elif path.suffix == ".json":
-            atomic_write_json(path, {"summary": self.summary(), "runs": self.runs()})
+            atomic_write_json(path, {"summary": self.summary(), "runs": self.runs()},
+                              what="--out")
         else:
             raise ParameterError(f"--out: expected a .json or .csv file name, got {str(path)!r}")
         return path
