@@ -754,10 +754,10 @@ class ScriptedLink:
 
 
 @pytest.mark.parametrize("rtts, ok, limit", [
-    ([1e-4], True, 2e-3),                          # fast link: the lower bound, 0.2 periods
-    ([1e-4] * 250 + [1.2e-3] * 6, True, 3.6e-3),    # rare spikes: 3 x the worst
+    ([1e-4], True, 3e-3),                          # fast link: the lower bound, 0.3 periods
+    ([1e-4] * 250 + [1.5e-3] * 6, True, 4.5e-3),    # rare spikes: 3 x the worst
     ([1e-4] * 200 + [3e-3] * 56, False, None),      # p99 beyond 2.5 ms: refused
-    ([2e-3] * 255 + [8e-3], True, 5e-3)])           # one huge spike: the upper bound
+    ([2e-3] * 255 + [8e-3], True, 6e-3)])           # one huge spike: the upper bound
 def test_preflight_decides_from_the_measurement(rtts, ok, limit):
     from viscoarm.loop.realtime import SimulatedClock, preflight
     clock = SimulatedClock()

@@ -196,8 +196,9 @@ def test_timing_stats_by_hand():
 @pytest.fixture(scope="module")
 def device_sim():
     """``viscoarm device-sim`` on a free loopback port (wall clock, like hardware)."""
+    rt = ["--rt-priority", str(RT_PRIORITY)] if RT_PRIORITY else []
     proc = subprocess.Popen([sys.executable, "-c", "from viscoarm.cli.main import main; main()",
-                             "device-sim", "--port", "0", "--seed", "7"],
+                             "device-sim", "--port", "0", "--seed", "7", *rt],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
@@ -218,11 +219,25 @@ def on_device_or_skip(*args, **kw):
     with other jobs) cannot hold the period: wall-clock behaviour is not what these tests are
     about when the host is loaded (its refusal is tested with a scripted link below)."""
     try:
-        return run_on_device(*args, **kw)
+        return run_on_device(*args, rt_priority=RT_PRIORITY, **kw)
     except ParameterError as exc:
         if "hold the" not in str(exc):
             raise
         pytest.skip(f"host too loaded for a wall-clock real-time run: {exc}")
+
+
+def _rt_priority():
+    """50 where this process may use SCHED_FIFO (root), else None: a real-time priority on both
+    ends is what lets a loaded machine hold the period."""
+    from viscoarm.loop.realtime import set_rt_priority
+    try:
+        set_rt_priority(50)()
+        return 50
+    except ParameterError:
+        return None
+
+
+RT_PRIORITY = _rt_priority()
 
 
 def relaxed():

@@ -90,11 +90,14 @@ def _log_path(log_path, out_path, say) -> Path:
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
 @click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
               help="Shared key file of a device that authenticates (with --realtime).")
+@click.option("--rt-priority", type=click.IntRange(1, 99), default=None,
+              help="With --realtime: run the pre-flight and the loop under SCHED_FIFO at this "
+                   "priority (Linux, root or CAP_SYS_NICE).")
 @click.option("--log", "log_path", default=None,
               help="Crash-safe tick log for --realtime, a new file (default OUT.ticks.jsonl or "
                    "run.ticks.jsonl, numbered run-2.ticks.jsonl, ... when taken).")
 def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, modes, integrator,
-            out, as_json, realtime, device, key_path, log_path):
+            out, as_json, realtime, device, key_path, rt_priority, log_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
 
     Prints {"rmse": [link1, link2], ...} in rad with --json.
@@ -130,11 +133,13 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, seed, mode
         say = None if as_json else (lambda line: click.echo(f"viscoarm run: {line}"))
         lp = _log_path(log_path, out_path, say)
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed,
-                            report=say, key=key)
+                            report=say, key=key, rt_priority=rt_priority)
     else:
-        if key_path is not None or log_path is not None:
-            raise ParameterError(f"{'--key' if key_path is not None else '--log'}: expected only "
-                                 f"with --realtime --device, got it without")
+        given = [n for n, v in (("--key", key_path), ("--log", log_path),
+                                ("--rt-priority", rt_priority)) if v is not None]
+        if given:
+            raise ParameterError(f"{given[0]}: expected only with --realtime --device, got it "
+                                 f"without")
         from ..loop.engine import SimulationBlowUp, simulate
         integrator = integrator or params.equipment.integrator
         try:

@@ -28,8 +28,9 @@ loop paces them, and refuses to start (one line: what was measured, what the per
 the 99th percentile of a tick's two exchanges exceeds :data:`LINK_BUDGET` of the period. The
 stale-reply limit of the supervisor is then set from the measurement:
 :data:`STALE_FACTOR` times the worst round trip seen, kept within :data:`STALE_BOUNDS` of the
-period (2 to 5 ms at 100 Hz), instead of a fixed number that the scheduling jitter of an
-ordinary operating system exceeds at random ticks. A lockstep device (simulated time) is driven
+period (3 to 6 ms at 100 Hz), instead of a fixed number that the scheduling jitter of an
+ordinary operating system exceeds at random ticks; the client's reply timeout follows it (a
+reply within the limit is not retransmitted). A lockstep device (simulated time) is driven
 in its own time: the loop's clock is a :class:`SimulatedClock` (pacing, lateness and deadlines
 do not depend on the machine's speed), replies are waited for as long as the slow requests'
 timeout (nothing runs on the device meanwhile) and no round-trip limit applies.
@@ -69,10 +70,11 @@ LINK_BUDGET = 0.5
 #: Stale-reply limit = STALE_FACTOR x the worst pre-flight round trip (assumed: the worst of a
 #: few hundred exchanges, with room for the rarer spikes of a longer run) ...
 STALE_FACTOR = 3.0
-#: ... kept within these fractions of the period (assumed: below a fifth of a period the limit
-#: would trip on ordinary scheduling jitter; a reply older than half a period is stale whatever
-#: the link).
-STALE_BOUNDS = (0.2, 0.5)
+#: ... kept within these fractions of the period (assumed: below 0.3 of a period the limit trips
+#: on the scheduling spikes of an ordinary operating system that a few hundred exchanges do not
+#: show (2.3 ms seen under SCHED_FIFO on a loaded 2-core host, 3.5-5 ms without it); a reply
+#: later than 0.6 of a period leaves too little of the tick for the command).
+STALE_BOUNDS = (0.3, 0.6)
 
 
 class SimulatedClock:
@@ -160,7 +162,8 @@ class LinkReport:
         return (f"device {self.url}: expected a link and machine that hold the "
                 f"{self.period * 1e3:.1f} ms period with margin (p99 round trip <= "
                 f"{self.needed * 1e3:.2f} ms, {LINK_BUDGET:g} of the period for a tick's two "
-                f"exchanges), got {self.measured()}; nothing was written to the device")
+                f"exchanges), got {self.measured()}; nothing was written to the device (a "
+                f"loaded host: try --rt-priority on both ends, docs/SAFETY.md)")
 
     def to_dict(self) -> dict:
         return {"url": self.url, "n": self.n, "rtt_p50_s": self.p50, "rtt_p99_s": self.p99,
@@ -619,9 +622,11 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
     except LinkError as exc:
         detail = str(exc).split(": ", 1)[-1]          # drop the repeated "device URL: "
         raise ParameterError(f"device {url}: expected a device answering HELLO, got: {detail}")
+    restore_priority = lambda: None      # noqa: E731
     try:
         if dev.lockstep:             # nothing runs on the device while the host waits
             dev.timeout = max(dev.timeout, dev.slow_timeout)
+        restore_priority = set_rt_priority(rt_priority)    # the pre-flight measures it too
         try:
             link = preflight(dev, dt, q0=np.asarray(traj.q[0], float), seed=seed)
         except LinkError as exc:
@@ -634,6 +639,8 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
         if limits is None:
             lim = SafetyLimits.from_params(params) if params is not None else SafetyLimits()
             lim = dataclasses.replace(lim, max_latency=link.stale_limit)
+            if link.stale_limit is not None:      # a reply within the limit is not resent
+                dev.timeout = max(dev.timeout, link.stale_limit)
         else:
             lim = limits
         clock = SimulatedClock() if dev.lockstep else time.perf_counter
@@ -647,4 +654,5 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
                             rt_priority=rt_priority, clock=clock, sleep=sleep,
                             spin=0.0 if dev.lockstep else 1e-3)
     finally:
+        restore_priority()
         dev.close()
