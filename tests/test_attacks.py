@@ -211,7 +211,8 @@ def test_an_existing_tick_log_is_never_replaced(tmp_path):
 # ============================================================ 2. reproduce keeps the user's files
 @pytest.mark.reproduce
 def test_reproduce_keeps_the_users_files_and_removes_only_its_own(tmp_path, capsys):
-    from viscoarm.report.reproduce import MANIFEST, reproduce
+    from viscoarm.report.publication import MANIFEST
+    from viscoarm.report.reproduce import reproduce
     out = tmp_path / "study"
     mine = {"models/my_model.npz": b"a model I trained last week",
             "datasets/lab_data.csv": b"t,q\n0,1\n", "runs/my_run.csv": b"t\n0\n",
@@ -312,6 +313,7 @@ def test_ten_million_rows_are_refused_before_parsing(tmp_path, capsys, monkeypat
 
 def test_a_file_that_grows_while_read_is_refused(tmp_path, monkeypatch):
     from viscoarm import fileio
+    from viscoarm.fileio import inputs
     f = tmp_path / "f.csv"
     f.write_bytes(b"x" * 100)
     real = os.fstat
@@ -319,7 +321,7 @@ def test_a_file_that_grows_while_read_is_refused(tmp_path, monkeypatch):
     class Small:                       # fstat says 10 bytes, the file has 100
         def __init__(self, st):
             self.st_mode, self.st_size = st.st_mode, 10
-    monkeypatch.setattr(fileio.os, "fstat", lambda fd: Small(real(fd)))
+    monkeypatch.setattr(inputs.os, "fstat", lambda fd: Small(real(fd)))
     with pytest.raises(InputFileError, match="grew while read"):
         fileio.read_input_bytes(f, what="f", kind="CSV", max_bytes=50)
 
@@ -344,14 +346,13 @@ def test_os_errors_on_outputs_are_one_line_and_keep_the_old_file(tmp_path, capsy
     out = tmp_path / "r"
     for ext in (".csv", ".json"):
         out.with_suffix(ext).write_text("previous complete run\n")
-    import viscoarm.fileio as F
     real = os.replace
 
     def refuse(src, dst):
         if str(dst).startswith(str(tmp_path)):
             raise OSError(err, os.strerror(err))
         return real(src, dst)
-    monkeypatch.setattr(F.os, "replace", refuse)
+    monkeypatch.setattr(os, "replace", refuse)
     one_line(capsys, ["run", "--modes", "0", "--out", out], 2, "run file", os.strerror(err))
     for ext in (".csv", ".json"):
         assert out.with_suffix(ext).read_text() == "previous complete run\n"
@@ -365,20 +366,21 @@ def test_a_name_too_long_is_one_line(tmp_path, capsys):
 def test_train_output_refused_after_training_is_one_line(tmp_path, capsys, monkeypatch):
     """The model file cannot be written after training (disk full at that moment): one line,
     exit 2, the previous model kept."""
-    import viscoarm.fileio as F
+    import tempfile
+
     import viscoarm.studies.training as T
     from viscoarm.learning.synthetic import synthetic_dataset
     monkeypatch.setattr(T, "collect_training_data",
                         lambda *a, **k: synthetic_dataset(200, seed=1))
     model = tmp_path / "m.npz"
     model.write_bytes(b"previous model")
-    real = F.tempfile.mkstemp
+    real = tempfile.mkstemp
 
     def full(*a, dir=None, **k):
         if str(dir).startswith(str(tmp_path)):
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real(*a, dir=dir, **k)
-    monkeypatch.setattr(F.tempfile, "mkstemp", full)
+    monkeypatch.setattr(tempfile, "mkstemp", full)
     one_line(capsys, ["train", "--data", "target", "--out", model], 2, "no space")
     assert model.read_bytes() == b"previous model"
 
@@ -411,7 +413,6 @@ def test_report_write_failing_keeps_the_last_complete_results(c_sweep_study, tmp
     last complete results.json and report.html are still there, unchanged."""
     import shutil
 
-    import viscoarm.fileio as F
     from viscoarm.report.reproduce import reproduce
     src, _ = c_sweep_study
     out = tmp_path / "copy"
@@ -425,7 +426,7 @@ def test_report_write_failing_keeps_the_last_complete_results(c_sweep_study, tmp
         if Path(d).name == "report.html":
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return real(s, d)
-    monkeypatch.setattr(F.os, "replace", full)
+    monkeypatch.setattr(os, "replace", full)
     with pytest.raises(OutputError, match="report.html.*No space left") as e:
         reproduce(out, quick=True, only=["c_sweep"])
     assert "\n" not in str(e.value) and e.value.exit_code == 2
@@ -677,15 +678,13 @@ def test_resigned_model_with_scaled_coefficients_is_refused(tmp_path, capsys, pr
 
 
 def _predict_unchecked(m: dict) -> np.ndarray:
-    """What the members predict at X_probe (the stored probe values are replaced by these)."""
-    from viscoarm.learning.modelfile import model_from_bytes
+    """What the members predict at their X_probe, as the attacker computes it: scikit-learn's
+    own prediction of the rebuilt model, with the loader's probe check switched off for that
+    one call (its tolerance, 1e-12 V, is what makes the stale probe values fail above)."""
     import viscoarm.learning.modelfile as MF
-    saved = MF._PROBE_ATOL
-    try:
-        MF._PROBE_ATOL = np.inf
-        model = model_from_bytes(_signed(m), name="probe")
-    finally:
-        MF._PROBE_ATOL = saved
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(MF, "_PROBE_ATOL", np.inf)
+        model = MF.model_from_bytes(_signed(m), name="probe")
     return model.predict(m["X_probe"])
 
 

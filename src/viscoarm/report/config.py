@@ -362,10 +362,10 @@ def canonical_json(obj) -> str:
 #: Source files that cannot change a stage's numbers or figures (command line, benchmarks,
 #: hardware and Monte Carlo tools, the report's presentation, redone on every run): left out of
 #: :func:`code_digest` so that editing them keeps the cache.
-DIGEST_EXCLUDE = ("cli/", "bench/", "studies/montecarlo", "loop/realtime.py",
+DIGEST_EXCLUDE = ("cli/", "bench/", "studies/montecarlo", "loop/realtime.py", "loop/preflight.py",
                   "loop/ticklog.py", "equipment/udp.py", "equipment/device_server.py",
                   "equipment/mujoco_backend.py", "report/html.py", "report/terminal.py",
-                  "report/reproduce.py", "report/results.py",
+                  "report/reproduce.py", "report/publication.py", "report/results.py",
                   "report/compare.py", "report/schema.py")
 
 

@@ -15,8 +15,8 @@ stored. Then publishes the outputs::
     DIR/.viscoarm-manifest.json  every file the study published, with its SHA-256
     DIR/.viscoarm.lock        held while a study writes the folder
 
-Nothing lost: the study removes and replaces only files it wrote itself, those its manifest
-lists with the content it gave them. A file of yours in ``figures/``, ``runs/``, ``datasets/``
+Nothing lost (:mod:`.publication`): the study removes and replaces only files it wrote itself,
+those its manifest lists with the content it gave them. A file of yours in ``figures/``, ``runs/``, ``datasets/``
 or ``models/`` (or at the name of one of ours, with other content) is left as it is: a name
 the new study needs and that holds a file it did not write stops the study before anything is
 published (one line, exit code 2), a stale file of an earlier study that was changed since is
@@ -39,29 +39,19 @@ warning naming the entry and the reason.
 """
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 import time
 import traceback
 import warnings
 from pathlib import Path
 
 from ..errors import OutputError, ParameterError, ViscoarmError
-from ..fileio import (MAX_JSON_BYTES, atomic_write_bytes, atomic_write_json, atomic_write_text,
-                      folder_lock, read_input_text)
-from .cache import StageCache, make_readable, publish, safe_artefact_path, sha256_file
+from ..fileio import atomic_write_text, folder_lock
+from .cache import StageCache, safe_artefact_path
 from .config import StudyConfig, make_config, stage_key
+from .publication import REPORT, RESULTS, SCHEMA_FILE, publish_study
 from .stages import STAGES, StageContext
 
-RESULTS = "results.json"
-REPORT = "report.html"
-SCHEMA_FILE = "results.schema.json"
-MANIFEST = ".viscoarm-manifest.json"
-MANIFEST_FORMAT = "viscoarm-manifest"
-MANAGED = ("figures", "runs", "datasets", "models")
-#: The documents of a study, in the order they are written (results.json last).
-DOCS = (SCHEMA_FILE, REPORT, RESULTS)
 
 
 class StudyWarning(UserWarning):
@@ -154,7 +144,6 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
     reporter = reporter or NullReporter()
     cache = StageCache(out / "cache")
     traj = cfg.target_trajectory()
-    checked = {}                       # entries validated so far (the upstream of later ones)
     wanted = None
     if only is not None:
         wanted = set()
@@ -219,7 +208,7 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
                 rec["traceback"] = traceback.format_exc(limit=6)
                 entry = None
         if entry is not None:
-            entries[stage.id] = checked[stage.id] = entry
+            entries[stage.id] = entry
         rec["wall_s"] = time.perf_counter() - t0
         records[stage.id] = rec
         reporter.stage_end(stage, rec)
@@ -275,144 +264,6 @@ def entry_problem(cfg: StudyConfig, traj, entry) -> str | None:
     except Exception as exc:     # noqa: BLE001  (whatever the data makes the builders raise)
         return f"malformed entry ({exc.__class__.__name__}: {' '.join(str(exc).split())[:120]})"
     return None
-
-
-# ------------------------------------------------------------------------------ publication
-def _read_manifest(out: Path, reporter) -> dict:
-    """``{relative path: [sha256, ...]}`` of the files earlier studies published here (a folder
-    without a manifest: the files its results.json lists, adopted with their present content)."""
-    path = out / MANIFEST
-    if os.path.lexists(path):
-        try:
-            info = json.loads(read_input_text(path, what="manifest", kind="JSON",
-                                              max_bytes=MAX_JSON_BYTES))
-            files = info["files"] if info.get("format") == MANIFEST_FORMAT else None
-            if isinstance(files, dict) and all(
-                    isinstance(k, str) and isinstance(v, list)
-                    and all(isinstance(x, str) for x in v) for k, v in files.items()):
-                return files
-        except (ViscoarmError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
-            pass
-        _warn(reporter, f"{path}: unreadable manifest; the files it listed are treated as "
-                        f"yours (kept, never replaced)")
-        return {}
-    return _legacy_manifest(out)
-
-
-def _legacy_manifest(out: Path) -> dict:
-    res_path = out / RESULTS
-    try:
-        res = json.loads(read_input_text(res_path, what="results", kind="JSON",
-                                         max_bytes=MAX_JSON_BYTES))
-    except (ViscoarmError, ValueError, RecursionError):
-        return {}
-    if not isinstance(res, dict) or res.get("format") != "viscoarm-results":
-        return {}
-    rels = [RESULTS, REPORT, SCHEMA_FILE]
-    try:
-        rels += [f["file"] for f in res.get("figures", [])]
-        rels += [r["file"] + ext for r in res.get("runs", []) for ext in (".csv", ".json")]
-        for d in res.get("datasets", []):
-            rels += [d["file"], d["file"].rsplit(".", 1)[0] + ".json"]
-        rels += [m["file"] for m in (res.get("feedforward") or {}).get("models", [])]
-    except (TypeError, KeyError, AttributeError):
-        return {}
-    files = {}
-    for rel in rels:
-        p = out / rel
-        if isinstance(rel, str) and (rel in (RESULTS, REPORT, SCHEMA_FILE)
-                                     or safe_published_path(rel)) and p.is_file():
-            files[rel] = [sha256_file(p)]
-    return files
-
-
-def safe_published_path(rel: str) -> bool:
-    """A path the study may publish: under :data:`MANAGED` (a run's stage folder included)."""
-    return safe_artefact_path(rel) is not None
-
-
-def _plan(out: Path, entries: dict) -> dict:
-    """``{relative destination: source path}`` of every artefact of the study."""
-    plan = {}
-    for sid, e in entries.items():
-        for rel in e.artefacts:
-            top, rest = rel.split("/", 1)
-            dst = f"runs/{sid}/{rest}" if top == "runs" else rel
-            plan[dst] = e.path(rel)
-    return plan
-
-
-def _ours(out: Path, rel: str, old: dict, src=None) -> bool:
-    """True if the file at ``out/rel`` may be replaced: absent, written by an earlier study
-    (its content is one the manifest recorded), or already the same content as ``src``."""
-    p = out / rel
-    if not os.path.lexists(p):
-        return True
-    if os.path.islink(p) or not p.is_file():
-        return False
-    if src is not None:
-        try:
-            if os.path.samefile(src, p):
-                return True
-        except OSError:
-            pass
-    digest = sha256_file(p)
-    return digest in old.get(rel, ()) or (src is not None and digest == sha256_file(src))
-
-
-def _publish(out: Path, entries: dict, make_docs, reporter) -> None:
-    """Publish the study into ``out`` (module docstring): refuse before anything is written if a
-    name we need holds a file we did not write; record the intent in the manifest; link every
-    artefact; remove the stale files of earlier studies that are still as they wrote them; write
-    the documents ``make_docs()`` returns (``{name: bytes}`` in order, results.json last, built
-    once the artefacts are in place); write the final manifest."""
-    old = _read_manifest(out, reporter)
-    plan = _plan(out, entries)
-    foreign = [rel for rel, src in plan.items() if not _ours(out, rel, old, src)]
-    foreign += [name for name in DOCS if not _ours(out, name, old)]
-    if foreign:
-        raise OutputError(f"--out {out}: expected names this study may write (free, or files an "
-                          f"earlier study wrote there), got {len(foreign)} file(s) it did not "
-                          f"write, first {foreign[0]!r}; move them or choose another folder "
-                          f"(nothing was published)")
-    new = {rel: [sha256_file(src)] for rel, src in plan.items()}
-    intent = {rel: sorted(set(old.get(rel, [])) | set(new.get(rel, [])))
-              for rel in set(old) | set(new)}
-    atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": intent},
-                      what="--out")
-    for rel, src in plan.items():
-        publish(src, out / rel)
-    for rel in sorted(set(old) - set(new) - set(DOCS)):
-        p = out / rel
-        if not (safe_published_path(rel) and os.path.lexists(p)):
-            continue
-        if _ours(out, rel, old):
-            try:
-                p.unlink()
-            except OSError as exc:
-                raise OutputError(f"--out: expected to remove the stale {str(p)!r}, got "
-                                  f"{exc.__class__.__name__}: {exc.strerror or exc}") from None
-            _prune_empty(p.parent, out)
-        else:
-            _warn(reporter, f"kept {p}: an earlier study wrote it, it was changed since")
-    for name, data in make_docs().items():          # results.json is last
-        atomic_write_bytes(out / name, data, what="--out")
-        make_readable(out / name)
-        new[name] = [hashlib.sha256(data).hexdigest()]
-    atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": new},
-                      what="--out")
-    make_readable(out / MANIFEST)
-
-
-def _prune_empty(folder: Path, out: Path) -> None:
-    """Remove ``folder`` and its parents up to (not including) the managed roots, while empty."""
-    roots = {out / m for m in MANAGED}
-    while folder not in roots and out in folder.parents:
-        try:
-            folder.rmdir()
-        except OSError:
-            return
-        folder = folder.parent
 
 
 def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
@@ -498,7 +349,7 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
             return {SCHEMA_FILE: _json_bytes(SCHEMA), REPORT: render(results, out).encode(),
                     RESULTS: _json_bytes(results)}
 
-        _publish(out, entries, documents, reporter)
+        publish_study(out, entries, documents, lambda msg: _warn(reporter, msg))
     return results
 
 
