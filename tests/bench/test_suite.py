@@ -57,6 +57,9 @@ def test_all_benchmarks_run(results):
     assert svr["max_abs_diff_V"] <= 1e-9
     rep = results["results"]["reproduce"]
     assert rep["quick"] and rep["cold"]["returncode"] == 0 and rep["warm"]["wall_s"] > 0
+    rt = results["results"]["realtime"]           # numbers of the machine: the shape only
+    assert rt["preflight"]["n"] >= 4 and 1 <= rt["run"]["n_ticks"] <= 91   # 0.9 s at 100 Hz
+    assert isinstance(rt["run"]["faults"], list) and rt["run"]["rtt"]["max_s"] > 0
     json.dumps(results)                       # JSON-serialisable as --json prints it
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from viscoarm.errors import InputFileError, ParameterError, ViscoarmError
-import viscoarm.fileio as io_mod
+import viscoarm.fileio.outputs as io_mod
 from viscoarm.learning.dataset import (CSV_COLUMNS, Dataset, backward_difference, concat,
                                        dataset_from_arrays, load_dataset, plot_dataset,
                                        rc_coefficient, rc_filter, save_dataset, sidecar_path)

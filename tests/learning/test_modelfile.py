@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from sklearn.utils.validation import check_is_fitted
 
-import viscoarm.fileio as io_mod
+import viscoarm.fileio.outputs as io_mod
 from viscoarm.errors import InputFileError, ViscoarmError
 from viscoarm.learning import modelfile
 from viscoarm.learning.modelfile import (load_model, model_from_bytes, model_to_bytes,

@@ -2,6 +2,7 @@
 
 Modules: :mod:`.closedloop` (1 full-controller run, 2 MuJoCo vs the compiled path),
 :mod:`.montecarlo` (4 Monte Carlo throughput), :mod:`.reproduce` (5 end to end),
+:mod:`.realtime` (6 the real-time loop on the wall clock against ``device-sim``),
 :mod:`.suite` (all of them, aims, report); benchmark 3 is :func:`viscoarm.bench.svr.bench_svr`.
 """
 from .suite import AIMS, BENCHMARKS, aims, format_report, run_benchmarks

@@ -1,4 +1,4 @@
-"""The benchmark suite (``viscoarm bench``): all five measured in one run.
+"""The benchmark suite (``viscoarm bench``): all six measured in one run.
 
 Each benchmark times its methods side by side (interleaved repetitions, medians) on this
 machine and reports ratios; :func:`aims` compares the numbers with the performance aims. Numbers are
@@ -12,7 +12,7 @@ import numpy as np
 
 from .timing import machine
 
-BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce")
+BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "realtime")
 
 #: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
@@ -81,6 +81,9 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             sizes = mc_sizes or ((10, 100) if quick else (10, 100, 1000))
             pn = mc_parallel_n or (200 if quick else max(sizes))
             r = bench_montecarlo(sizes, max(1, rep if not quick else 1), parallel_n=pn)
+        elif name == "realtime":
+            from .realtime import bench_realtime
+            r = bench_realtime(0.5 if quick else 2.0)
         else:
             from .reproduce import bench_reproduce
             r = bench_reproduce(quick=reproduce_quick)
@@ -232,6 +235,10 @@ def format_report(res: dict) -> str:
         from .reproduce import format_bench as format_reproduce
         L.append("")
         L.append("5. " + format_reproduce([r["reproduce"]]).replace("\n", "\n   "))
+    if "realtime" in r:
+        from .realtime import format_bench as format_realtime
+        L.append("")
+        L.append("6. " + format_realtime(r["realtime"]).replace("\n", "\n   "))
     L.append("")
     L.append("aims:")
     for name, v in res["aims"].items():

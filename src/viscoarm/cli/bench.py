@@ -2,7 +2,9 @@
 
 1 full-controller 6 s run (flexible paper arm); 2 MuJoCo vs the compiled path (rigid PD loop,
 with the error of both against a tight reference); 3 SVR fast path vs ``SVR.predict``; 4 Monte
-Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end.
+Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end; 6 the
+real-time loop against ``viscoarm device-sim`` on the wall clock (pre-flight, lateness, misses,
+round trips).
 Prints ratios (medians over interleaved repetitions) and the performance aims, met or not.
 """
 from __future__ import annotations
@@ -22,11 +24,12 @@ from .main import cli
 @click.option("--repeats", type=click.IntRange(1, None), default=None,
               help="Repetitions per benchmark (default 5, quick 2).")
 @click.option("--only", default=None, metavar="LIST",
-              help="Comma-separated subset of: full, mujoco, svr, montecarlo, reproduce.")
+              help="Comma-separated subset of: full, mujoco, svr, montecarlo, reproduce, "
+                   "realtime.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the JSON results to FILE (atomically).")
 def bench(as_json, quick, repeats, only, out_path) -> int:
-    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce."""
+    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce, real time."""
     from rich.console import Console
 
     from ..bench import format_report, run_benchmarks
