@@ -25,6 +25,7 @@ import functools
 import hashlib
 import importlib
 import io
+import itertools
 import json
 import math
 import os
@@ -90,6 +91,7 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.loop.reference", "run_closed_loop"),
              ("viscoarm.studies.training", "collect_training_data"),
              ("viscoarm.loop.realtime", "run_realtime"),
+             ("viscoarm.loop.realtime", "preflight"),          # the first exchange with a device
              ("viscoarm.human", "simulate_perturbation"),
              ("viscoarm.human.perturbation", "simulate_perturbation"),
              ("viscoarm.studies.montecarlo.study", "_run_chunk"),
@@ -264,6 +266,8 @@ TEXT_FILES = {
     "toml_huge_int": 'base = "paper"\n[arm]\nrho1 = 1' + "0" * 400 + "\n",
     "toml_giant_int": 'base = "paper"\n[arm]\nrho1 = 1' + "0" * 5000 + "\n",
     "toml_huge_counts": 'base = "paper"\n[equipment]\nencoder_counts = [1' + "0" * 30 + ", 4096]\n",
+    "toml_tiny_step": 'base = "paper"\n[arm]\nn_modes = 8\n[equipment]\nmax_step = 1e-9\n',
+    "toml_tiny_factor": 'base = "paper"\n[equipment]\nmode_step_factor = 1e-12\n',
     # viscoelasticity files
     "ve_not_2x2": VE_OK.format(R="[[15.0, 6.0, 1.0], [6.0, 16.0, 1.0]]"),
     "ve_not_symmetric": VE_OK.format(R="[[15.0, 6.0], [1.0, 16.0]]"),
@@ -585,6 +589,18 @@ CASES = [
     ("run", ["--fc-diff", "60"], ["--fc-diff", "(0, 50)"]),
     ("run", ["--structure", "observer", "--k", "none"], ["--structure", "--k"]),
     ("run", ["--fc-diff", "5", "--k", "none"], ["--fc-diff", "--k"]),
+    ("run", ["--key", "{model_ok}"], ["--key", "--realtime"]),
+    ("run", ["--log", "{dir}/x.jsonl"], ["--log", "--realtime"]),
+    ("run", ["--realtime", "--device", "udp://127.0.0.1:9", "--key", "{missing}"],
+     ["key file", "missing.csv"]),
+    ("run", ["--realtime", "--device", "udp://127.0.0.1:9", "--key", "{empty_csv}"],
+     ["key file", "at least 16 bytes"]),
+    ("run", ["--realtime", "--device", "udp://127.0.0.1:9", "--log", "{a_file}"],
+     ["--log", "never replaced"]),
+    ("run", ["--realtime", "--device", "udp://127.0.0.1:9", "--log", "{dir}"],
+     ["--log", "directory"]),
+    ("run", ["--preset", "{toml_tiny_step}"], ["equipment.max_step", "steps per simulated"]),
+    ("run", ["--preset", "{toml_tiny_factor}"], ["equipment.mode_step_factor", "arm.n_modes"]),
     # --- train
     ("train", ["{no_out}"], ["missing option", "--out"]),
     ("train", ["--C", "0"], ["--C", "positive"]),
@@ -728,6 +744,9 @@ CASES = [
     ("device-sim", ["--port", "0", "--seed", "-1"], ["--seed"]),
     ("device-sim", ["--port", "0", "--preset", "{toml_syntax}"], ["syntax"]),
     ("device-sim", ["--port", "0", "--preset", "{toml_many_modes}"], ["n_modes"]),
+    ("device-sim", ["--port", "0", "--key", "{missing}"], ["key file"]),
+    ("device-sim", ["--port", "0", "--key", "{empty_csv}"], ["key file", "at least 16 bytes"]),
+    ("device-sim", ["--port", "0", "--preset", "{toml_tiny_step}"], ["equipment.max_step"]),
     # --- montecarlo
     ("montecarlo", [], ["--n"]),
     ("montecarlo", ["--n", "0"], ["--n"]),
@@ -1304,7 +1323,7 @@ _F64 = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 @given(typ=st.integers(0, 255), flags=st.integers(0, 2**16 - 1), seq=st.integers(0, 2**32 - 1),
        arg=st.integers(0, 2**32 - 1), x0=_F64, x1=_F64,
        c=st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1)),
-       version=st.sampled_from([1, 1, 1, 0, 2, 255]), magic=st.sampled_from([b"VARM", b"VARN"]))
+       version=st.sampled_from([2, 2, 2, 0, 1, 255]), magic=st.sampled_from([b"VARM", b"VARN"]))
 def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, seq, arg, x0, x1, c,
                                                                   version, magic):
     """Packets with a valid CRC but any header and field values (random bytes rarely get past
@@ -1313,7 +1332,7 @@ def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, se
     req = _crc_packet("<4sBBHIIdd", magic, version, typ, flags, seq, arg, x0, x1)
     t = x0
     rep = _crc_packet("<4sBBHIIdii", magic, version, typ, flags, seq, arg, t, *c)
-    valid_header = magic == b"VARM" and version == 1
+    valid_header = magic == b"VARM" and version == 2
     for data, decode, kinds in ((req, udp.decode_request, udp.REQUEST_TYPES),
                                 (rep, udp.decode_reply, udp.REPLY_TYPES)):
         try:
@@ -1349,6 +1368,9 @@ _REQUEST = st.one_of(
               st.sampled_from([("127.0.0.1", 5000), ("127.0.0.1", 5001)])))
 
 
+_NEWCOMERS = itertools.count()
+
+
 @settings(max_examples=40, deadline=None)
 @given(ops=st.lists(_REQUEST, min_size=1, max_size=25))
 def test_malformed_packets_never_crash_the_device_loop(device, ops):
@@ -1363,14 +1385,16 @@ def test_malformed_packets_never_crash_the_device_loop(device, ops):
             _, typ, flags, arg, x0, x1, addr = op
             if typ == udp.REQ_ADVANCE and math.isfinite(x0):
                 x0 = device._t + abs(x0) % 0.02        # keep the simulated time short
-            data = _crc_packet("<4sBBHIIdd", b"VARM", 1, typ, flags, i, arg, x0, x1)
+            data = _crc_packet("<4sBBHIIdd", b"VARM", 2, typ, flags, i, arg, x0, x1)
         rep = device.handle(data, addr)
         assert rep is None or isinstance(rep, udp.Reply)
         if rep is not None:
             udp.decode_reply(udp.encode_reply(rep))
     hello = device.handle(udp.encode_request(udp.Request(udp.REQ_HELLO, 1)), ("127.0.0.1", 5000))
     assert hello is not None and hello.type == udp.REP_HELLO
-    reset = device.handle(udp.encode_request(udp.Request(udp.REQ_RESET, 2)), ("127.0.0.1", 5000))
+    time.sleep(device.watchdog)        # whoever owns it now has been silent for its watchdog
+    newcomer = ("127.0.0.1", 6000 + next(_NEWCOMERS))       # a socket never seen before
+    reset = device.handle(udp.encode_request(udp.Request(udp.REQ_RESET, 2)), newcomer)
     assert reset is not None and reset.type == udp.REP_STATE
 
 

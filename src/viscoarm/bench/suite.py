@@ -12,7 +12,7 @@ import numpy as np
 
 from .timing import machine
 
-BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "environments")
+BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "environments", "realtime")
 
 #: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
@@ -87,6 +87,9 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             r = bench_environments(max(rep, 3), n_single=1000 if quick else 2000,
                                    vector_steps=20 if quick else 40,
                                    reacher_vector_steps=30 if quick else 60)
+        elif name == "realtime":
+            from .realtime import bench_realtime
+            r = bench_realtime(0.5 if quick else 2.0)
         else:
             from .reproduce import bench_reproduce
             r = bench_reproduce(quick=reproduce_quick)
@@ -248,6 +251,10 @@ def format_report(res: dict) -> str:
         from .environments import format_bench as format_envs
         L.append("")
         L.append("6. " + format_envs(r["environments"]).replace("\n", "\n   "))
+    if "realtime" in r:
+        from .realtime import format_bench as format_realtime
+        L.append("")
+        L.append("7. " + format_realtime(r["realtime"]).replace("\n", "\n   "))
     L.append("")
     L.append("aims:")
     for name, v in res["aims"].items():

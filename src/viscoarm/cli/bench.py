@@ -3,7 +3,9 @@
 1 full-controller 6 s run (flexible paper arm); 2 MuJoCo vs the compiled path (rigid PD loop,
 with the error of both against a tight reference); 3 SVR fast path vs ``SVR.predict``; 4 Monte
 Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end;
-6 the Gymnasium environments against ``Reacher-v5`` (single and vector steps/s).
+6 the Gymnasium environments against ``Reacher-v5`` (single and vector steps/s); 7 the
+real-time loop against ``viscoarm device-sim`` on the wall clock (pre-flight, lateness,
+misses, round trips).
 Prints ratios (medians over interleaved repetitions) and the performance aims, met or not.
 """
 from __future__ import annotations
@@ -24,11 +26,11 @@ from .main import cli
               help="Repetitions per benchmark (default 5, quick 2).")
 @click.option("--only", default=None, metavar="LIST",
               help="Comma-separated subset of: full, mujoco, svr, montecarlo, reproduce, "
-                   "environments.")
+                   "environments, realtime.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the JSON results to FILE (atomically).")
 def bench(as_json, quick, repeats, only, out_path) -> int:
-    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce, Gymnasium."""
+    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce, Gymnasium, real time."""
     from rich.console import Console
 
     from ..bench import format_report, run_benchmarks

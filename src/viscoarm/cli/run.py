@@ -1,10 +1,13 @@
 """``viscoarm run``: one closed-loop run of the control system, simulated or on a device."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 import numpy as np
 
 from ..errors import ParameterError
+from ..loop.run import Run
 from ..params import INTEGRATORS, MAX_MODES
 from .common import check_out_file, echo_json, load_preset, load_trajectory
 from .main import cli
@@ -21,7 +24,7 @@ def _feedforward(kind: str, model_path, params):
                              "--feedforward svr, got none")
     from ..learning.feedforward import SVRFeedforwardController
     from ..learning.modelfile import load_model
-    model = load_model(model_path)
+    model = load_model(model_path, max_volts=params.equipment.da_range)
     meta = getattr(model, "meta_", {}) or {}
     if meta.get("target") == "residual":
         from ..learning.residual import ResidualSVRFeedforward
@@ -76,6 +79,25 @@ def _animation_path(text):
     return Path(p)
 
 
+def _log_path(log_path, out_path, say) -> Path:
+    """The tick log of a real-time run: ``--log`` (refused if the file exists: a log is never
+    replaced), else ``OUT.ticks.jsonl`` or ``run.ticks.jsonl``, numbered (``run-2.ticks.jsonl``,
+    ...) when taken, which ``say`` tells (the JSON result holds the name too)."""
+    from ..fileio import check_output_path, free_name
+    if log_path is not None:
+        p = check_output_path(log_path, "--log")
+        if p.exists():
+            raise ParameterError(f"--log: expected a new file name (a tick log is never "
+                                 f"replaced), got the existing {str(log_path)!r}")
+        return p
+    default = Path(str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
+                   else "run.ticks.jsonl")
+    p = free_name(check_output_path(default, "tick log"))
+    if p != default and say is not None:
+        say(f"{default} exists; writing the tick log to {p}")
+    return p
+
+
 @cli.command("run")
 @click.option("--feedforward", type=click.Choice(["none", "mechanical", "svr"]), default="none",
               show_default=True, help="Feedforward member (svr needs --model).")
@@ -112,14 +134,20 @@ def _animation_path(text):
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
 @click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
+@click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
+              help="Shared key file of a device that authenticates (with --realtime).")
+@click.option("--rt-priority", type=click.IntRange(1, 99), default=None,
+              help="With --realtime: run the pre-flight and the loop under SCHED_FIFO at this "
+                   "priority (Linux, root or CAP_SYS_NICE).")
 @click.option("--log", "log_path", default=None,
-              help="Crash-safe tick log for --realtime (default OUT.ticks.jsonl or run.ticks.jsonl).")
+              help="Crash-safe tick log for --realtime, a new file (default OUT.ticks.jsonl or "
+                   "run.ticks.jsonl, numbered run-2.ticks.jsonl, ... when taken).")
 @click.option("--animate", "animate_path", default=None, metavar="FILE",
               help="Also write an animation of the arm (link 2's deflection scaled) and the "
                    "target: FILE.gif, or FILE.mp4 where ffmpeg is installed.")
 def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
             fc_velocity_text, fc_diff_text, seed, modes, integrator, out, as_json, realtime,
-            device, log_path, animate_path):
+            device, key_path, rt_priority, log_path, animate_path):
     """Run the two-degree-of-freedom controller (paper Figure 5) once and report RMSE (eq. 60).
 
     Prints {"rmse": [link1, link2], ...} in rad with --json.
@@ -133,7 +161,7 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
     nyquist = 0.5 / params.sample_time
     fc_velocity = _cutoff(fc_velocity_text, "--fc-velocity", none_ok=False, nyquist=nyquist)
     fc_diff = _cutoff(fc_diff_text, "--fc-diff", none_ok=True, nyquist=nyquist)
-    out_path = check_out_file(out)
+    out_path = check_out_file(out, derived=Run.paths)
     anim_path = _animation_path(animate_path)
     traj = load_trajectory(trajectory, params)
     k = DEFAULT_K if k_text is None else _k(k_text)
@@ -165,11 +193,19 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
         if integrator is not None:
             raise ParameterError("--integrator: expected none with --realtime (the device "
                                  f"integrates itself), got {integrator!r}")
+        from ..equipment.packets import load_key
+        key = load_key(key_path) if key_path is not None else None
         from ..loop.realtime import run_on_device
-        lp = log_path or (str(out_path.with_suffix("")) + ".ticks.jsonl" if out_path
-                          else "run.ticks.jsonl")
-        run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed)
+        say = None if as_json else (lambda line: click.echo(f"viscoarm run: {line}"))
+        lp = _log_path(log_path, out_path, say)
+        run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed,
+                            report=say, key=key, rt_priority=rt_priority)
     else:
+        given = [n for n, v in (("--key", key_path), ("--log", log_path),
+                                ("--rt-priority", rt_priority)) if v is not None]
+        if given:
+            raise ParameterError(f"{given[0]}: expected only with --realtime --device, got it "
+                                 f"without")
         from ..loop.engine import SimulationBlowUp, simulate
         integrator = integrator or params.equipment.integrator
         try:
@@ -188,6 +224,8 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
               "fc_diff": loop["fc_diff"] if k is not None else None,
               "integrator": integrator,
               "trajectory": getattr(traj, "name", "trajectory"), "faults": run.faults}
+    if "preflight" in run.meta:
+        result.update(preflight=run.meta["preflight"], log=run.meta.get("log"))
     if as_json:
         echo_json(result)
     else:

@@ -22,6 +22,18 @@ Miss policy (``miss_policy``):
 * ``"fault"``: the first miss faults.
 * ``"hold"``: never fault on misses (benchmarking only).
 
+Before a run on a device (:func:`run_on_device`) a **pre-flight** (:mod:`.preflight`) measures
+the link: it resets the device (outputs zero), then times 256 READ round trips paced as the loop
+paces them, and refuses to start (one line: what was measured, what the period needs) when the
+99th percentile of a tick's two exchanges exceeds half the period. The stale-reply limit of the
+supervisor is then set from the measurement: three times the worst round trip seen, kept within
+0.3 to 0.6 of the period (3 to 6 ms at 100 Hz), instead of a fixed number that the scheduling jitter of an
+ordinary operating system exceeds at random ticks; the client's reply timeout follows it (a
+reply within the limit is not retransmitted). A lockstep device (simulated time) is driven
+in its own time: the loop's clock is a :class:`SimulatedClock` (pacing, lateness and deadlines
+do not depend on the machine's speed), replies are waited for as long as the slow requests'
+timeout (nothing runs on the device meanwhile) and no round-trip limit applies.
+
 The loop always runs through a :class:`~viscoarm.equipment.supervisor.SafetySupervisor` (the
 device given is wrapped unless it already is one): the controller never sees the device.
 Garbage collection is paused during the loop (a full collection can take milliseconds). With
@@ -30,6 +42,7 @@ CAP_SYS_NICE) and goes back to its previous policy afterwards.
 """
 from __future__ import annotations
 
+import dataclasses
 import gc
 import math
 import time
@@ -40,13 +53,12 @@ from ..equipment.protocol import counts_to_angle
 from ..equipment.supervisor import SafetyLimits, SafetySupervisor
 from ..equipment.udp import LinkError, UdpEquipment, pace_until
 from ..errors import ParameterError, SafetyFault
+from .preflight import SimulatedClock, preflight
 from .recorder import Recorder, run_meta
 from .run import Run
 from .ticklog import TickLog
 
 MISS_POLICIES = ("hold-then-fault", "fault", "hold")
-
-
 def set_rt_priority(priority: int | None):
     """Run the calling thread under SCHED_FIFO at ``priority`` (1-99); returns a function that
     restores the previous policy. ``None`` does nothing.
@@ -369,13 +381,17 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
                   limits: SafetyLimits | None = None, period: float | None = None,
                   miss_policy: str = "hold-then-fault", seed: int | None = 0,
                   timeout: float = 0.004, retries: int = 1, fsync="end",
-                  rt_priority: int | None = None, meta: dict | None = None) -> Run:
+                  rt_priority: int | None = None, meta: dict | None = None, key=None,
+                  report=None) -> Run:
     """Drive the device at ``url`` in real time with ``controller`` (``viscoarm run --realtime
     --device URL``).
 
     Connects :class:`~viscoarm.equipment.udp.UdpEquipment` (HELLO: counts per revolution checked
-    against ``params``), wraps it in a :class:`SafetySupervisor`, runs :func:`run_realtime` with a
-    crash-safe log at ``log_path``, and always zeroes the outputs and closes the socket.
+    against ``params``), runs the pre-flight (:func:`preflight`: refuses a link that cannot hold
+    the period, sets the stale-reply limit from the measurement), wraps the device in a
+    :class:`SafetySupervisor`, runs :func:`run_realtime` with a crash-safe log at ``log_path``
+    (a lockstep device in its simulated time, :class:`SimulatedClock`), and always zeroes the
+    outputs, releases the device and closes the socket.
 
     Parameters
     ----------
@@ -384,42 +400,74 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
     controller, traj, period, miss_policy, seed, fsync, rt_priority, meta
         As :func:`run_realtime`.
     log_path : str or Path
-        Tick log (JSON Lines; metadata first, one line per tick).
+        Tick log (JSON Lines; metadata first, one line per tick); a new file.
     params : Params, optional
         For limits, kinematics and the counts-per-revolution check (default
         ``controller.params``).
     limits : SafetyLimits, optional
-        Default ``SafetyLimits.from_params(params)``.
+        Default ``SafetyLimits.from_params(params)`` with ``max_latency`` from the pre-flight;
+        given limits are used as they are (the pre-flight still refuses a link too slow).
     timeout, retries : float [s], int
-        Reply timeout and retransmissions of the UDP client.
+        Reply timeout and retransmissions of the UDP client (a lockstep device: the slow
+        timeout).
+    key : str or Path, optional
+        Shared key file of an authenticating device (docs/PROTOCOL.md).
+    report : callable, optional
+        Called with the pre-flight's one-line summary before the run starts.
 
     Returns
     -------
     Run
-        See :func:`run_realtime`; call :func:`raise_if_faulted` to turn a safety fault into exit
-        code 3 after saving it.
+        See :func:`run_realtime`; ``meta["preflight"]`` holds :meth:`LinkReport.to_dict`. Call
+        :func:`raise_if_faulted` to turn a safety fault into exit code 3 after saving it.
 
     Raises
     ------
     ParameterError
-        Bad URL, or no device answering there (exit code 2).
+        Bad URL, no device answering there, or a link that cannot hold the period (exit code 2;
+        nothing was written to the device).
     SafetyFault
         A fault before the first tick completed (exit code 3).
     """
     params = params if params is not None else getattr(controller, "params", None)
     cpr = tuple(params.equipment.encoder_counts) if params is not None else None
+    dt = _tick_period(traj, period)
     try:
-        dev = UdpEquipment(url, timeout=timeout, retries=retries, counts_per_rev=cpr)
+        dev = UdpEquipment(url, timeout=timeout, retries=retries, counts_per_rev=cpr, key=key)
     except LinkError as exc:
         detail = str(exc).split(": ", 1)[-1]          # drop the repeated "device URL: "
         raise ParameterError(f"device {url}: expected a device answering HELLO, got: {detail}")
+    restore_priority = lambda: None      # noqa: E731
     try:
-        lim = limits or (SafetyLimits.from_params(params) if params is not None else SafetyLimits())
-        sup = SafetySupervisor(dev, lim)
-        m = {"device_url": url, "device_lockstep": dev.lockstep, "device_watchdog_s": dev.watchdog}
+        if dev.lockstep:             # nothing runs on the device while the host waits
+            dev.timeout = max(dev.timeout, dev.slow_timeout)
+        restore_priority = set_rt_priority(rt_priority)    # the pre-flight measures it too
+        try:
+            link = preflight(dev, dt, q0=np.asarray(traj.q[0], float), seed=seed)
+        except LinkError as exc:
+            raise ParameterError(f"device {url}: expected answers to the pre-flight's READ "
+                                 f"requests, got: {str(exc).split(': ', 1)[-1]}") from None
+        if not link.ok:
+            raise ParameterError(link.refusal())
+        if report is not None:
+            report(link.line())
+        if limits is None:
+            lim = SafetyLimits.from_params(params) if params is not None else SafetyLimits()
+            lim = dataclasses.replace(lim, max_latency=link.stale_limit)
+            if link.stale_limit is not None:      # a reply within the limit is not resent
+                dev.timeout = max(dev.timeout, link.stale_limit)
+        else:
+            lim = limits
+        clock = SimulatedClock() if dev.lockstep else time.perf_counter
+        sleep = clock.sleep if dev.lockstep else time.sleep
+        sup = SafetySupervisor(dev, lim, clock=clock)
+        m = {"device_url": url, "device_lockstep": dev.lockstep, "device_watchdog_s": dev.watchdog,
+             "preflight": link.to_dict()}
         m.update(meta or {})
         return run_realtime(sup, controller, traj, period=period, log=log_path,
                             miss_policy=miss_policy, seed=seed, params=params, meta=m, fsync=fsync,
-                            rt_priority=rt_priority)
+                            rt_priority=rt_priority, clock=clock, sleep=sleep,
+                            spin=0.0 if dev.lockstep else 1e-3)
     finally:
+        restore_priority()
         dev.close()
