@@ -1,6 +1,6 @@
 """The one-way data flow: every import inside viscoarm goes down the layers, never up.
 
-params -> dynamics -> human / equipment -> control -> learning -> trajectories -> loop ->
+params -> dynamics -> human / equipment / identification -> control -> learning -> trajectories -> loop ->
 studies -> report / bench -> cli. A module may import its own layer and any layer below it;
 the utilities (errors, file I/O, CSV parsing) sit under everything, and the package root only
 holds the lazy top-level names. The test reads every ``from ... import`` and ``import``
@@ -19,7 +19,7 @@ LAYERS = {
     "": 0, "errors": 0, "fileio": 0, "csvinput": 0,
     "params": 1,
     "dynamics": 2,
-    "human": 3, "equipment": 3,
+    "human": 3, "equipment": 3, "identification": 3,
     "control": 4,
     "learning": 5,
     "trajectories": 6,

@@ -2,6 +2,7 @@
 from .main import cli  # noqa: F401
 from . import bench  # noqa: F401
 from . import device  # noqa: F401
+from . import identify  # noqa: F401
 from . import montecarlo  # noqa: F401
 from . import reproduce  # noqa: F401
 from . import run  # noqa: F401

@@ -4,6 +4,10 @@ A file has a ``[arm]`` and an ``[equipment]`` table and optional top-level ``sam
 ``name``. With ``base = "paper"`` (or another preset name) at top level, fields not given are taken
 from that preset; without ``base`` every field must be present. Unknown fields, wrong types and
 out-of-range values are errors that name the field, the expected and the received value.
+
+An optional ``[identified]`` table (written by ``viscoarm identify``) marks fields as identified
+with their standard errors; it is checked against the fields it marks
+(:mod:`.identified`) and read with :func:`load_identified`. It does not change the parameters.
 """
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ..fileio import read_toml_source
+from .identified import check_identified
 from .model import ArmParams, EquipmentParams, Params
 
 PRESETS = ("paper", "flexible")
@@ -97,7 +102,7 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
     """
     if not isinstance(data, dict):
         raise ParameterError(f"{origin}: expected a table of parameters, got {type(data).__name__}")
-    allowed = {"arm", "equipment", "sample_time", "name", "base", "description"}
+    allowed = {"arm", "equipment", "sample_time", "name", "base", "description", "identified"}
     for key in data:
         if key not in allowed:
             raise ParameterError(f"{origin}: {key}: expected a top-level key among "
@@ -161,6 +166,8 @@ def params_from_dict(data: dict, origin: str = "parameters", base: Params | None
     if p.arm.mode_shape == "clamped-mass" and p.arm.tip_mass <= 0 and p.arm.n_modes > 0:
         raise ParameterError(f"{origin}: arm.tip_mass: expected > 0 with mode_shape "
                              f"'clamped-mass', got {p.arm.tip_mass}")
+    if "identified" in data:
+        check_identified(data["identified"], p, origin)
     return p
 
 
@@ -190,9 +197,35 @@ def load_params(name_or_path: str | Path = "paper") -> Params:
     data, origin, path = read_toml_source(text_name, package=__package__, folder="presets",
                                           what="preset", file_what="parameter file",
                                           error=ParameterError)
-    is_file = path is not None
-    if not is_file:
+    if path is None:
         origin = text_name
+    return _from_table(data, origin, text_name)
+
+
+def load_params_text(text: str, origin: str = "parameters") -> Params:
+    """Load a parameter set from TOML text, as :func:`load_params` loads a file (``base``
+    presets, validation, the ``[identified]`` table); ``origin`` names it in messages."""
+    import tomllib
+    try:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError) as exc:
+        raise ParameterError(f"{origin}: expected valid TOML, got a syntax error ({exc})") from None
+    return _from_table(data, origin, origin)
+
+
+def load_identified(name_or_path) -> dict:
+    """The ``[identified]`` table of a parameter file, checked against its fields (empty for
+    a file without one): ``{"arm.m_e": {"value": ..., "std_error": ...}, ...}`` plus
+    ``method``, ``notes`` and ``voltage_level`` when present."""
+    text_name = str(name_or_path)
+    data, origin, path = read_toml_source(text_name, package=__package__, folder="presets",
+                                          what="preset", file_what="parameter file",
+                                          error=ParameterError)
+    _from_table(data, origin if path is not None else text_name, text_name)   # validates it
+    return dict(data.get("identified", {}))
+
+
+def _from_table(data: dict, origin: str, text_name: str) -> Params:
     base = None
     if "base" in data:
         b = data["base"]
