@@ -91,12 +91,18 @@ class Modes:
         Absolute chain gain of joint 1 [N m/V] (the preset's; the scale of the geometry).
     EI2, C1 : float
         Starting values [N m^2], [s].
+    provider : callable, optional
+        ``provider(x, EI2, C1) -> (n, 2)``: the modal correction [N m / g1] on the used samples
+        for the current estimate ``x = (p, breaks)`` and the modal parameters, instead of
+        the one driven by the measured motion (:mod:`.flexible`); e.g. from free runs driven
+        by the commands (:mod:`.identify`).
     """
 
     arm_for: object
     g1: float
     EI2: float
     C1: float
+    provider: object = None
 
 
 @dataclass
@@ -256,23 +262,53 @@ def _joint_alone(prob: _Problem, j: int, b0, corr=None):
     return sol.x, float(np.sqrt(np.sum(sol.fun**2) / max(w.sum(), 1.0)))
 
 
+def _start(prob: _Problem, breaks, corr, rho=None) -> np.ndarray:
+    """Each joint alone (step 2 of the module docstring) from ``breaks``, with the modal
+    correction ``corr`` [V per g1] (n, 2) if given; sets ``prob.sigma0``; returns the
+    starting ``(p, breaks)``."""
+    c1 = None if corr is None else corr[:, 0]
+    x1, s1 = _joint_alone(prob, 0, breaks[0:2], corr=c1)
+    if corr is not None:             # joint 2's correction scales with rho = g1 / g2
+        x2, s2 = _joint_alone(prob, 1, breaks[2:4], corr=rho * corr[:, 1])
+    else:
+        x2, s2 = _joint_alone(prob, 1, breaks[2:4])
+    prob.sigma0 = np.maximum([s1, s2], 1e-12)
+    r1, r2 = x2[0] / x1[1], x2[1] / x1[2]
+    good = [r for r in (r1, r2) if np.isfinite(r) and r > 0]
+    rho0 = float(np.median(good)) if good else 1.0
+    return np.r_[x1[:5], rho0, x2[2:4], x1[5:7], x2[4:6]]
+
+
 def _theta(p):
     return p[:5], np.array([p[5] * p[1], p[5] * p[2], p[6], p[7]])
 
 
-def fit_voltage_model(records: list[Conditioned], prior: VoltageModel, *, modes: Modes | None = None,
-                      what: str = "identification data") -> Fit:
+def check_data(records: list[Conditioned], what: str = "identification data") -> "_Problem":
+    """The fit records stacked for :func:`fit_voltage_model`, after :func:`check_excitation`
+    (the cheap checks every bad log must fail before the fit starts)."""
+    if not records:
+        raise InputFileError(f"{what}: expected at least one log to fit, got none")
+    prob = _Problem(records)
+    prob.condition = check_excitation(prob, what)
+    return prob
+
+
+def fit_voltage_model(records, prior: VoltageModel, *, modes: Modes | None = None,
+                      start=None, what: str = "identification data") -> Fit:
     """Estimate the :class:`VoltageModel` (and with ``modes``, EI2 and C1) from conditioned
     records (module docstring).
 
     Parameters
     ----------
-    records : list of Conditioned
+    records : list of Conditioned, or the result of :func:`check_data`
         The fit records (:func:`~.signals.condition`), all with the same tick.
     prior : VoltageModel
         Starting breaks (the preset's dead zone); nothing else of it is used.
     modes : Modes, optional
         Fit link 2's modes too.
+    start : ndarray, optional
+        Starting ``(p, breaks)`` when ``records`` is a problem already fitted (its error scales
+        are kept); default: each joint alone from the prior's breaks.
     what : str
         How error messages name the data.
 
@@ -285,17 +321,16 @@ def fit_voltage_model(records: list[Conditioned], prior: VoltageModel, *, modes:
     InputFileError
         Too few usable samples, or data without excitation (one line naming what is missing).
     """
-    if not records:
-        raise InputFileError(f"{what}: expected at least one log to fit, got none")
-    prob = _Problem(records)
-    cond = check_excitation(prob, what)
-    x1, s1 = _joint_alone(prob, 0, prior.breaks[0:2])
-    x2, s2 = _joint_alone(prob, 1, prior.breaks[2:4])
-    sig = np.maximum([s1, s2], 1e-12)
-    r1, r2 = x2[0] / x1[1], x2[1] / x1[2]
-    good = [r for r in (r1, r2) if np.isfinite(r) and r > 0]
-    rho0 = float(np.median(good)) if good else 1.0
-    x = np.r_[x1[:5], rho0, x2[2:4], x1[5:7], x2[4:6]]
+    prob = records if isinstance(records, _Problem) else check_data(records, what)
+    cond = prob.condition
+    if start is not None and getattr(prob, "sigma0", None) is not None:
+        x = np.asarray(start, float)             # a previous fit's estimate and error scales
+    else:
+        x = _start(prob, prior.breaks, None)
+        if modes is not None:        # start again with the starting mode's correction
+            arm0 = modes.arm_for(x[:8], modes.EI2, modes.C1)
+            x = _start(prob, x[8:12], prob.correction(arm0, modal_data(arm0)) / modes.g1, x[5])
+    sig = prob.sigma0
     names = P_NAMES + BREAK_NAMES
     if modes is None:
         sol, J = _solve(prob, x, sig, None)
@@ -303,7 +338,7 @@ def fit_voltage_model(records: list[Conditioned], prior: VoltageModel, *, modes:
     else:
         names = names + MODAL_NAMES
         x = np.r_[x, np.log(modes.EI2), np.log(modes.C1)]
-        for _ in range(OUTER):
+        for _ in range(1 if modes.provider is not None else OUTER):
             arm0 = modes.arm_for(x[:8], np.exp(x[12]), np.exp(x[13]))
             sol, J = _solve(prob, x, sig, (modes, arm0))
             x = sol.x
@@ -322,7 +357,8 @@ def fit_voltage_model(records: list[Conditioned], prior: VoltageModel, *, modes:
 
 def _solve(prob: _Problem, x0, sig, modal):
     """The joint weighted least-squares problem from ``x0``; ``modal = (Modes, arm)`` adds the
-    two modal unknowns with the link geometry of ``arm``."""
+    two modal unknowns with the link geometry of ``arm`` (a :attr:`Modes.provider` follows
+    the current estimate instead)."""
     n = prob.n
     Y1, Y2 = prob.Y1, prob.Y2
     k = 12 if modal is None else 14
@@ -331,13 +367,19 @@ def _solve(prob: _Problem, x0, sig, modal):
         ms, arm = modal
         md_unit = modal_data(dataclasses.replace(arm, EI2=1.0, C1=0.0))
 
-    def corr(lx):
+    def corr(x):
         if modal is None:
             return 0.0, 0.0
-        key = (float(lx[0]), float(lx[1]))
+        lx = x[12:14]
+        # a provider's correction follows the whole current estimate (its Jacobian only the
+        # modal unknowns': the rest's influence on the deflections is of second order)
+        key = tuple(float(v) for v in (x[:14] if ms.provider is not None else lx))
         if key not in corr_cache:
-            md = with_stiffness(md_unit, float(np.exp(lx[0])), float(np.exp(lx[1])))
-            c = prob.correction(arm, md) / ms.g1
+            EI2, C1 = float(np.exp(lx[0])), float(np.exp(lx[1]))
+            if ms.provider is not None:
+                c = ms.provider(x[:12], EI2, C1)
+            else:
+                c = prob.correction(arm, with_stiffness(md_unit, EI2, C1)) / ms.g1
             if len(corr_cache) > 8:
                 corr_cache.clear()
             corr_cache[key] = c
@@ -349,7 +391,7 @@ def _solve(prob: _Problem, x0, sig, modal):
         t1, t2 = _theta(p)
         y1, _, _ = prob.targets(0, b[0], b[1])
         y2, _, _ = prob.targets(1, b[2], b[3])
-        c1, c2 = corr(x[12:14])
+        c1, c2 = corr(x)
         return np.concatenate([(y1 - c1 - Y1 @ t1) / sig[0] * prob.weight[:, 0],
                                (y2 - p[5] * c2 - Y2 @ t2) / sig[1] * prob.weight[:, 1]])
 
@@ -363,29 +405,34 @@ def _solve(prob: _Problem, x0, sig, modal):
         J[:n, 9] = dl1 / sig[0]
         J[n:, 1] = -p[5] * Y2[:, 0] / sig[1]
         J[n:, 2] = -p[5] * Y2[:, 1] / sig[1]
-        c1, c2 = corr(x[12:14])
+        c1, c2 = corr(x)
         J[n:, 5] = -(p[1] * Y2[:, 0] + p[2] * Y2[:, 1] + c2) / sig[1]
         J[n:, 6] = -Y2[:, 2] / sig[1]
         J[n:, 7] = -Y2[:, 3] / sig[1]
         J[n:, 10] = dr2 / sig[1]
         J[n:, 11] = dl2 / sig[1]
-        if modal is not None:
-            for i in (12, 13):           # central differences in the log parameters
+        if k == 14:
+            # differences in the log parameters: central for the cheap correction, forward
+            # for a provider's (a simulation per evaluation)
+            central = ms.provider is None
+            c01, c02 = corr(x)
+            for i in (12, 13):
                 h = 1e-3
                 xp, xm = x.copy(), x.copy()
                 xp[i] += h
                 xm[i] -= h
-                cp1, cp2 = corr(xp[12:14])
-                cm1, cm2 = corr(xm[12:14])
-                J[:n, i] = -(cp1 - cm1) / (2 * h) / sig[0]
-                J[n:, i] = -p[5] * (cp2 - cm2) / (2 * h) / sig[1]
+                cp1, cp2 = corr(xp)
+                cm1, cm2 = corr(xm) if central else (c01, c02)
+                hh = 2 * h if central else h
+                J[:n, i] = -(cp1 - cm1) / hh / sig[0]
+                J[n:, i] = -p[5] * (cp2 - cm2) / hh / sig[1]
         J[:n] *= prob.weight[:, :1]
         J[n:] *= prob.weight[:, 1:]
         return J
 
     lo = np.r_[np.full(5, -np.inf), 1e-6, -np.inf, -np.inf, 0.0, -MAX_BREAK, 0.0, -MAX_BREAK]
     hi = np.r_[np.full(8, np.inf), MAX_BREAK, 0.0, MAX_BREAK, 0.0]
-    if modal is not None:
+    if k == 14:
         lo = np.r_[lo, -np.inf, -np.inf]
         hi = np.r_[hi, np.inf, np.inf]
     x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
@@ -420,7 +467,7 @@ def screen_modes(records: list[Conditioned], fit: Fit, modes: Modes, frequencies
     list of (frequency [Hz], EI2 [N m^2], cost ratio [-])
         A ratio well below 1 says the data see the link bend inside the band.
     """
-    prob = _Problem(records)
+    prob = records if isinstance(records, _Problem) else _Problem(records)
     p, b = fit.model.p, fit.model.breaks
     arm = modes.arm_for(p, 1.0, 0.0)
     md_unit = modal_data(arm)

@@ -7,11 +7,12 @@ Fourier-series excitation, Swevers et al. 1997) with
   are not proportional) and different between the fit and the validation excitation (so the
   validation is on motion the fit never saw); the slow components sweep the elbow over a wide
   range of ``cos(theta2)``, on which the mass matrix depends;
-- amplitudes ``A_jl`` proportional to ``1 / f_jl`` (the same speed from every component), phases
+- amplitudes ``A_jl`` proportional to ``f_jl ** -e_j`` (:data:`AMPLITUDE_EXPONENT`), phases
   drawn from the seed;
 - a raised-cosine envelope ``w(t)`` (ramps of :data:`RAMP` s), so that the motion starts and ends
   at rest at ``q_center`` after a rest of :data:`REST` s at zero command (the encoder-noise
   estimate of :mod:`.noise` uses it);
+- of :data:`CANDIDATES` phase draws, the one that keeps both joints moving fastest longest;
 - one scale per joint chosen so that the angles stay inside the joint limits minus
   :data:`MARGIN`, the speeds below :data:`SPEED_FRACTION` of the speed limits, and the voltage
   the preset's model predicts (inertia, friction, dead zone) below :data:`VOLTAGE_FRACTION` of
@@ -48,10 +49,22 @@ SPEED_FRACTION = 0.5
 #: Share of the voltage budget the preset's model may predict [-] (assumed: a gain 25 % low
 #: still fits in the budget).
 VOLTAGE_FRACTION = 0.7
+#: Component amplitudes go as ``f ** -AMPLITUDE_EXPONENT`` per joint [-] (assumed: joint 1,
+#: limited by its range, gets the same speed from every component (1); joint 2, limited by
+#: its voltage budget (the elbow's friction and small gain), gets more of its speed and its
+#: range from the slow components (1.5), which a faster mix would spend on acceleration).
+AMPLITUDE_EXPONENT = (1.0, 1.5)
 #: Rest at zero command before the motion [s] (encoder-noise estimate).
 REST = 1.0
 #: Ramp of the envelope at each end [s].
 RAMP = 2.0
+#: Phase draws tried per design [-]; the one whose slower-moving joint spends the most time
+#: faster than :data:`FAST` is kept (assumed: a bad draw's voltage peak can shrink the elbow's
+#: motion threefold; 16 draws cost a quarter of a second).
+CANDIDATES = 16
+#: Speed that counts as "moving" for the choice of the draw [rad/s] (twice the speed below
+#: which the fit leaves a sample out, :data:`~.estimate.MIN_FIT_SPEED`).
+FAST = 0.4
 #: Duration of the fit and of the validation excitation [s] (assumed: the fit's slowest
 #: component passes 2.4 periods; validation 1.5).
 FIT_DURATION = 24.0
@@ -156,6 +169,35 @@ def _center_and_range(params: Params):
     return center, rng
 
 
+def _scaled(t, w, wd, wdd, freqs, amps, phases, center, span, qdmax, budget, model):
+    """The design for one phase draw, scaled into the limits (module docstring):
+    ``(q, qd, qdd, predicted volts, scale)``, or None if no scale fits the voltage budget."""
+    n = t.size
+    parts = [multisine(t, freqs[j], amps[j], phases[j]) for j in range(2)]
+    scale = np.ones(2)
+    for j in range(2):             # position and speed bounds, joint by joint
+        s, sd, _ = parts[j]
+        scale[j] = min(span[j] / np.abs(w * s).max(), qdmax[j] / np.abs(wd * s + w * sd).max())
+
+    def build(sc):
+        q, qd, qdd = (np.zeros((n, 2)) for _ in range(3))
+        for j in range(2):
+            s, sd, sdd = (sc[j] * a for a in parts[j])
+            q[:, j] = center[j] + w * s
+            qd[:, j] = wd * s + w * sd
+            qdd[:, j] = wdd * s + 2 * wd * sd + w * sdd
+        return q, qd, qdd
+
+    for _ in range(60):            # voltage bound: shrink the joint that exceeds it
+        q, qd, qdd = build(scale)
+        v = predicted_volts(q, qd, qdd, model)
+        ratio = np.abs(v).max(0) / (VOLTAGE_FRACTION * budget)
+        if np.all(ratio <= 1.0):
+            return q, qd, qdd, v, scale
+        scale = scale * np.where(ratio > 1.0, 0.97 / ratio ** 0.5, 1.0)
+    return None
+
+
 def design_excitation(params: Params, *, seed: int = 0, validation: bool = False,
                       volt_budget=None, duration: float | None = None) -> Excitation:
     """The fit (or validation) excitation for an arm believed to be ``params``.
@@ -194,39 +236,22 @@ def design_excitation(params: Params, *, seed: int = 0, validation: bool = False
     w, wd, wdd = envelope(t, REST, REST + duration, RAMP)
     model = VoltageModel.from_params(params)
     qdmax = SPEED_FRACTION * np.asarray(params.arm.qd_max, float)
-    phases = np.array([rng.uniform(0, 2 * np.pi, len(f)) for f in freqs])
-    amps = np.array([1.0 / np.asarray(f, float) for f in freqs])
-    parts = []
-    for j in range(2):
-        s, sd, sdd = multisine(t, freqs[j], amps[j], phases[j])
-        parts.append((s, sd, sdd))
-    scale = np.ones(2)
-    for j in range(2):             # position and speed bounds, joint by joint
-        s, sd, sdd = parts[j]
-        x = w * s
-        xd = wd * s + w * sd
-        scale[j] = min(span[j] / np.abs(x).max(), qdmax[j] / np.abs(xd).max())
-
-    def build(sc):
-        q, qd, qdd = (np.zeros((n, 2)) for _ in range(3))
-        for j in range(2):
-            s, sd, sdd = (sc[j] * a for a in parts[j])
-            q[:, j] = center[j] + w * s
-            qd[:, j] = wd * s + w * sd
-            qdd[:, j] = wdd * s + 2 * wd * sd + w * sdd
-        return q, qd, qdd
-
-    for _ in range(60):            # voltage bound: shrink the joint that exceeds it
-        q, qd, qdd = build(scale)
-        v = predicted_volts(q, qd, qdd, model)
-        ratio = np.abs(v).max(0) / (VOLTAGE_FRACTION * budget)
-        if np.all(ratio <= 1.0):
-            break
-        scale = scale * np.where(ratio > 1.0, 0.97 / ratio ** 0.5, 1.0)
-    else:
+    amps = np.array([np.asarray(f, float) ** -e for f, e in zip(freqs, AMPLITUDE_EXPONENT)])
+    moving = (t > REST + RAMP) & (t < REST + duration - RAMP)
+    best = None
+    for _ in range(CANDIDATES):    # phase draws: keep the one that moves both joints most
+        phases = np.array([rng.uniform(0, 2 * np.pi, len(f)) for f in freqs])
+        design = _scaled(t, w, wd, wdd, freqs, amps, phases, center, span, qdmax, budget, model)
+        if design is None:
+            continue
+        q, qd, qdd, v, scale = design
+        score = float(np.min(np.mean(np.abs(qd[moving]) > FAST, axis=0)))
+        if best is None or score > best[0]:
+            best = (score, phases, design)
+    if best is None:
         raise ParameterError(f"excitation: expected a motion within the voltage budget "
-                             f"{budget.tolist()} V, got none after scaling (predicted "
-                             f"{np.abs(v).max(0).tolist()} V)")
+                             f"{budget.tolist()} V, got none after scaling")
+    _, phases, (q, qd, qdd, v, scale) = best
     return Excitation(t=t, q=q, qd=qd, qdd=qdd, rest=t < REST - 1e-9,
                       amplitudes=amps * scale[:, None], frequencies=freqs, phases=phases,
                       predicted_volts=v)

@@ -26,12 +26,13 @@ from ..dynamics.modes import modal_data
 from ..equipment.chain import da_convert
 from ..errors import InputFileError
 from ..params import Params
-from .estimate import Fit, Modes, fit_voltage_model, screen_modes
+from .estimate import Fit, Modes, check_data, fit_voltage_model, screen_modes
 from .mapping import arm_from_model, params_from_model
 from .noise import NoiseEstimate, estimate_encoder_noise
 from .regressor import VoltageModel, chain_gains
 from .signals import Record, condition
-from .validation import Validation, validate
+from .flexible import flexible_torque
+from .validation import Validation, simulated_deflections, validate
 
 #: Clamped first-mode frequencies tried by the screening [Hz] (assumed: from slow to well
 #: above the 4 Hz identification band, 50 % apart; a link stiffer than the last is rigid for
@@ -172,7 +173,27 @@ def _arm_for(base: Params):
     return arm_for
 
 
-def _mode(records, fit: Fit, base: Params) -> tuple[Fit, ModeResult]:
+def _simulated_correction(params: Params, raw: list[Record], prob) -> np.ndarray:
+    """The modal correction [N m / g1] on the used samples with the deflections of free runs
+    of ``params`` driven by the logged commands (:func:`~.validation.simulated_deflections`),
+    filtered and differentiated like the angles."""
+    g1 = float(chain_gains(params)[0])
+    parts = []
+    for rec, c, idx in zip(raw, prob.records, prob.idx):
+        d = c.filt(simulated_deflections(params, rec, c))
+        dt = c.dt
+        delta = d[1:-1]
+        deltad = (d[2:] - d[:-2]) / (2 * dt)
+        deltadd = (d[2:] - 2 * d[1:-1] + d[:-2]) / dt**2
+        z = np.zeros_like(delta)
+        tau = (flexible_torque(params.arm, c.q, c.qd, c.qdd, delta, deltad, deltadd)
+               - flexible_torque(params.arm, c.q, c.qd, c.qdd, z, z, z))
+        parts.append(tau[idx] / g1)
+    return np.vstack(parts)
+
+
+def _mode(records, fit: Fit, base: Params, raw: list[Record]) -> tuple[Fit, ModeResult]:
+    """Screen for a bending link, fit its mode (two stages, module docstring), decide."""
     g1 = float(chain_gains(base)[0])
     modes = Modes(arm_for=_arm_for(base), g1=g1, EI2=1.0, C1=1e-3)
     nyq = 0.5 / base.sample_time
@@ -188,8 +209,20 @@ def _mode(records, fit: Fit, base: Params) -> tuple[Fit, ModeResult]:
         return fit, ModeResult(identified=False, statement=rigid_says, screen=screen)
     w0 = 2 * np.pi * best[0]
     modes = Modes(arm_for=modes.arm_for, g1=g1, EI2=best[1], C1=2 * SCREEN_ZETA / w0)
+    # stage 1: deflections driven by the measured motion (cheap, biased by encoder noise near
+    # the clamped mode); stage 2 from there: deflections of free runs driven by the commands
     flex = fit_voltage_model(records, VoltageModel.from_params(base), modes=modes)
-    ratio = flex.cost / fit.cost
+
+    def provider(x, EI2, C1):
+        p = params_from_model(base, VoltageModel(p=x[:8], breaks=x[8:12]), EI2=EI2, C1=C1,
+                              n_modes=1)
+        return _simulated_correction(p, raw, records)
+
+    modes2 = Modes(arm_for=modes.arm_for, g1=g1, EI2=flex.modal["EI2"], C1=flex.modal["C1"],
+                   provider=provider)
+    flex = fit_voltage_model(records, VoltageModel.from_params(base), modes=modes2,
+                             start=flex.x[:12])
+    ratio = float(np.mean((flex.sigma / fit.sigma) ** 2))
     EI2, C1 = flex.modal["EI2"], flex.modal["C1"]
     se_ei, se_c1 = flex.std_error("log_EI2"), flex.std_error("log_C1")
     arm = modes.arm_for(flex.model.p, EI2, C1)
@@ -212,9 +245,9 @@ def _mode(records, fit: Fit, base: Params) -> tuple[Fit, ModeResult]:
                 f"free-joint mode {wf / (2 * np.pi):.3g} Hz (above the Nyquist frequency "
                 f"{nyq:g} Hz: the model's, not seen in the data)")
     statement = (f"link 2 bends inside the band: clamped first mode {wc / (2 * np.pi):.3g} Hz "
-                 f"(EI2 = {EI2:.4g} N m^2 +- {100 * se_ei:.1f} %), damping ratio "
-                 f"{C1 * wc / 2:.3g} (C1 = {C1:.3g} s +- {100 * se_c1:.0f} %; measurement noise "
-                 f"near the mode biases it upward), {free_txt}")
+                 f"(EI2 = {EI2:.4g} N m^2 +- {100 * se_ei:.1f} %), {free_txt}; damping ratio "
+                 f"{C1 * wc / 2:.3g} (C1 = {C1:.3g} s +- {100 * se_c1:.0f} %, the fit's error "
+                 f"only: the least certain number here, off by up to a factor 2 on test arms)")
     return flex, ModeResult(identified=True, statement=statement, **res)
 
 
@@ -302,8 +335,9 @@ def _identify(fit_records, validation_records, base, name) -> Identification:
     da = (lambda v: da_convert(v, base.equipment))
     cond = [condition(r, da) for r in fit_records]
     what = ", ".join(r.source for r in fit_records)
-    rigid = fit_voltage_model(cond, VoltageModel.from_params(base), what=what)
-    fit, mode = _mode(cond, rigid, base)
+    prob = check_data(cond, what)            # a log too short or without excitation fails here
+    rigid = fit_voltage_model(prob, VoltageModel.from_params(base), what=what)
+    fit, mode = _mode(prob, rigid, base, fit_records)
     noise = estimate_encoder_noise(fit_records + validation_records)
     params, fields = _field_errors(base, fit, noise, mode.identified)
     params = params.replace(name=name or f"identified from {what}"[:200])

@@ -64,12 +64,15 @@ class Validation:
                 "n_windows": self.n_windows, "window_s": self.window}
 
 
-def free_run(params: Params, q0, qd0, volts, dt: float, delta0=None, deltad0=None) -> np.ndarray:
+def free_run(params: Params, q0, qd0, volts, dt: float, delta0=None, deltad0=None,
+             deflections: bool = False, arm: SimulatedArm | None = None):
     """Angles [rad] (m, 2) of the simulated arm of ``params`` started at ``q0`` [rad] with
     velocity ``qd0`` [rad/s] and modal deflections ``delta0`` [m], ``deltad0`` [m/s] (default
     undeflected) and driven open loop by ``volts`` [V] (m, 2), each held for ``dt`` [s]; sample
-    ``k`` is the true angle at ``k dt`` (no encoder noise, no quantisation)."""
-    arm = SimulatedArm(params, seed=0)
+    ``k`` is the true angle at ``k dt`` (no encoder noise, no quantisation). With
+    ``deflections``, also the modal deflections [m] (m, n_modes); ``arm``: a simulated arm of
+    ``params`` to reuse (it is reset)."""
+    arm = SimulatedArm(params, seed=0) if arm is None else arm
     arm.reset(q0=np.asarray(q0, float))
     dof = arm.dof                                  # the state vector is (z, zd), z = (q, delta)
     arm.x[dof:dof + 2] = np.asarray(qd0, float)
@@ -78,11 +81,45 @@ def free_run(params: Params, q0, qd0, volts, dt: float, delta0=None, deltad0=Non
         arm.x[dof + 2:] = np.asarray(deltad0, float)
     m = volts.shape[0]
     q = np.zeros((m, 2))
+    d = np.zeros((m, dof - 2))
     for k in range(m):
         q[k] = arm.x[:2]
+        d[k] = arm.x[2:dof]
         arm.write(volts[k])
         arm.wait_until((k + 1) * dt)
-    return q
+    return (q, d) if deflections else q
+
+
+def simulated_deflections(params: Params, rec: Record, c, *, window: float = 2.5,
+                          settle: float = 0.5) -> np.ndarray:
+    """Link 2's modal deflections [m] (n, n_modes) over a record, from free runs of ``params``
+    driven by the logged commands: windows of ``window`` s started every ``window - settle``
+    s at the measured state (``c``, the conditioned record; the starting deflection from
+    :func:`~.flexible.modal_response`), of which the first ``settle`` s are dropped (the
+    start's error has died out) except in the first window. Driven by the commands, not by
+    the measured elbow acceleration, they carry none of the encoder noise."""
+    dt = rec.dt
+    delta, deltad, _ = modal_response(params.arm, c.q, c.qd, c.qdd, dt)
+    # one arm for every window; internal step from the mode rule alone (stable and accurate
+    # at mode_step_factor per step), not capped at the plant's 1 ms
+    arm = SimulatedArm(params.replace(**{"equipment.max_step": dt,
+                                          "equipment.integrator": "rk4"}), seed=0)
+    n = rec.n
+    out = np.zeros((n, delta.shape[1]))
+    w, keep = int(round(window / dt)), int(round((window - settle) / dt))
+    start = 1
+    k0 = 1
+    while k0 < n - 1:
+        k1 = min(k0 + w, n)
+        i0 = k0 - 1
+        _, d = free_run(params, c.q[i0], c.qd[i0], rec.volts[k0:k1], dt, delta[i0], deltad[i0],
+                        deflections=True, arm=arm)
+        lo = 0 if k0 == start else w - keep
+        out[k0 + lo:k1] = d[lo:]
+        if k1 == n:
+            break
+        k0 = k1 - (w - keep)
+    return out
 
 
 def validate(params: Params, records: list[Record], *, window: float = WINDOW) -> Validation:

@@ -53,6 +53,11 @@ PD_DAMPING = 0.7
 #: Longest reply round trip accepted from a simulated-time (lockstep) device [s]: it has no
 #: deadline to miss, so only a dead link matters (assumed; the wall-clock limit is 3 ms).
 SIMULATED_TIME_LATENCY = 1.0
+#: Readings with unchanged counts under a command above 1 V before the supervisor suspects a
+#: frozen encoder, during an excitation [-] (assumed: the excitation's slow reversals can keep
+#: a soft elbow within one count for more than the default 0.1 s; 0.3 s still catches a frozen
+#: sensor before the arm has moved far).
+FREEZE_TICKS = 30
 #: Share of each amplifier's saturation voltage the excitation may command [-] (assumed).
 CURRENT_MARGIN = 0.8
 
@@ -155,12 +160,14 @@ def run_excitation(device, params: Params, *, role: str, log_path, seed: int = 0
     ctrl = ExcitationController(params, traj, ex.rest, voltage_budget(params))
     meta = {"identification": {"role": role, "excitation": ex.describe(),
                                "preset": params.name}}
-    kw, limits = {}, SafetyLimits.from_params(params)
+    over = {"freeze_ticks": FREEZE_TICKS}
+    kw = {}
     if _is_simulated_time(device):
         clock = _SimulatedHostClock()
         kw = dict(clock=clock, sleep=clock.sleep, spin=0.0)
         # simulated time has no deadline: a slow reply is not stale (the link's timeout rules)
-        limits = SafetyLimits.from_params(params, max_latency=SIMULATED_TIME_LATENCY)
+        over["max_latency"] = SIMULATED_TIME_LATENCY
+    limits = SafetyLimits.from_params(params, **over)
     if isinstance(device, SafetySupervisor):
         sup = device
     else:
