@@ -69,7 +69,7 @@ COMMANDS = dict(_commands())
 EXPECTED = [("run",), ("train",), ("simulate",), ("viscoelasticity", "list"),
             ("viscoelasticity", "show"), ("viscoelasticity", "scale"),
             ("viscoelasticity", "estimate"), ("viscoelasticity", "simulate-perturbation"),
-            ("device-sim",), ("montecarlo",), ("bench",), ("reproduce",)]
+            ("device-sim",), ("montecarlo",), ("bench",), ("reproduce",), ("identify",)]
 
 
 def need(path: tuple) -> click.Command:
@@ -101,6 +101,7 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.bench.reproduce", "bench_reproduce"),
              ("viscoarm.equipment.device_server", "DeviceServer.serve"),
              ("viscoarm.report.reproduce", "run_stages"),
+             ("viscoarm.identification.identify", "fit_voltage_model"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 
@@ -196,6 +197,21 @@ def _log_rows(n=20, value="0.01"):
     return "".join(f"{0.01 * i:.2f}," + ",".join([value] * 8) + "\n" for i in range(n))
 
 
+def _ticklog(n, *, still=False, cpr=(16384, 4096), dt=0.01):
+    """A tick log (viscoarm.loop.ticklog format) of ``n`` ticks: joint 1 swinging, joint 2
+    swinging too unless ``still``."""
+    lines = [json.dumps({"type": "header", "format": "viscoarm-ticklog", "version": 1,
+                         "meta": {"counts_per_rev": list(cpr), "dt": dt}})]
+    for k in range(n):
+        t = k * dt
+        q = (0.4 + 0.5 * math.sin(2.0 * t), 1.3 + (0.0 if still else 0.5 * math.sin(3.1 * t)))
+        counts = [round(q[j] * cpr[j] / (2 * math.pi)) for j in range(2)]
+        volts = [2.0 * math.cos(2.0 * t), 0.0 if still else 2.0 * math.cos(3.1 * t)]
+        lines.append(json.dumps({"type": "tick", "k": k, "t": t, "counts": counts,
+                                 "volts": volts, "status": 0}))
+    return "\n".join(lines) + "\n"
+
+
 VE_OK = """name = "user"
 citation = "test"
 [posture]
@@ -286,8 +302,15 @@ TEXT_FILES = {
     "mc_k_out_of_range": "[controller]\nk = 5\n",
     "mc_bad_structure": '[controller]\nstructure = "bogus"\n',
     "mc_many_modes": "[study]\nn_modes = 100000\n",
+    # tick logs for identify
+    "tick_short": _ticklog(50),
+    "tick_still": _ticklog(1500, still=True),
+    "tick_counts": _ticklog(1500, cpr=(1024, 4096)),
+    "tick_dt": _ticklog(1500, dt=0.02),
+    "tick_not_json": "this is not a tick log\n",
+    "tick_no_fields": _ticklog(0) + '{"type": "tick", "k": 0}\n',
 }
-EXTENSIONS = {"traj": ".csv", "volt": ".csv", "log": ".csv", "toml": ".toml", "ve": ".toml",
+EXTENSIONS = {"tick": ".jsonl", "traj": ".csv", "volt": ".csv", "log": ".csv", "toml": ".toml", "ve": ".toml",
               "mc": ".toml"}
 
 
@@ -461,7 +484,8 @@ BASE_ARGS = {("run",): [], ("train",): ["--out", "{tmp}/m.npz"],
              ("viscoelasticity", "list"): [], ("viscoelasticity", "show"): ["shadmehr1994"],
              ("viscoelasticity", "scale"): ["shadmehr1994"],
              ("viscoelasticity", "estimate"): ["{tmp}/log.csv"],
-             ("viscoelasticity", "simulate-perturbation"): ["--out", "{tmp}/p.csv"]}
+             ("viscoelasticity", "simulate-perturbation"): ["--out", "{tmp}/p.csv"],
+             ("identify",): ["--log", "{tmp}/log.csv", "--out", "{tmp}/my.toml"]}
 #: Options that contact other machines (a random address may wait for a network timeout).
 NETWORK_OPTIONS = {"--scheduler"}
 ALL_OPTIONS = sorted((path, max(p.opts, key=len), p.nargs) for path, cmd in COMMANDS.items()
@@ -769,9 +793,38 @@ CASES = [
     ("reproduce", ["--trajectory", "{garbage_csv}"], ["trajectory"]),
     ("reproduce", ["--trajectory", "{traj_nonmono}"], ["row 11", "column t"]),
     ("reproduce", ["--trajectory", "{traj_huge_time}"], ["duration"]),
+    # --- identify
+    ("identify", ["{no_out}", "--log", "{tick_short}"], ["missing option", "--out"]),
+    ("identify", [], ["--device", "--log", "neither"]),
+    ("identify", ["--device", "udp://127.0.0.1:9", "--log", "{tick_short}"], ["both"]),
+    ("identify", ["--log", "{missing}"], ["--log", "missing.csv"]),
+    ("identify", ["--log", "{dir}"], ["--log", "directory"]),
+    ("identify", ["--log", "{garbage_csv}"], ["garbage_csv"]),
+    ("identify", ["--log", "{empty_csv}"], ["empty"]),
+    ("identify", ["--log", "{garbage_npz}"], ["--log", ".jsonl", ".csv"]),
+    ("identify", ["--log", "{tick_not_json}"], ["tick_not_json.jsonl", "header"]),
+    ("identify", ["--log", "{tick_no_fields}"], ["tick_no_fields.jsonl", "t"]),
+    ("identify", ["--log", "{tick_short}"], ["too short"]),
+    ("identify", ["--log", "{tick_short}", "--log", "{tick_short}"], ["too short"]),
+    ("identify", ["--log", "{tick_still}"], ["joint 2", "excitation"]),
+    ("identify", ["--log", "{tick_counts}"], ["counts per revolution", "(16384, 4096)",
+                                               "(1024, 4096)"]),
+    ("identify", ["--log", "{tick_dt}"], ["sample time", "0.01", "0.02"]),
+    ("identify", ["--log", "{tick_short}", "--out", "{dir}"], ["--out", "folder"]),
+    ("identify", ["--log", "{tick_short}", "--out", "{dir}/x.txt"], ["--out", ".toml"]),
+    ("identify", ["--log", "{tick_short}", "--out", "{a_file}/x.toml"], ["--out", "is a file"]),
+    ("identify", ["--log", "{tick_short}", "--montecarlo", "{dir}"], ["--montecarlo", "folder"]),
+    ("identify", ["--log", "{tick_short}", "--montecarlo", "{dir}/mc.csv"],
+     ["--montecarlo", ".toml"]),
+    ("identify", ["--log", "{tick_short}", "--preset", "{toml_syntax}"], ["syntax"]),
+    ("identify", ["--log", "{tick_short}", "--preset", "nosuch"], ["preset", "nosuch"]),
+    ("identify", ["--log", "{tick_short}", "--seed", "-1"], ["--seed"]),
+    ("identify", ["--device", "garbage"], ["device url", "garbage"]),
+    ("identify", ["--device", "udp://127.0.0.1:0"], ["device url"]),
+    ("identify", ["--device", "http://127.0.0.1:80"], ["device url"]),
 ]
 #: The --out each command writes when a case gives none (so "no half-written output" is checked).
-DEFAULT_OUT = {"train": "m.npz", "simulate": "run", "run": "run",
+DEFAULT_OUT = {"train": "m.npz", "simulate": "run", "run": "run", "identify": "my.toml",
                "viscoelasticity simulate-perturbation": "p.csv", "montecarlo": "study.json",
                "bench": "bench.json", "reproduce": "report"}
 SENTINEL = "SENTINEL: must survive a failing command\n"
@@ -831,6 +884,8 @@ def test_random_bytes_in_every_file_option(capfd, tripwire, tmp_path, data):
     csvf.write_bytes(data)
     npz = d / "input.npz"
     npz.write_bytes(data)
+    jsonl = d / "input.jsonl"
+    jsonl.write_bytes(data)
     argvs = [["run", "--trajectory", csvf], ["run", "--preset", f],
              ["run", "--feedforward", "svr", "--model", npz],
              ["train", "--trajectory", csvf, "--out", d / "m.npz"],
@@ -838,7 +893,9 @@ def test_random_bytes_in_every_file_option(capfd, tripwire, tmp_path, data):
              ["simulate", "--pd", "--trajectory", csvf, "--out", d / "run"],
              ["viscoelasticity", "show", f], ["viscoelasticity", "scale", f],
              ["viscoelasticity", "scale", "shadmehr1994", "--preset", f],
-             ["viscoelasticity", "estimate", csvf]]
+             ["viscoelasticity", "estimate", csvf],
+             ["identify", "--log", csvf, "--out", d / "m.toml"],
+             ["identify", "--log", jsonl, "--out", d / "m.toml"]]
     if ("montecarlo",) in COMMANDS:
         argvs += [["montecarlo", "--n", "1", "--controller", "full", "--model", npz]]
     if ("device-sim",) in COMMANDS:
@@ -846,7 +903,8 @@ def test_random_bytes_in_every_file_option(capfd, tripwire, tmp_path, data):
     for argv in argvs:
         code, out, err = call(capfd, argv)
         assert_error(code, out, err)
-    assert sorted(p.name for p in d.iterdir()) == ["input.csv", "input.npz", "input.toml"]
+    assert sorted(p.name for p in d.iterdir()) == ["input.csv", "input.jsonl", "input.npz",
+                                                  "input.toml"]
 
 
 _CELL = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
@@ -1381,3 +1439,38 @@ def test_realtime_run_without_a_device_is_a_one_line_error(capfd, tmp_path):
     assert_error(code, o, err, f"127.0.0.1:{port}", exit_code=code)
     assert sorted(p.name for p in tmp_path.iterdir()) == [], "files left by a run that never ran"
 
+
+
+# ================================================================================ 7. identify
+def test_identify_refuses_a_device_with_other_counts_per_revolution_before_any_voltage(
+        capfd, tmp_path, monkeypatch):
+    """A device whose encoders differ from the preset's: one line naming both, exit 2, and the
+    device never receives a RESET or a WRITE (nothing is driven)."""
+    monkeypatch.setenv("VISCOARM_LOOPBACK_ONLY", "1")
+    ds = importlib.import_module("viscoarm.equipment.device_server")
+    from viscoarm.equipment.simulated import SimulatedArm
+
+    class Counting(SimulatedArm):
+        calls: list = []
+
+        def write(self, volts):
+            Counting.calls.append(("write", np.array(volts, float)))
+            super().write(volts)
+
+        def reset(self, **kw):
+            Counting.calls.append(("reset", None))
+            return super().reset(**kw)
+
+    arm = Counting(P.replace(**{"equipment.encoder_counts": (8192, 4096)}), seed=0)
+    server = ds.DeviceServer(arm, clock="lockstep").start()
+    Counting.calls.clear()                  # what the server did to warm up does not count
+    try:
+        code, out, err = call(capfd, ["identify", "--device", server.url,
+                                      "--out", tmp_path / "my.toml"])
+    finally:
+        server.stop()
+        server.close()
+    assert_error(code, out, err, "counts per revolution", "(16384, 4096)", "(8192, 4096)")
+    assert [c for c in Counting.calls if c[0] in ("reset", "write")
+            and (c[1] is None or np.any(c[1] != 0))] == [], Counting.calls
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

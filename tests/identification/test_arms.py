@@ -81,15 +81,30 @@ def test_a_stiff_link_is_reported_not_observable(identified, kind):
     assert ident.params.arm.EI2 == P.arm.EI2 and ident.params.arm.C1 == P.arm.C1
 
 
-@pytest.mark.parametrize("kind", KINDS)
+def _mechanical_rmse(plant, model):
+    """RMSE per link [rad] of ``viscoarm run --feedforward mechanical`` (default k) with the
+    controller built on ``model``, the plant being ``plant`` (in process, the engine chooser)."""
+    traj = va.default_trajectory(P)
+    ctrl = va.make_controller(model, traj, feedforward="mechanical", k=DEFAULT_K)
+    return va.simulate(plant, ctrl, traj, seed=3).rmse()
+
+
+@pytest.mark.parametrize("kind", ["heavy", "soft"])
 def test_identified_preset_beats_the_paper_preset_with_the_mechanical_feedforward(identified,
                                                                                   kind):
-    """viscoarm run --preset my_arm.toml --feedforward mechanical against --preset paper, the
-    plant being the hidden arm (in process, through the engine chooser)."""
+    """``viscoarm run --preset my_arm.toml --feedforward mechanical`` beats the same run with
+    ``--preset paper`` on both links, the plant being the hidden arm."""
     H, ident, _ = identified(kind)
-    traj = va.default_trajectory(P)
-    rmse = {}
-    for label, model in (("paper", P), ("identified", ident.params)):
-        ctrl = va.make_controller(model, traj, feedforward="mechanical", k=DEFAULT_K)
-        rmse[label] = va.simulate(H, ctrl, traj, seed=3).rmse()
-    assert np.all(rmse["identified"] < rmse["paper"]), rmse
+    mine, paper = _mechanical_rmse(H, ident.params), _mechanical_rmse(H, P)
+    assert np.all(mine < paper), (mine, paper)
+
+
+def test_on_the_light_arm_the_identified_preset_does_as_well_as_the_truth(identified):
+    """On the lighter arm with +20 % gains the paper preset's mechanical feedforward wins even
+    against the arm's true parameters (it ignores the dead zone, and the paper preset's larger
+    inertia and smaller gain ask for more voltage, which the dead zone swallows less): the
+    identified preset cannot beat it there, and does as well as knowing the arm exactly."""
+    H, ident, _ = identified("light")
+    mine, truth, paper = (_mechanical_rmse(H, m) for m in (ident.params, H, P))
+    assert np.all(truth > paper)                     # the controller's property, not ours
+    assert np.all(np.abs(mine / truth - 1) <= 0.1), (mine, truth)

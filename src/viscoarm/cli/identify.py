@@ -106,8 +106,9 @@ def _from_device(url: str, params, out_path: Path, seed: int, name: str):
 
 def _print(ident, out_path, mc_path, log_paths) -> None:
     echo = click.echo
-    echo(f"identified from {', '.join(str(p) for p in log_paths)} "
-         f"({ident.n_fit} fit ticks, {ident.n_validation} validation ticks)")
+    echo(f"identified from {', '.join(str(p) for p in log_paths)}")
+    echo(f"  fit: {ident.n_fit} ticks, validation: {ident.n_validation} ticks "
+         f"({', '.join(ident.sources)})")
     echo("voltage level (scale-free):")
     for q, d in ident.voltage_level().items():
         echo(f"  {q:<10s} {d['value']:12.6g} +- {d['std_error']:.3g}")

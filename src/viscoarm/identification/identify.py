@@ -160,7 +160,8 @@ def check_records(records: list[Record], base: Params, what: str) -> None:
                                  f"{cpr} (equipment.encoder_counts), got {got}")
         if r.n < 3 or not abs(r.dt - base.sample_time) <= 1e-6 * base.sample_time:
             raise InputFileError(f"{r.source}: tick: expected the preset's sample time "
-                                 f"{base.sample_time} s, got {r.dt if r.n > 1 else 'one tick'}")
+                                 f"{base.sample_time:g} s, got "
+                                 f"{f'{r.dt:.6g} s' if r.n > 1 else 'one tick'}")
     if not records:
         raise InputFileError(f"{what}: expected at least one log, got none")
 

@@ -233,10 +233,18 @@ def read_log(path, params: Params) -> Record:
         data = read_ticklog(path)
         if not data.ticks:
             raise InputFileError(f"{path.name}: expected tick records, got none (a log too short)")
-        t = data.column("t")
-        counts = data.column("counts").astype(np.int64)
-        volts = data.column("volts")
-        status = data.column("status").astype(np.int64)
+        try:
+            t, counts, volts, status = (data.column(f) for f in ("t", "counts", "volts", "status"))
+        except InputFileError as exc:         # name the file
+            raise InputFileError(f"{path.name}: {exc}") from None
+        except (ValueError, TypeError) as exc:  # ragged or non-numeric fields
+            raise InputFileError(f"{path.name}: t, counts, volts, status: expected numbers in "
+                                 f"every tick, got {exc.__class__.__name__}: "
+                                 f"{str(exc)[:120]}") from None
+        counts, status = counts.astype(np.int64), status.astype(np.int64)
+        if counts.shape != (t.size, 2) or volts.shape != (t.size, 2):
+            raise InputFileError(f"{path.name}: counts, volts: expected two numbers per tick, "
+                                 f"got shapes {counts.shape}, {volts.shape}")
         cpr = data.meta.get("counts_per_rev") or list(params.equipment.encoder_counts)
         meta = dict(data.meta.get("identification") or {})
         q = 2 * np.pi * counts / np.asarray(cpr, float)
