@@ -7,26 +7,32 @@ The equations of :mod:`.regressor`, conditioned by :mod:`.signals`, are for ever
 
 with the same zero-phase low-pass ``F`` on both sides (the Coulomb column is ``F[sgn(qd_f)]``)
 and, when the link's modes are fitted, the modal correction ``corr`` of :mod:`.flexible`
-(computed from the filtered measured motion with the link geometry of the current estimate and
-the absolute scale ``g1`` of the preset). The equations are linear in ``p`` for fixed breaks
-and modal parameters, piecewise linear in the breaks (derivative ``-F[zoh(1[v >= b_right])]``),
-and smooth in ``log EI2``, ``log C1``. The estimator
+(computed with the link geometry of the current estimate and the absolute scale ``g1`` of the
+preset). A joint's slow samples (below :data:`MIN_FIT_SPEED`) are left out of that joint's
+equation: around a reversal, or while a joint sticks, friction is whatever the torque is, not
+the Coulomb law's +-Fc, and keeping them biases viscous against Coulomb friction by 5-40 %.
 
-1. checks the excitation (:func:`check_excitation`);
+The equations are linear in ``p`` for fixed breaks and modal parameters, piecewise linear in
+the breaks (derivative ``-F[zoh(1[v >= b_right])]``), and smooth in ``log EI2``, ``log C1``.
+The estimator
+
+1. checks the excitation (:func:`check_data`, :func:`check_excitation`);
 2. solves each joint alone (its row parameters and its two breaks) from the prior's breaks,
    which gives each joint's equation-error scale ``sigma_j`` [V];
 3. solves the joint problem (``rho = g1 / g2`` from the two estimates of a2 and a3), rows
    weighted by ``1 / sigma_j``, with ``scipy.optimize.least_squares`` (trust region, bounds:
    breaks in ``[0, MAX_BREAK]`` resp. ``[-MAX_BREAK, 0]``, ``rho > 0``); with modes, the link
-   geometry is updated from the estimate and the problem solved again (:data:`OUTER`
-   passes).
+   geometry of the correction is updated from the estimate and the problem solved again
+   (:data:`OUTER` passes), or, with a :attr:`Modes.provider` (deflections from simulation),
+   followed at every evaluation.
 
 Standard errors: the filtered residuals are correlated over a few filter time constants, so
 the plain ``(J^T J)^-1`` would understate them; the covariance is the heteroscedasticity- and
 autocorrelation-consistent sandwich ``H^-1 S H^-1`` (Newey & West 1987, Bartlett weights,
 :data:`HAC_LAG` seconds of lags, within each record). It holds what the data say about noise,
-not model errors the equations do not contain (the smooth Coulomb law, the terms of second
-order in the deflection); the tests compare the estimates with the truth of perturbed arms.
+not what the equations leave out (the smooth Coulomb law, terms of second order in the
+deflection): on the rigid test arms the errors stay within about 3 standard errors, on the
+soft-link arm within about 4.
 """
 from __future__ import annotations
 

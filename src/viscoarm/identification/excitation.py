@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import Params
-from .regressor import VoltageModel, deadzone_da, regressors
+from .regressor import VoltageModel, regressors
 
 #: Frequencies of the fit excitation per joint [Hz] (assumed; see module docstring).
 FIT_FREQUENCIES = ((0.10, 0.23, 0.41, 0.67, 1.03, 1.57), (0.13, 0.29, 0.47, 0.79, 1.21, 1.83))
@@ -105,7 +105,8 @@ class Excitation:
 
     def describe(self) -> dict:
         """JSON-serialisable summary (logged with the run)."""
-        return {"duration_s": float(self.t[-1]), "rest_s": float(self.rest.sum() * (self.t[1] - self.t[0])),
+        dt = float(self.t[1] - self.t[0])
+        return {"duration_s": float(self.t[-1]), "rest_s": float(self.rest.sum() * dt),
                 "frequencies_hz": [list(f) for f in self.frequencies],
                 "amplitudes_rad": self.amplitudes.tolist(), "phases_rad": self.phases.tolist(),
                 "center_rad": self.q[0].tolist(),
@@ -129,9 +130,11 @@ def envelope(t, start: float, stop: float, ramp: float):
     mid = (t >= start + ramp) & (t <= stop - ramp)
     a = np.pi / ramp
     x = t[up] - start
-    w[up], wd[up], wdd[up] = 0.5 - 0.5 * np.cos(a * x), 0.5 * a * np.sin(a * x), 0.5 * a**2 * np.cos(a * x)
+    w[up], wd[up] = 0.5 - 0.5 * np.cos(a * x), 0.5 * a * np.sin(a * x)
+    wdd[up] = 0.5 * a**2 * np.cos(a * x)
     x = stop - t[down]
-    w[down], wd[down], wdd[down] = 0.5 - 0.5 * np.cos(a * x), -0.5 * a * np.sin(a * x), 0.5 * a**2 * np.cos(a * x)
+    w[down], wd[down] = 0.5 - 0.5 * np.cos(a * x), -0.5 * a * np.sin(a * x)
+    wdd[down] = 0.5 * a**2 * np.cos(a * x)
     w[mid] = 1.0
     return w, wd, wdd
 

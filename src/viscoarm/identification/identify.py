@@ -6,10 +6,15 @@
    model (inertia, friction, dead zone).
 3. Link 2's mode: :func:`~.estimate.screen_modes` asks whether a bending link would explain the
    data better (clamped first modes from :data:`SCREEN_FREQUENCIES`); if it lowers the cost by
-   more than :data:`MODE_GAIN`, the fit is repeated with ``EI2`` and ``C1`` free
-   (:mod:`.flexible`); the mode is reported as identified only if the fitted one lowers the
-   cost by that much and its frequency is known to :data:`MODE_MAX_SE` (relative). Otherwise
-   the preset keeps its ``EI2`` and ``C1`` and the result says plainly why.
+   more than :data:`MODE_GAIN`, the fit is repeated with ``EI2`` and ``C1`` free, in two
+   stages: first with the deflections the measured motion drives (:mod:`.flexible`; cheap,
+   but the encoder noise near the clamped mode, where the elbow barely moves under torque,
+   is amplified by the mode's resonance and biases the estimate), then, from there, with the
+   deflections of free runs of the current estimate driven by the logged commands
+   (:func:`~.validation.simulated_deflections`, no measurement noise in them). The mode is
+   reported as identified only if it lowers the equation errors by :data:`MODE_GAIN` and its
+   stiffness is known to :data:`MODE_MAX_SE` (relative). Otherwise the preset keeps its
+   ``EI2`` and ``C1`` and the result says plainly why.
 4. :mod:`.noise` estimates the encoder noise; :mod:`.mapping` turns the estimate into the
    preset's fields, with standard errors by the delta method through that mapping.
 5. :mod:`.validation` free-runs the identified preset on the validation records.
@@ -26,6 +31,7 @@ from ..dynamics.modes import modal_data
 from ..equipment.chain import da_convert
 from ..errors import InputFileError
 from ..params import Params
+from .excitation import CENTER
 from .estimate import Fit, Modes, check_data, fit_voltage_model, screen_modes
 from .mapping import arm_from_model, params_from_model
 from .noise import NoiseEstimate, estimate_encoder_noise
@@ -70,7 +76,8 @@ class ModeResult:
     zeta_clamped : float
         Damping ratio of the clamped mode [-].
     cost_ratio : float
-        Cost of the fit with the mode over the rigid fit's [-].
+        Mean over the joints of the squared equation-error scale with the mode over the rigid
+        fit's [-] (the screening's ratios are of the weighted costs).
     screen : list
         The screening's (frequency [Hz], EI2, cost ratio) triples.
     """
@@ -229,14 +236,13 @@ def _mode(records, fit: Fit, base: Params, raw: list[Record]) -> tuple[Fit, Mode
     arm = modes.arm_for(flex.model.p, EI2, C1)
     md = modal_data(arm)
     wc = float(md.clamped_frequencies()[0])
-    center = 1.3
-    wf = FlexibleModel(arm).highest_frequency(center)
+    wf = FlexibleModel(arm).highest_frequency(CENTER[1])   # at the excitation's centre
     res = dict(EI2=EI2, C1=C1, se_log_EI2=se_ei, se_log_C1=se_c1, clamped_hz=wc / (2 * np.pi),
                free_hz=wf / (2 * np.pi), zeta_clamped=C1 * wc / 2, cost_ratio=ratio,
                screen=screen)
     if ratio > 1.0 - MODE_GAIN or not (se_ei < MODE_MAX_SE):
-        why = (f"the fitted mode (clamped {wc / (2 * np.pi):.3g} Hz) lowers the cost only to "
-               f"{ratio:.3f} of the rigid fit's" if ratio > 1.0 - MODE_GAIN else
+        why = (f"the fitted mode (clamped {wc / (2 * np.pi):.3g} Hz) lowers the equation errors "
+               f"only to {ratio:.3f} of the rigid fit's" if ratio > 1.0 - MODE_GAIN else
                f"its stiffness is not resolved (standard error of log EI2 {se_ei:.2g})")
         return fit, ModeResult(identified=False, statement=(
             f"link 2 may bend inside the band but {why}; the preset keeps EI2 = "
@@ -248,7 +254,7 @@ def _mode(records, fit: Fit, base: Params, raw: list[Record]) -> tuple[Fit, Mode
     statement = (f"link 2 bends inside the band: clamped first mode {wc / (2 * np.pi):.3g} Hz "
                  f"(EI2 = {EI2:.4g} N m^2 +- {100 * se_ei:.1f} %), {free_txt}; damping ratio "
                  f"{C1 * wc / 2:.3g} (C1 = {C1:.3g} s +- {100 * se_c1:.0f} %, the fit's error "
-                 f"only: the least certain number here, off by up to a factor 2 on test arms)")
+                 f"only: the least certain number here, off by up to a factor 3 on test arms)")
     return flex, ModeResult(identified=True, statement=statement, **res)
 
 
@@ -285,7 +291,8 @@ def _field_errors(base: Params, fit: Fit, noise: NoiseEstimate, modal: bool) -> 
         xp, xm = x0.copy(), x0.copy()
         xp[i] += h
         xm[i] -= h
-        pp, pm = _field_values(base, xp, noise.std, modal), _field_values(base, xm, noise.std, modal)
+        pp = _field_values(base, xp, noise.std, modal)
+        pm = _field_values(base, xm, noise.std, modal)
         for n in names:
             J[n][:, i] = (np.atleast_1d(np.asarray(_get(pp, n), float))
                           - np.atleast_1d(np.asarray(_get(pm, n), float))) / (2 * h)
@@ -293,7 +300,8 @@ def _field_errors(base: Params, fit: Fit, noise: NoiseEstimate, modal: bool) -> 
     for n in names:
         se = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J[n], fit.cov, J[n]), 0.0))
         v = vals[n]
-        out[n] = (tuple(v.tolist()), tuple(se.tolist())) if v.size > 1 else (float(v[0]), float(se[0]))
+        out[n] = ((tuple(v.tolist()), tuple(se.tolist())) if v.size > 1
+                  else (float(v[0]), float(se[0])))
     out["equipment.encoder_noise"] = (tuple(float(s) for s in noise.std),
                                       tuple(float(s) for s in noise.std_error))
     return p0, out
@@ -333,7 +341,8 @@ def identify_records(fit_records: list[Record], validation_records: list[Record]
 
 
 def _identify(fit_records, validation_records, base, name) -> Identification:
-    da = (lambda v: da_convert(v, base.equipment))
+    def da(v):
+        return da_convert(v, base.equipment)
     cond = [condition(r, da) for r in fit_records]
     what = ", ".join(r.source for r in fit_records)
     prob = check_data(cond, what)            # a log too short or without excitation fails here

@@ -69,7 +69,8 @@ def arm_from_model(base: Params, model: VoltageModel, *, EI2: float | None = Non
     arm = base.arm
     if not (a[1] > 0 and a[2] > 0):
         raise InputFileError(f"identification: expected positive inertias a2, a3 of link 2, got "
-                             f"{a[1]:.3g}, {a[2]:.3g} kg m^2 (data without excitation of the elbow?)")
+                             f"{a[1]:.3g}, {a[2]:.3g} kg m^2 (data without excitation of the "
+                             f"elbow?)")
     rho2, mt, J_m, misfit = link2_from_inertias(arm, a[1], a[2])
     link2 = dataclasses.replace(arm, rho2=float(rho2), tip_mass=float(mt), J_m=float(J_m))
     rest = a[0] - link2.J2_axis - link2.m2_total * arm.L1**2

@@ -83,7 +83,8 @@ def preset_text(ident, *, name: str, base_name: str = "paper", notes=()) -> str:
     p = ident.params
     shipped = load_params(base_name)
     marked = {k: v for k, v in ident.fields.items()
-              if _differs(_field(ident.base, k), _field(p, k)) or np.any(np.asarray(v[1], float) > 0)}
+              if _differs(_field(ident.base, k), _field(p, k))
+              or np.any(np.asarray(v[1], float) > 0)}
     v = ident.validation
     lines = ["# Identified by `viscoarm identify` (docs/IDENTIFICATION.md).",
              f"# Logs: {', '.join(ident.sources)}",
@@ -92,9 +93,11 @@ def preset_text(ident, *, name: str, base_name: str = "paper", notes=()) -> str:
              f"({v.n_windows} windows of {v.window:g} s).",
              "# The absolute scale of inertia and gain is not identifiable from voltages and",
              "# encoder counts: joint 1's chain gain Kt1 servo_gain1 buffer_gain1 is kept from the",
-             "# starting preset and the inertias are scaled so that M / gain is the identified one.",
+             "# starting preset and the inertias are scaled so that M / gain is the identified",
+             "# one.",
              f"base = {_toml_value(base_name)}", f"name = {_toml_value(name)}",
-             f"description = {_toml_value('identified by viscoarm identify from ' + ', '.join(ident.sources))}",
+             "description = " + _toml_value("identified by viscoarm identify from "
+                                            + ", ".join(ident.sources)),
              ""]
     for sec in ("arm", "equipment"):
         lines.append(f"[{sec}]")

@@ -14,7 +14,8 @@ driver (paper section 3.2.4): ``dz(v) = v - b_r`` above the right break, ``v - b
 left one, ``0`` between (breaks in DA volts). With viscous ``B`` and Coulomb ``Fc`` joint
 friction, joint ``j``'s equation divided by its gain is linear in the unknowns::
 
-    dz1(v1) = Y1 theta1,  Y1 = [qdd1, qdd2, c2 (2 qdd1 + qdd2) - s2 (2 qd1 qd2 + qd2^2), qd1, sgn qd1]
+    dz1(v1) = Y1 theta1,
+        Y1 = [qdd1, qdd2, c2 (2 qdd1 + qdd2) - s2 (2 qd1 qd2 + qd2^2), qd1, sgn qd1]
     dz2(v2) = Y2 theta2,  Y2 = [qdd1 + qdd2, c2 qdd1 + s2 qd1^2, qd2, sgn qd2]
     theta1 = (a1, a2, a3, B1, Fc1) / g1,   theta2 = (a2, a3, B2, Fc2) / g2
 

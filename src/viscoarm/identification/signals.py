@@ -23,14 +23,14 @@ from ..errors import InputFileError
 from ..equipment.protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED
 
 #: Cut-off of the zero-phase low-pass applied to both sides of the equations [Hz]. Assumed:
-#: well above the excitation's content (below 2 Hz, :mod:`.excitation`) and far enough below
-#: the 50 Hz Nyquist frequency that the encoder noise (0.5 count) does not bias the
-#: accelerations; the tests pass from 5 to 12 Hz.
+#: twice the excitation's highest component (1.8 Hz, :mod:`.excitation`), and low enough that
+#: the noise of doubly differentiated 1024-line encoder angles does not bias the inertias
+#: (at 8 Hz the elbow's a2 / g2 came out 5 % low on a test arm, at 4 Hz within 0.5 %).
 FILTER_CUTOFF = 4.0
 #: Order of that Butterworth low-pass (applied forward and backward: twice the order).
 FILTER_ORDER = 4
 #: Ticks dropped at each end of a record and around a flagged tick [-]: the zero-phase filter's
-#: transient (about three time constants of the 8 Hz filter at 100 Hz).
+#: transient (about three time constants of the 4 Hz filter at 100 Hz).
 EDGE_TICKS = 40
 #: Status bits that mark a tick whose torque the model cannot know (current limit, DA clip).
 BAD_STATUS = STATUS_CURRENT_LIMIT | STATUS_DA_SATURATED

@@ -87,5 +87,6 @@ def _value_entry(where: str, entry, n):
     value = _numbers(f"{where}.value", entry["value"], n)
     se = _numbers(f"{where}.std_error", entry["std_error"], n)
     if any(x < 0 for x in se):
-        raise ParameterError(f"{where}.std_error: expected numbers >= 0, got {entry['std_error']!r}")
+        raise ParameterError(f"{where}.std_error: expected numbers >= 0, got "
+                             f"{entry['std_error']!r}")
     return value, se
