@@ -207,12 +207,19 @@ def _mode(records, fit: Fit, base: Params, raw: list[Record]) -> tuple[Fit, Mode
     nyq = 0.5 / base.sample_time
     screen = screen_modes(records, fit, modes, SCREEN_FREQUENCIES, zeta=SCREEN_ZETA)
     best = min(screen, key=lambda s: s[2])
+    top = screen[-1]              # the stiffest link screened
+    f_free_top = FlexibleModel(modes.arm_for(fit.model.p, top[1], 1e-3)).highest_frequency(
+        CENTER[1]) / (2 * np.pi)
     rigid_says = (f"no flexible mode seen: a bending link 2 with a clamped first mode between "
-                  f"{SCREEN_FREQUENCIES[0]:g} and {SCREEN_FREQUENCIES[-1]:g} Hz would not explain "
-                  f"the data better (best cost ratio {best[2]:.3f}); the link is rigid for these "
-                  f"data, so the preset keeps EI2 = {base.arm.EI2:g} N m^2 and C1 = "
-                  f"{base.arm.C1:g} s. A mode above the Nyquist frequency ({nyq:g} Hz at "
-                  f"{base.sample_time:g} s) is not observable from the encoders at all")
+                  f"{SCREEN_FREQUENCIES[0]:g} and {top[0]:g} Hz would not explain the data "
+                  f"better (best cost ratio {best[2]:.3f}), so the preset keeps EI2 = "
+                  f"{base.arm.EI2:g} N m^2 and C1 = {base.arm.C1:g} s. A stiffer link does not "
+                  f"change the motion inside this identification's band, and its free-joint mode "
+                  f"(what the elbow encoder would show under torque drive) is above "
+                  f"{f_free_top:.0f} Hz" + (f", beyond the Nyquist frequency ({nyq:g} Hz at "
+                                            f"{base.sample_time:g} s): not observable from the "
+                                            f"encoders at all" if f_free_top >= nyq else
+                                            f" (the Nyquist frequency is {nyq:g} Hz)"))
     if best[2] > 1.0 - MODE_GAIN:
         return fit, ModeResult(identified=False, statement=rigid_says, screen=screen)
     w0 = 2 * np.pi * best[0]
