@@ -117,3 +117,24 @@ def test_identify_from_one_run_csv(tmp_path, capsys):
     assert code == 0 and "first 67 %" in text and "NRMSE" in text
     est, true = VoltageModel.from_params(load_params(out)), VoltageModel.from_params(H)
     assert np.all(np.abs(est.breaks - true.breaks) <= 0.03)
+
+
+def test_a_fault_during_the_excitation_is_exit_3_with_the_log_kept_and_no_preset(tmp_path,
+                                                                                 capfd):
+    """device-sim with an encoder glitch during the fit excitation: the supervisor stops the
+    run (outputs zero), ``identify`` exits 3 with one line, the tick log keeps what ran and the
+    fault, and no preset is written."""
+    from viscoarm.equipment.faults import parse_fault
+    from viscoarm.loop.ticklog import read_ticklog
+    srv = DeviceServer(SimulatedArm(hidden_arm("light"), seed=1), clock="lockstep",
+                       faults=[parse_fault("glitch:800,at=3")]).start()
+    try:
+        code = main(["identify", "--device", srv.url, "--out", str(tmp_path / "my_arm.toml")])
+    finally:
+        srv.stop()
+        srv.close()
+    err = capfd.readouterr().err.strip().splitlines()
+    assert code == 3 and len(err) == 1 and "safety fault" in err[0], err
+    assert not (tmp_path / "my_arm.toml").exists()
+    log = read_ticklog(tmp_path / "my_arm.fit.ticks.jsonl")
+    assert log.faults and log.faults[0]["kind"] == "speed" and 250 < len(log.ticks) < 400
