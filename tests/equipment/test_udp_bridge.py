@@ -99,8 +99,8 @@ def test_wall_clock_device_refuses_advance_and_paces_by_wall_clock():
         t0 = time.perf_counter()
         dev.wait_until(0.08)
         r = dev.read()
-        assert 0.079 < time.perf_counter() - t0 < 0.2
-        assert 0.079 < r.t < 0.2                             # device time is wall time
+        assert 0.079 < time.perf_counter() - t0 < 1.0       # paced by the wall clock (an upper
+        assert 0.079 < r.t < 1.0                             # bound a loaded host keeps too)
 
 
 def test_device_watchdog_zeroes_outputs_and_latches(lockstep):

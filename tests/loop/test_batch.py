@@ -29,7 +29,7 @@ def test_a_zero_residual_slot_is_the_fused_run_bit_for_bit(preset, n_modes, inte
     b = BatchLoop(3)
     for i in range(3):
         b.load(i, plant, cp, tr, plant.noise(4 if i != 1 else 5, len(tr.t)))
-    q, qd, v, qt = [], [], [], []
+    q, qd, v = [], [], []
     for _ in range(len(tr.t)):
         q.append(b.q_meas.copy())
         qd.append(b.qd_est.copy())
