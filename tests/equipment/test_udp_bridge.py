@@ -48,7 +48,7 @@ def short_traj():
 def test_bridge_run_is_bit_identical_to_in_process(lockstep):
     traj = short_traj()
     ref = run_closed_loop(SimulatedArm(P, seed=3), PD(traj), traj, seed=11)
-    with UdpEquipment(lockstep.url) as dev:
+    with UdpEquipment(lockstep.url, timeout=0.5) as dev:
         got = run_closed_loop(dev, PD(traj), traj, seed=11)
     assert np.array_equal(got.q, ref.q) and np.array_equal(got.volts, ref.volts)
     assert np.array_equal(got.status, ref.status)
@@ -56,15 +56,15 @@ def test_bridge_run_is_bit_identical_to_in_process(lockstep):
 
 
 def test_hello_handshake(lockstep):
-    with UdpEquipment(lockstep.url) as dev:
+    with UdpEquipment(lockstep.url, timeout=0.5) as dev:
         assert dev.counts_per_rev == (16384, 4096)
         assert dev.lockstep and dev.watchdog == pytest.approx(0.05)
     with pytest.raises(ParameterError, match="counts per revolution"):
-        UdpEquipment(lockstep.url, counts_per_rev=(4096, 4096))
+        UdpEquipment(lockstep.url, timeout=0.5, counts_per_rev=(4096, 4096))
 
 
 def test_device_refuses_what_it_cannot_do(lockstep):
-    with UdpEquipment(lockstep.url) as dev:
+    with UdpEquipment(lockstep.url, timeout=0.5) as dev:
         with pytest.raises(DeviceError, match="not reset") as err:
             dev.read()
         assert err.value.code == ERR_NOT_RESET
@@ -74,7 +74,7 @@ def test_device_refuses_what_it_cannot_do(lockstep):
             dev.write([math.nan, 0.0])
         assert err.value.code == ERR_BAD_VALUE
         assert lockstep.commands[-1][1:] == (0.0, 0.0)     # refused command -> safe output
-        with UdpEquipment(lockstep.url) as other:           # a second host may not drive it
+        with UdpEquipment(lockstep.url, timeout=0.5) as other:           # a second host may not drive it
             with pytest.raises(DeviceError) as err:
                 other.write([1.0, 1.0])
             assert err.value.code == ERR_NOT_OWNER
@@ -104,7 +104,7 @@ def test_wall_clock_device_refuses_advance_and_paces_by_wall_clock():
 
 
 def test_device_watchdog_zeroes_outputs_and_latches(lockstep):
-    with UdpEquipment(lockstep.url) as dev:
+    with UdpEquipment(lockstep.url, timeout=0.5) as dev:
         dev.reset(q0=(0.5, 1.5), seed=1)
         dev.wait_until(0.2)                  # disarmed until the first WRITE: nothing happens
         assert dev.read().status & STATUS_WATCHDOG == 0
@@ -122,7 +122,7 @@ def test_device_watchdog_zeroes_outputs_and_latches(lockstep):
 
 
 def test_close_commands_zero(lockstep):
-    dev = UdpEquipment(lockstep.url)
+    dev = UdpEquipment(lockstep.url, timeout=0.5)
     dev.reset(q0=(0.5, 1.5))
     dev.write([1.0, -1.0])
     dev.close()

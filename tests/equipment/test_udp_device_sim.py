@@ -44,7 +44,7 @@ def test_serves_then_stops_cleanly_on_signal(sig):
     try:
         assert url, line
         assert "clock lockstep" in line and "delay:1,at=100" in line
-        with UdpEquipment(url) as dev:
+        with UdpEquipment(url, timeout=0.5) as dev:
             assert dev.counts_per_rev == (16384, 4096) and dev.lockstep
             dev.reset(q0=(0.5, 1.5), seed=3)
             dev.write([1.0, 0.5])
