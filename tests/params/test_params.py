@@ -77,7 +77,7 @@ def test_assumptions_lists_exactly_the_assumed_fields():
 def test_replace_checks_choice_fields():
     p = load_params("paper")
     with pytest.raises(ParameterError, match=r"equipment\.integrator: expected one of rk4, ros2, "
-                                             r"got 'euler'"):
+                                             r"exp4, got 'euler'"):
         p.replace(**{"equipment.integrator": "euler"})
     with pytest.raises(ParameterError, match=r"arm\.mode_shape: expected one of"):
         p.replace(**{"arm.mode_shape": "pinned"})

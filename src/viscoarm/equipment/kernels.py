@@ -178,3 +178,61 @@ def rk4_advance(x, tau_m, fric, c, h, nsub):
                  np.empty(m), np.zeros((dof, dof)), np.zeros(dof), np.zeros((dof, dof)),
                  np.zeros(dof), np.inf)
     return y
+
+
+# ----------------------------------------------------------------------------------- one mode
+@njit(cache=True, inline="always")
+def flex1_accel(th2, dl, t1d, t2d, dld, T0, T1, c):
+    """One-mode accelerations (theta1dd, theta2dd, deltadd): the n = 1 case of
+    :func:`_accel_into` written with scalars, the same operations in the same order
+    (bit for bit, tested), Cholesky of the 3x3 mass matrix inline."""
+    hub1, J2a, m2L1sq, L1, S2 = c[1], c[2], c[3], c[4], c[5]
+    v, w, M, Kp, Dp = c[6], c[7], c[8], c[9], c[10]
+    c2 = math.cos(th2)
+    s2 = math.sin(th2)
+    vd = v * dl
+    vdd = v * dld
+    Md = M * dl
+    E = dl * Md
+    Edot = 2.0 * dld * Md
+    a = S2 * c2 - vd * s2
+    da = -S2 * s2 - vd * c2
+    b00 = hub1 + J2a + m2L1sq + 2.0 * L1 * a + E
+    b01 = J2a + L1 * a + E
+    b11 = J2a + E
+    adot = da * t2d - vdd * s2
+    bd0 = (2.0 * L1 * adot + Edot) * t1d + (L1 * adot + Edot) * t2d
+    bd1 = (L1 * adot + Edot) * t1d + Edot * t2d
+    q2 = 2.0 * L1 * da * t1d * t1d + 2.0 * L1 * da * t1d * t2d
+    b02 = L1 * c2 * v + w
+    b12 = w
+    b22 = M
+    bd0 += -L1 * s2 * t2d * v * dld
+    q2 += -2.0 * L1 * s2 * v * t1d * dld
+    r0 = T0 - bd0
+    r1 = T1 - (bd1 - 0.5 * q2)
+    g = (-2.0 * L1 * v * s2 + 2.0 * Md) * t1d * t1d \
+        + 2.0 * (-L1 * v * s2 + 2.0 * Md) * t1d * t2d + 2.0 * Md * t2d * t2d
+    r2 = -(-L1 * s2 * t2d * v * t1d - 0.5 * g) - Kp * dl - Dp * dld
+    # Cholesky of the 3x3 SPD matrix (same order as kernels._solve_into)
+    l00 = math.sqrt(b00)
+    l10 = b01 / l00
+    l11 = math.sqrt(b11 - l10 * l10)
+    l20 = b02 / l00
+    l21 = (b12 - l20 * l10) / l11
+    l22 = math.sqrt(b22 - l20 * l20 - l21 * l21)
+    y0 = r0 / l00
+    y1 = (r1 - l10 * y0) / l11
+    y2 = (r2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return x0, x1, x2
+
+
+@njit(cache=True, inline="always")
+def flex1_accel_f(th2, dl, w1, w2, wd, T0, T1, fr, c):
+    """:func:`flex1_accel` with the joint friction ``fr`` (B1, B2, Fc1, Fc2, v_c) applied to
+    the motor torques (T0, T1) [N m] (the same operations as ``kernels._deriv_into``)."""
+    return flex1_accel(th2, dl, w1, w2, wd, T0 - fr[0] * w1 - fr[2] * math.tanh(w1 / fr[4]),
+                        T1 - fr[1] * w2 - fr[3] * math.tanh(w2 / fr[4]), c)

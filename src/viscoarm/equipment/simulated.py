@@ -12,14 +12,18 @@ number comes from one ``numpy.random.Generator`` seeded at ``reset``.
 
 With ``equipment.integrator = "ros2"`` (or ``integrator="ros2"``) the arm is integrated instead
 by the L-stable Rosenbrock-W method ROS2 at ``max_step``, which steps over the stiff mode
-(:mod:`.ros2`; its accuracy: :mod:`viscoarm.loop.fused`).
+(:mod:`.ros2`; its accuracy: :mod:`viscoarm.loop.fused`). With ``"exp4"`` by the adaptive
+exponential integrator of :mod:`.expint`, which solves the linearised modal subsystem exactly
+(one call per ``wait_until``, error per step ``exp_tolerance``, steps up to ``exp_max_step``,
+the first of each span ``1 / omega_max``); on the rigid arm ``"exp4"`` is RK4.
 
 ``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels` and runs
 the drive chain of ``write`` as scalar Python arithmetic (about 2 us instead of 30 us);
 ``backend="reference"`` integrates :class:`viscoarm.dynamics.flexible.FlexibleModel` in plain
 numpy and runs the chain through the numpy functions of :mod:`.chain`. Both follow the same RK4
-(or ROS2) rule and the same chain; they agree to round-off with RK4, and to ~1e-9 with ROS2,
-whose two finite-difference Jacobians differ at that level (tests).
+(or ROS2, or EXP4: :mod:`.expint_reference`) rule and the same chain; they agree to round-off
+with RK4, and to ~1e-9 with ROS2 and EXP4, whose finite-difference Jacobian columns differ at
+that level (tests).
 """
 from __future__ import annotations
 
@@ -31,6 +35,8 @@ from ..dynamics.flexible import FlexibleModel
 from ..errors import ParameterError
 from ..params import INTEGRATORS, Params
 from . import chain
+from .expint import exp4_advance
+from .expint_reference import exp4_reference
 from .kernels import rk4_advance
 from .ros2 import ROS2_GAMMA, ros2_advance
 from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading, check_q0
@@ -59,7 +65,7 @@ class SimulatedArm:
         Overrides ``params.arm.n_modes`` (0 = rigid arm).
     backend : {"compiled", "reference"}
         Integrator implementation (see module docstring).
-    integrator : {"rk4", "ros2"}, optional
+    integrator : {"rk4", "ros2", "exp4"}, optional
         Overrides ``params.equipment.integrator``.
 
     Examples
@@ -93,11 +99,23 @@ class SimulatedArm:
         self._fric = np.array([a.B1, a.B2, eq.coulomb[0], eq.coulomb[1], eq.coulomb_velocity])
         self._fric_j = self._fric.copy()        # ROS2's Jacobian: viscous friction only
         self._fric_j[2:4] = 0.0
-        w = self.model.highest_frequency()
+        try:
+            w = self.model.highest_frequency()
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:   # as check_arm
+            raise ParameterError(f"{params.name}: [arm]: expected values of a physically possible "
+                                 "arm, got values the arm models cannot be built from "
+                                 f"({exc.__class__.__name__}: {exc})") from None
+        self.omega_max = w              # [rad/s], free-joint modes; 0 for the rigid arm
         h = eq.max_step
         if w > 0:
             h = min(h, eq.mode_step_factor / w)
-        self.h_target = h if integrator == "rk4" else eq.max_step
+        # the step in use: RK4's rule (also exp4 on the rigid arm, which is RK4), ROS2's step,
+        # or exp4's first step of a span (1 / omega_max, then adaptive)
+        self.exp4 = integrator == "exp4" and self.dof > 2
+        if self.exp4:
+            self.h_target = min(1.0 / w, eq.exp_max_step)
+        else:
+            self.h_target = eq.max_step if integrator == "ros2" else h
         # per-joint constants of the drive chain as plain floats for the scalar fast path of
         # write() (the numpy functions of .chain are the reference; a test compares the two)
         self._lsb = 2.0 * eq.da_range / 2**eq.da_bits
@@ -180,6 +198,17 @@ class SimulatedArm:
         """Integrate the arm from the current time to ``t`` [s] under the held command."""
         span = t - self.t
         if span <= 1e-12:
+            return
+        if self.exp4:
+            eq = self.params.equipment
+            args = (self.tau_m, span, eq.exp_tolerance, eq.exp_max_step, self.h_target)
+            if self.backend == "compiled":
+                x, ok, _, _ = exp4_advance(self.x, args[0], self._fric, self._consts, *args[1:])
+            else:
+                x, ok, _, _ = exp4_reference(self.model, self.params, self.x, *args)
+            # a step the controller cannot make ends the run as a blow-up would (NaN state)
+            self.x = x if ok else np.full_like(x, np.nan)
+            self.t = t
             return
         nsub = max(1, math.ceil(span / self.h_target - 1e-9))
         h = span / nsub

@@ -9,11 +9,12 @@ after tick, with the arithmetic of the plain objects written out in the same ord
 
 Packed arrays (built in :mod:`.fastloop`):
 
-``eqp`` (float64, 25): [0] DA LSB [V], [1] half = 2^(bits-1), [2] DA range [V],
+``eqp`` (float64, 28): [0] DA LSB [V], [1] half = 2^(bits-1), [2] DA range [V],
 [3:5] buffer gain, [5:7] dead-zone right break [V], [7:9] left break [V], [9:11] right slope,
 [11:13] left slope, [13:15] servo gain [A/V], [15:17] current limit [A], [17:19] Kt [N m/A],
 [19:21] encoder counts/rev, [21] h_target [s] (RK4 substep bound), [22] runner dt [s],
-[23] implicit step [s] (ROS2), [24] integrator code (0 RK4, 1 ROS2).
+[23] implicit step [s] (ROS2), [24] integrator code (0 RK4, 1 ROS2, 2 EXP4), [25] EXP4 error
+per step [rad/s], [26] EXP4 largest step [s], [27] EXP4 first step [s] (1 / omega_max).
 
 ``ctl`` (float64, 17): [0:4] R row-major [N m/rad], [4:8] D row-major [N m s/rad],
 [8:10] chain gain Kt servo buffer [N m/V], [10] RC coefficient a, [11] estimator dt [s],
@@ -27,10 +28,13 @@ import math
 import numpy as np
 from numba import njit
 
+from ..equipment.kernels import flex1_accel as _flex1_accel
+from ..equipment.kernels import flex1_accel_f as _flex1_accel_f
 from ..equipment.kernels import rk4_inplace
+from ..equipment.expint import exp4_flex1_inplace, exp4_inplace
 from ..equipment.ros2 import BLOWUP, ROS2_GAMMA, ros2_inplace
 
-INTEGRATOR_CODES = {"rk4": 0, "ros2": 1}
+INTEGRATOR_CODES = {"rk4": 0, "ros2": 1, "exp4": 2}
 OPERATOR_CODES = {None: 0, "coprime": 1, "observer": 2, "both": 3}
 
 
@@ -95,54 +99,6 @@ def _rk4_rigid_inplace(y, tau_m, fric, c, h, nsub):
     y[3] = x3
 
 
-@njit(cache=True, inline="always")
-def _flex1_accel(th2, dl, t1d, t2d, dld, T0, T1, c):
-    """One-mode accelerations (theta1dd, theta2dd, deltadd): the n = 1 case of
-    ``kernels._accel_into`` written with scalars, the same operations in the same order
-    (bit for bit, tested), Cholesky of the 3x3 mass matrix inline."""
-    hub1, J2a, m2L1sq, L1, S2 = c[1], c[2], c[3], c[4], c[5]
-    v, w, M, Kp, Dp = c[6], c[7], c[8], c[9], c[10]
-    c2 = math.cos(th2)
-    s2 = math.sin(th2)
-    vd = v * dl
-    vdd = v * dld
-    Md = M * dl
-    E = dl * Md
-    Edot = 2.0 * dld * Md
-    a = S2 * c2 - vd * s2
-    da = -S2 * s2 - vd * c2
-    b00 = hub1 + J2a + m2L1sq + 2.0 * L1 * a + E
-    b01 = J2a + L1 * a + E
-    b11 = J2a + E
-    adot = da * t2d - vdd * s2
-    bd0 = (2.0 * L1 * adot + Edot) * t1d + (L1 * adot + Edot) * t2d
-    bd1 = (L1 * adot + Edot) * t1d + Edot * t2d
-    q2 = 2.0 * L1 * da * t1d * t1d + 2.0 * L1 * da * t1d * t2d
-    b02 = L1 * c2 * v + w
-    b12 = w
-    b22 = M
-    bd0 += -L1 * s2 * t2d * v * dld
-    q2 += -2.0 * L1 * s2 * v * t1d * dld
-    r0 = T0 - bd0
-    r1 = T1 - (bd1 - 0.5 * q2)
-    g = (-2.0 * L1 * v * s2 + 2.0 * Md) * t1d * t1d \
-        + 2.0 * (-L1 * v * s2 + 2.0 * Md) * t1d * t2d + 2.0 * Md * t2d * t2d
-    r2 = -(-L1 * s2 * t2d * v * t1d - 0.5 * g) - Kp * dl - Dp * dld
-    # Cholesky of the 3x3 SPD matrix (same order as kernels._solve_into)
-    l00 = math.sqrt(b00)
-    l10 = b01 / l00
-    l11 = math.sqrt(b11 - l10 * l10)
-    l20 = b02 / l00
-    l21 = (b12 - l20 * l10) / l11
-    l22 = math.sqrt(b22 - l20 * l20 - l21 * l21)
-    y0 = r0 / l00
-    y1 = (r1 - l10 * y0) / l11
-    y2 = (r2 - l20 * y0 - l21 * y1) / l22
-    x2 = y2 / l22
-    x1 = (y1 - l21 * x2) / l11
-    x0 = (y0 - l10 * x1 - l20 * x2) / l00
-    return x0, x1, x2
-
 @njit(cache=True)
 def _rk4_flex1_inplace(y, tau_m, fric, c, h, nsub):
     """``nsub`` RK4 steps of the one-mode arm (dof 3) in place, scalar code: the same numbers
@@ -197,14 +153,6 @@ def _rk4_flex1_inplace(y, tau_m, fric, c, h, nsub):
     y[4] = x4
     y[5] = x5
     return ok
-
-
-@njit(cache=True, inline="always")
-def _flex1_accel_f(th2, dl, w1, w2, wd, T0, T1, fr, c):
-    """:func:`_flex1_accel` with the joint friction ``fr`` (B1, B2, Fc1, Fc2, v_c) applied to
-    the motor torques (T0, T1) [N m] (the same operations as ``kernels._deriv_into``)."""
-    return _flex1_accel(th2, dl, w1, w2, wd, T0 - fr[0] * w1 - fr[2] * math.tanh(w1 / fr[4]),
-                        T1 - fr[1] * w2 - fr[3] * math.tanh(w2 / fr[4]), c)
 
 
 @njit(cache=True)
@@ -396,8 +344,8 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
     ``(ticks_done, flag)`` with flag 0 ok, 1 non-finite or blown-up state (run stopped).
 
     ``nsub`` (n,) int64: substeps of tick k (the SimulatedArm rule for RK4, or the implicit
-    step count for ROS2); ``noise`` (n + 1, 2) [counts]: the encoder noise of the reads in
-    order (reset, ticks 1..n-1, final).
+    step count for ROS2; EXP4 chooses its own steps, and is RK4 on the rigid arm); ``noise``
+    (n + 1, 2) [counts]: the encoder noise of the reads in order (reset, ticks 1..n-1, final).
     """
     n = ref_q.shape[0]
     m = x0.shape[0]
@@ -415,6 +363,7 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
     rhs = np.zeros(dof)
     wk = np.zeros(dof)
     tau_m = np.zeros(2)
+    stats = np.zeros(2)
     s_y = np.zeros(2)
     sp_out = np.zeros(2)
     zS = np.zeros((2, Sb.shape[1] - 1))
@@ -512,8 +461,16 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
         if span > 1e-12:
             ns = nsub[k]
             h = span / ns
-            if integ == 0 and dof == 2:
+            if integ != 1 and dof == 2:            # RK4, and EXP4 on the rigid arm
                 _rk4_rigid_inplace(y, tau_m, fric, c, h, ns)
+            elif integ == 2:
+                if dof == 3:
+                    ok = exp4_flex1_inplace(y, tau_m, fric, c, span, eqp[25], eqp[26], eqp[27],
+                                            stats)
+                else:
+                    ok = exp4_inplace(y, tau_m, fric, c, span, eqp[25], eqp[26], eqp[27], stats)
+                if not ok:                          # no step found: stopped as a blow-up
+                    y[0] = np.nan
             elif integ == 0 and dof == 3:
                 _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
             elif integ == 0:

@@ -92,7 +92,7 @@ class PlantPack:
         ``FlexibleModel.pack()`` (mode data, inertias).
     fric, fric_j : ndarray (5,)
         (B1, B2, Fc1, Fc2, v_c) [N m s/rad, N m, rad/s]; ``fric_j`` without Coulomb (ROS2 Jacobian).
-    eqp : ndarray (25,)
+    eqp : ndarray (28,)
         Drive chain, encoder and integrator settings (layout in :mod:`._fastkernel`).
     noise_std : ndarray (2,)
         Encoder noise [counts].
@@ -102,7 +102,7 @@ class PlantPack:
         RK4's substep bound [s] (SimulatedArm's rule with RK4, whatever ``integrator`` is; not
         ``SimulatedArm.h_target``, which is the step in use).
     integrator : str
-        ``"rk4"`` or ``"ros2"`` (resolved: never None).
+        ``"rk4"``, ``"ros2"`` or ``"exp4"`` (resolved: never None).
     implicit_step : float
         ROS2 step [s].
     counts_per_rev : tuple of int
@@ -121,10 +121,11 @@ class PlantPack:
 
     def nsub(self, n: int, dt: float) -> np.ndarray:
         """Substeps of every tick (n,) for the runner's grid ``(k + 1) dt`` (SimulatedArm's rule
-        for RK4; ``ceil(span / implicit_step)`` for ROS2)."""
+        for RK4, and for EXP4, which is RK4 on the rigid arm and ignores them otherwise;
+        ``ceil(span / implicit_step)`` for ROS2)."""
         k = np.arange(n)
         span = (k + 1) * dt - k * dt
-        h = self.h_target if self.integrator == "rk4" else self.implicit_step
+        h = self.implicit_step if self.integrator == "ros2" else self.h_target
         return np.maximum(1, np.ceil(span / h - 1e-9)).astype(np.int64)
 
     def noise(self, seed, n: int) -> np.ndarray:
@@ -135,11 +136,11 @@ class PlantPack:
 
 @lru_cache(maxsize=32)
 def _arm_constants(params: Params, n_modes: int | None):
-    """(consts, fric, h_target, dof) of ``SimulatedArm(params, n_modes=n_modes)``, cached: the
-    modal data and the free-joint frequency cost ~7 ms per flexible parameter set."""
+    """(consts, fric, h_target, dof, omega_max) of ``SimulatedArm(params, n_modes=n_modes)``,
+    cached: the modal data and the free-joint frequency cost ~7 ms per flexible parameter set."""
     arm = SimulatedArm(params, n_modes=n_modes, integrator="rk4")     # RK4's substep rule
     return (np.asarray(arm._consts, float).copy(), np.asarray(arm._fric, float).copy(),
-            float(arm.h_target), int(arm.dof))
+            float(arm.h_target), int(arm.dof), float(arm.omega_max))
 
 
 def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | None = None,
@@ -152,7 +153,7 @@ def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | 
     params : Params
     n_modes : int, optional
         Overrides ``params.arm.n_modes`` (0 = rigid).
-    integrator : {"rk4", "ros2"}, optional
+    integrator : {"rk4", "ros2", "exp4"}, optional
         Default ``params.equipment.integrator``.
     implicit_step : float, optional
         ROS2 step [s] (default ``params.equipment.max_step``).
@@ -164,11 +165,11 @@ def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | 
     h_imp = eq.max_step if implicit_step is None else implicit_step
     if not (isinstance(h_imp, (int, float)) and math.isfinite(h_imp) and h_imp > 0):
         raise ParameterError(f"implicit_step: expected a positive step [s], got {implicit_step!r}")
-    consts, fric, h_target, dof = _arm_constants(params, n_modes)
+    consts, fric, h_target, dof, omega = _arm_constants(params, n_modes)
     consts, fric = consts.copy(), fric.copy()      # the cached arrays stay untouched
     fric_j = fric.copy()
     fric_j[2:4] = 0.0
-    eqp = np.zeros(25)
+    eqp = np.zeros(28)
     eqp[0] = 2.0 * eq.da_range / 2**eq.da_bits
     eqp[1] = float(2 ** (eq.da_bits - 1))
     eqp[2] = eq.da_range
@@ -181,6 +182,9 @@ def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | 
     eqp[22] = params.sample_time if dt is None else dt
     eqp[23] = h_imp
     eqp[24] = K.INTEGRATOR_CODES[integrator]
+    eqp[25] = eq.exp_tolerance
+    eqp[26] = eq.exp_max_step
+    eqp[27] = min(1.0 / omega, eq.exp_max_step) if omega > 0 else eq.exp_max_step
     return PlantPack(consts=consts, fric=fric, fric_j=fric_j, eqp=eqp,
                      noise_std=np.asarray(eq.encoder_noise, float), dof=dof,
                      h_target=h_target, integrator=integrator, implicit_step=float(h_imp),
@@ -300,7 +304,7 @@ def fast_run(params: Params, controller, traj, *, seed: int | None = 0, n_modes:
         Overrides ``params.arm.n_modes``.
     q0 : array_like (2,), optional
         Initial posture [rad] (default ``traj.q[0]``).
-    integrator : {"rk4", "ros2"}, optional
+    integrator : {"rk4", "ros2", "exp4"}, optional
         See the module docstring (RK4 is the reference); default ``params.equipment.integrator``.
     implicit_step : float, optional
         ROS2 step [s].

@@ -21,7 +21,7 @@ PAPER = "paper"
 ASSUMED = "assumed"
 
 #: integrators of the simulated arm (``EquipmentParams.integrator``)
-INTEGRATORS = ("rk4", "ros2")
+INTEGRATORS = ("rk4", "ros2", "exp4")
 
 
 def _f(default, unit: str, source: str, doc: str, check: str = "positive", choices=None,
@@ -183,15 +183,32 @@ class EquipmentParams:
     integrator: str = _f("rk4", "-", ASSUMED,
                          "Integrator of the simulated arm (a simulation setting, not a property "
                          "of the arm): 'rk4', classical RK4 at the step rule of max_step and "
-                         "mode_step_factor (the reference), or 'ros2', the L-stable "
-                         "Rosenbrock-W method ROS2 at max_step, which steps over the stiff "
-                         "free-joint mode (3.3 kHz with one mode at EI2 = 359 N m^2) instead of "
-                         "resolving it. With one mode: a 6 s run ~29x cheaper in the fused loop "
-                         "(80 -> 2.8 ms per call) and ~7x through the reference runner; max "
-                         "joint-angle error 6e-5 / 3e-4 rad on the run's own held torques "
-                         "(viscoarm.loop.fused). For flexible arms only: on the rigid "
-                         "arm (n_modes = 0) RK4 is both faster and more accurate.",
+                         "mode_step_factor (the reference; about 430 substeps per 10 ms tick with "
+                         "one mode at EI2 = 359 N m^2, whose free-joint mode is at 3.3 kHz); "
+                         "'ros2', the L-stable Rosenbrock-W method ROS2 at max_step, which steps "
+                         "over the stiff mode instead of resolving it (fast; max joint-angle "
+                         "error 6e-5 / 3e-4 rad on the full-controller 6 s reach); or 'exp4', "
+                         "the adaptive exponential Runge-Kutta method of "
+                         "viscoarm.equipment.expint, which solves the linearised modal subsystem "
+                         "exactly and controls its error per step (exp_tolerance, exp_max_step). "
+                         "Measured on that reach (viscoarm bench, benchmark 1): exp4 max "
+                         "joint-angle error about 5e-8 / 5e-8 rad against the tight reference "
+                         "(RK4: 1e-8 / 1.6e-7) at 0.12-0.16x the fused RK4 loop's time: the "
+                         "accuracy of the aim, not yet its 0.1x cost, so RK4 stays the default. "
+                         "On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
+                         "accurate and not faster.",
                          check="choice", choices=INTEGRATORS, optional=True)
+    exp_tolerance: float = _f(1e-8, "rad/s", ASSUMED,
+                              "Largest local joint-velocity error of one step of the 'exp4' "
+                              "integrator (its defect estimate; a simulation setting). 1e-8 "
+                              "gives max joint-angle errors of about 5e-8 rad on the 6 s default "
+                              "reach (measured; 1e-7 about 1e-7 rad, with fewer steps).",
+                              optional=True)
+    exp_max_step: float = _f(5e-3, "s", ASSUMED,
+                             "Largest step of the 'exp4' integrator (it steps over the stiff "
+                             "mode, so this bounds only the slow motion's step; 2-10 ms give "
+                             "the same number of steps on the default reach, measured).",
+                             optional=True)
 
 
 @dataclass(frozen=True)
