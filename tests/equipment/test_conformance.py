@@ -21,11 +21,14 @@ def passed(report):
     return {c.name for c in report.checks if c.outcome == "pass"}
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "ros2"])
+@pytest.mark.parametrize("integrator", ["rk4", "ros2", "exp4"])
 @pytest.mark.parametrize("backend", ["compiled", "reference"])
 @pytest.mark.parametrize("arm", ["rigid", "flexible"])
 def test_simulated_arm_conforms(integrator, backend, arm):
     params = RIGID if arm == "rigid" else P.replace(**{"arm.EI2": 0.359})
+    if backend == "reference" and arm == "flexible" and integrator == "exp4":
+        params = params.replace(**{"equipment.exp_tolerance": 1e-4})    # the protocol, not the
+        # accuracy, is checked here; the numpy EXP4 (scipy expm per flow) takes ~0.1 s a tick
     if backend == "reference" and arm == "flexible" and integrator == "rk4":
         params = params.replace(**{"arm.n_modes": 1})       # the numpy RK4 at 430 substeps a
     dev = SimulatedArm(params, seed=0, backend=backend, integrator=integrator)   # tick is slow

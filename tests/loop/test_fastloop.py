@@ -1,6 +1,6 @@
 """The fused compiled closed loop equals the plain reference path (runner + ControlSystem +
 SimulatedArm) to 1e-9, run for run; its batch entry equals its single runs; the ROS2 option is
-second order and close to the RK4 reference."""
+second order and close to the RK4 reference; the EXP4 option equals the reference engine too."""
 from __future__ import annotations
 
 import numpy as np
@@ -273,3 +273,29 @@ def test_unsupported_controllers_and_options(params, short):
         fast_run_many([params], ok, short, [1, 2])
     with pytest.raises(ParameterError, match="modes"):
         fast_run_many([params, params.replace(**{"arm.n_modes": 0})], ok, short, [1, 2])
+
+
+@pytest.mark.parametrize("preset,n_modes", [("paper", 1), ("flexible", 2)])
+def test_exp4_equals_the_reference_engine(preset, n_modes, short):
+    """EXP4 through viscoarm.simulate: the fused loop against the runner driving SimulatedArm
+    (which takes the same compiled kernel, scalar for one mode, generic for more)."""
+    import viscoarm as va
+    p = load_params(preset)
+    kw = dict(k=0.5, feedforward="mechanical")
+    runs = [va.simulate(p, make_controller(p, short, **kw), short, seed=5, n_modes=n_modes,
+                        integrator="exp4", engine=engine) for engine in ("reference", "fused")]
+    _assert_same_run(*runs)
+    assert runs[1].meta["engine"] == "fastloop (exp4)" and runs[1].meta["integrator"] == "exp4"
+
+
+def test_exp4_many_equals_single_runs_and_rigid_exp4_is_rk4(params, short):
+    cs = make_controller(params, short, feedforward="mechanical", k=0.5)
+    plants = [params, params.replace(**{"arm.m_e": 0.15}),
+              params.replace(**{"equipment.coulomb": (4e-3, 1e-4)})]
+    many = fast_run_many(plants, cs, short, [1, 2, 3], n_modes=1, integrator="exp4")
+    for i, (p, s) in enumerate(zip(plants, [1, 2, 3])):
+        run = fast_run(p, cs, short, seed=s, n_modes=1, integrator="exp4", describe=False)
+        np.testing.assert_allclose(many.rmse[i], run.rmse(), rtol=0, atol=1e-12)
+    rigid = [fast_run(params, cs, short, seed=1, n_modes=0, integrator=i, describe=False)
+             for i in ("exp4", "rk4")]
+    np.testing.assert_array_equal(rigid[0].q_true, rigid[1].q_true)

@@ -198,11 +198,12 @@ class EquipmentParams:
                          "On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
                          "accurate and not faster.",
                          check="choice", choices=INTEGRATORS, optional=True)
-    exp_tolerance: float = _f(1e-8, "rad/s", ASSUMED,
+    exp_tolerance: float = _f(3e-9, "rad/s", ASSUMED,
                               "Largest local joint-velocity error of one step of the 'exp4' "
-                              "integrator (its defect estimate; a simulation setting). 1e-8 "
-                              "gives max joint-angle errors of about 5e-8 rad on the 6 s default "
-                              "reach (measured; 1e-7 about 1e-7 rad, with fewer steps).",
+                              "integrator (its defect estimate; a simulation setting). Measured on "
+                              "the 6 s default reach, four controllers, two noise seeds: max "
+                              "joint-angle error against the tight reference 0.4-7e-8 / "
+                              "0.5-3.5e-8 rad at 3e-9; up to 1.3e-7 / 5e-8 at 1e-8.",
                               optional=True)
     exp_max_step: float = _f(5e-3, "s", ASSUMED,
                              "Largest step of the 'exp4' integrator (it steps over the stiff "
