@@ -63,7 +63,8 @@ def test_all_benchmarks_run(results):
 def test_full_controller_accuracy_block(results):
     acc = results["results"]["full"]["accuracy"]
     assert set(acc["variants"]) == {"fastloop rk4 (flexible)", "fastloop ros2 1 ms (flexible)",
-                                    "fastloop ros2 0.5 ms (flexible)", "fastloop rk4 (rigid)"}
+                                    "fastloop ros2 0.5 ms (flexible)", "fastloop rk4 (rigid)",
+                                    "fastloop exp4 (flexible)"}
     err = {k: np.array(v["max_error_rad"]) for k, v in acc["variants"].items()}
     assert all(np.all(np.isfinite(e) & (e > 0)) for e in err.values())
     # the reference is much tighter than what it measures
@@ -76,6 +77,25 @@ def test_full_controller_accuracy_block(results):
     assert np.all(r05 < r1 / 2.5)
     assert np.all(err["fastloop rk4 (flexible)"] < r05 / 100)
     assert "integration error" in format_report(results)
+    # EXP4 within the aims 1e-7 / 1e-6 rad, far below ROS2 at 0.5 ms, reported with its ratios
+    e4 = err["fastloop exp4 (flexible)"]
+    assert e4[0] <= 1e-7 and e4[1] <= 1e-6 and np.all(e4 < r05 / 30), e4
+    ex = results["results"]["full"]["exp4"]
+    assert ex["max_error_rad"] == e4.tolist() and ex["time_ratio_loop"] > 0
+    assert "EXP4 against fused RK4" in format_report(results)
+
+
+def test_full_controller_overhead_block(results):
+    """Every fused variant reports the share of its call outside the compiled loop; the first
+    call of a new controller is measured apart (its SVR plan is computed in the call)."""
+    full = results["results"]["full"]
+    for name, v in full["variants"].items():
+        if name.startswith("fastloop"):
+            assert 0 <= v["overhead"] < 1, name
+    cold = full["cold_call"]
+    assert cold["kernel_s"] > 0 and 0 <= cold["overhead"] < 1
+    keys = [k for k in aims(results["results"]) if "outside the compiled loop" in k]
+    assert len(keys) == 2 and any("first call" in k for k in aims(results["results"]))
 
 
 def test_monte_carlo_linearity_aim():

@@ -2,9 +2,13 @@
 
 1. :func:`bench_full_controller`: one 6 s run of the full controller (viscoelastic feedback, SVR
    feedforward trained here on PD data, operator design) on the ``paper`` preset with the flexible
-   mode: the plain reference path, the fused loop with RK4 (the reference integrator) and with
-   ROS2 at 1 ms and 0.5 ms, and the rigid arm for comparison; wall time, real-time factor,
-   agreement with the reference, integration error against a tight reference.
+   mode: the plain reference path, the fused loop with RK4 (the reference integrator), with the
+   exponential integrator EXP4 and with ROS2 at 1 ms and 0.5 ms, and the rigid arm for
+   comparison; wall time, real-time factor, agreement with the reference, integration error
+   against a tight reference; EXP4's time and error against fused RK4's (aim: at most 0.1x the
+   time at max errors 1e-7 / 1e-6 rad); and the time outside the compiled loop against the whole
+   call (aim: at most 25 %), for repeated calls of one controller (its feedforward plan kept) and
+   for the first call of a new one (the plan computed).
 2. :func:`bench_mujoco`: the rigid arm under the same PD loop, stepped by MuJoCo (RK4, 1 ms, a
    Python loop of ``mj_step`` with the controller in plain Python floats) and by viscoarm's fused
    compiled loop; the ratio, and the error of both against a tight reference
@@ -13,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -67,6 +72,16 @@ def integration_errors(params, runs: dict, *, dt: float, q0) -> dict:
     return out
 
 
+#: aims of benchmark 1: EXP4 against fused RK4, and the time outside the compiled loop
+EXP4_AIMS = {"time_ratio": 0.1, "max_error_rad": (1e-7, 1e-6)}
+OVERHEAD_AIM = 0.25
+
+
+def overhead(call_s: float, loop_s: float) -> float:
+    """Fraction of a call spent outside the compiled loop [-]."""
+    return (call_s - loop_s) / call_s
+
+
 def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: bool = True,
                           k: float = 0.5, seeds: int = 0, accuracy: bool = True) -> dict:
     """Benchmark 1: one closed-loop run of the full controller on the paper preset.
@@ -94,8 +109,11 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
     dict
         Per variant: ``median_s`` (whole call), ``kernel_s`` (compiled loop only, from
         ``Run.meta``), ``realtime_factor`` (simulated / wall time), ``max_dq_true_rad`` and
-        ``rmse_rad`` against the RK4 reference run; plus ``duration_s``, ``n_support`` and, with
-        ``accuracy``, ``accuracy`` (:func:`integration_errors`).
+        ``rmse_rad`` against the RK4 reference run, ``overhead`` (time outside the compiled
+        loop over the call, median over calls timed for it); plus ``duration_s``, ``n_support``, ``cold_call`` (the first call
+        of a new controller: ``median_s``, ``kernel_s``, ``overhead``), ``exp4`` (time ratios
+        to fused RK4, loop and call) and, with ``accuracy``, ``accuracy``
+        (:func:`integration_errors`) and ``exp4["max_error_rad"]``.
     """
     params = load_params("paper")
     traj = default_trajectory(params) if traj is None else traj
@@ -111,6 +129,8 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
 
     fns = {"fastloop rk4 (flexible)": fast("fastloop rk4 (flexible)", n_modes=1,
                                            integrator="rk4"),
+           "fastloop exp4 (flexible)": fast("fastloop exp4 (flexible)", n_modes=1,
+                                            integrator="exp4"),
            "fastloop ros2 1 ms (flexible)": fast("fastloop ros2 1 ms (flexible)", n_modes=1,
                                                  integrator="ros2", implicit_step=1e-3),
            "fastloop ros2 0.5 ms (flexible)": fast("fastloop ros2 0.5 ms (flexible)", n_modes=1,
@@ -135,18 +155,45 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
             "max_dq_true_rad": float(np.nanmax(np.abs(r.q_true - base.q_true))),
             "rmse_rad": r.rmse().tolist()}
     # the compiled loop alone (Run.meta["wall_time_s"]), median over repetitions
+    # and the share of a call outside it, from the same calls (median of the per-call shares)
     for name in [nm for nm in fns if nm.startswith("fastloop")]:
-        ks = []
+        ks, shares = [], []
         for _ in range(max(1, int(repeats))):
+            t0 = time.perf_counter()
             fns[name]()
+            call = time.perf_counter() - t0
             ks.append(runs[name].meta["wall_time_s"])
+            shares.append(overhead(call, ks[-1]))
         out["variants"][name]["kernel_s"] = float(np.median(ks))
         out["variants"][name]["kernel_realtime_factor"] = duration / float(np.median(ks))
+        out["variants"][name]["overhead"] = float(np.median(shares))
+    # the first call of a new controller: its feedforward plan is computed in the call
+    from ..learning.feedforward import SVRFeedforwardController
+    cold = {"median_s": [], "kernel_s": [], "overhead": []}
+    for _ in range(max(1, int(repeats))):
+        fresh = make_controller(params, traj, feedforward=SVRFeedforwardController(ff.model), k=k)
+        t0 = time.perf_counter()
+        r = fast_run(params, fresh, traj, seed=0, describe=False, n_modes=1, integrator="exp4")
+        cold["median_s"].append(time.perf_counter() - t0)
+        cold["kernel_s"].append(r.meta["wall_time_s"])
+        cold["overhead"].append(overhead(cold["median_s"][-1], cold["kernel_s"][-1]))
+    cold = {key: float(np.median(val)) for key, val in cold.items()}
+    out["cold_call"] = {"variant": "fastloop exp4 (flexible)", **cold}
+    rk, ex = out["variants"]["fastloop rk4 (flexible)"], out["variants"]["fastloop exp4 (flexible)"]
+    out["exp4"] = {"time_ratio_loop": ex["kernel_s"] / rk["kernel_s"],
+                   "time_ratio_call": ex["median_s"] / rk["median_s"],
+                   "aims": {"time_ratio": EXP4_AIMS["time_ratio"],
+                            "max_error_rad": list(EXP4_AIMS["max_error_rad"]),
+                            "overhead": OVERHEAD_AIM}}
     if accuracy:
         out["accuracy"] = integration_errors(params, runs, dt=float(traj.t[1] - traj.t[0]),
                                              q0=traj.q[0])
+        acc = out["accuracy"]["variants"]
+        out["exp4"]["max_error_rad"] = acc["fastloop exp4 (flexible)"]["max_error_rad"]
+        out["exp4"]["rk4_max_error_rad"] = acc["fastloop rk4 (flexible)"]["max_error_rad"]
     if seeds > 0:
         kinds = {"rk4 (flexible)": dict(n_modes=1, integrator="rk4"),
+                 "exp4 (flexible)": dict(n_modes=1, integrator="exp4"),
                  "ros2 1 ms (flexible)": dict(n_modes=1, integrator="ros2"),
                  "ros2 0.5 ms (flexible)": dict(n_modes=1, integrator="ros2",
                                                 implicit_step=5e-4),

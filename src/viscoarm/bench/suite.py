@@ -94,6 +94,24 @@ def aims(results: dict) -> dict:
     """Each performance aim with the measured value and whether it is met (None: not run)."""
     a = {}
     full = results.get("full")
+    if full and "exp4" in full:
+        e = full["exp4"]
+        aim_err = e["aims"]["max_error_rad"]
+        if "max_error_rad" in e:
+            err = e["max_error_rad"]
+            a["EXP4 max joint-angle error <= 1e-7 / 1e-6 rad (links 1 / 2) against the tight "
+              "reference"] = {"value": err, "met": err[0] <= aim_err[0] and err[1] <= aim_err[1]}
+        a["EXP4 fused loop <= 0.1x the fused RK4 loop's time"] = {
+            "value": e["time_ratio_loop"], "met": e["time_ratio_loop"] <= e["aims"]["time_ratio"]}
+        for name in ("fastloop exp4 (flexible)", "fastloop ros2 1 ms (flexible)"):
+            v = full["variants"].get(name)
+            if v is not None and v.get("overhead") is not None:
+                a[f"full controller, time outside the compiled loop <= 25 % of the call: {name}"] = {
+                    "value": v["overhead"], "met": v["overhead"] <= e["aims"]["overhead"]}
+        c = full.get("cold_call")
+        if c:
+            a[f"same, first call of a new controller (plan computed): {c['variant']}"] = {
+                "value": c["overhead"], "met": c["overhead"] <= e["aims"]["overhead"]}
     if full and "variants" in full:
         for name, v in full["variants"].items():
             if name.startswith("fastloop") and "flexible" in name:
@@ -146,15 +164,30 @@ def format_report(res: dict) -> str:
         f = r["full"]
         L.append(f"1. full controller ({f['controller']}), {f['duration_s']:.2f} s run, paper "
                  f"preset, SVR with {f['n_support']} support vectors")
-        L.append(f"   {'variant':<52}{'call [ms]':>10}{'loop [ms]':>10}{'x real time':>13}"
-                 f"{'max|dq| [rad]':>15}")
+        L.append(f"   {'variant':<52}{'call [ms]':>10}{'loop [ms]':>10}{'outside':>9}"
+                 f"{'x real time':>13}{'max|dq| [rad]':>15}")
         for name, v in f["variants"].items():
             k = "-" if v["kernel_s"] is None else f"{1e3 * v['kernel_s']:.2f}"
+            o = "-" if v.get("overhead") is None else f"{100 * v['overhead']:.0f} %"
             rt = v.get("kernel_realtime_factor", v["realtime_factor"])
-            L.append(f"   {name:<52}{1e3 * v['median_s']:>10.2f}{k:>10}{rt:>13.0f}"
+            L.append(f"   {name:<52}{1e3 * v['median_s']:>10.2f}{k:>10}{o:>9}{rt:>13.0f}"
                      f"{v['max_dq_true_rad']:>15.2e}")
+        c = f.get("cold_call")
+        if c:
+            L.append(f"   {c['variant'] + ', new controller':<52}{1e3 * c['median_s']:>10.2f}"
+                     f"{1e3 * c['kernel_s']:>10.2f}{100 * c['overhead']:>7.0f} %")
         L.append("   (max|dq|: true angles against the RK4 reference run; 'x real time' uses the "
-                 "compiled loop time where there is one)")
+                 "compiled loop time where there is one; 'outside': the share of the call outside "
+                 "the compiled loop, for repeated calls of one controller, whose feedforward plan "
+                 "is kept, and for a new controller's first call)")
+        e = f.get("exp4")
+        if e:
+            err = e.get("max_error_rad")
+            es = "" if err is None else (f", max error {err[0]:.1e} / {err[1]:.1e} rad (aim "
+                                         f"{e['aims']['max_error_rad'][0]:.0e} / "
+                                         f"{e['aims']['max_error_rad'][1]:.0e})")
+            L.append(f"   EXP4 against fused RK4: loop {e['time_ratio_loop']:.3f}x, call "
+                     f"{e['time_ratio_call']:.3f}x (aim {e['aims']['time_ratio']:g}x){es}")
         acc = f.get("accuracy")
         if acc:
             L.append("   integration error on the run's own held torques, max |q_true - tight| "

@@ -5,8 +5,14 @@ Implements the feedforward call shape of ``docs/ARCHITECTURE.md``: ``name``, ``p
 is the *target* angle, velocity (and, for the ``extended`` features, acceleration), not the
 measured state: a feedforward sees only the reference. Both calls go through the compiled fast
 path (:class:`~viscoarm.learning.fast.FastSVRPredictor`), which equals ``SVR.predict`` to 1e-9 V.
+The plan of a reference is kept (by the content of its target states): studies and benchmarks
+run one controller on one reference many times, and the plan is most of a fast run's work outside
+its compiled loop.
 """
 from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
 
 import numpy as np
 from sklearn.exceptions import NotFittedError
@@ -35,6 +41,8 @@ class SVRFeedforwardController:
     """
 
     name = "svr"
+    #: plans kept, by the content of the reference's states (a few references per controller)
+    PLANS_KEPT = 8
 
     def __init__(self, model: SVRFeedforward):
         if not isinstance(model, SVRFeedforward):
@@ -47,6 +55,7 @@ class SVRFeedforwardController:
                                  "(call fit or load_model first)") from None
         self.model = model
         self.fast = model.fast_predictor()
+        self._plans: OrderedDict = OrderedDict()
 
     def plan(self, traj) -> np.ndarray:
         """Feedforward voltage for every tick of a reference.
@@ -61,10 +70,20 @@ class SVRFeedforwardController:
         ndarray, shape (n, 2)
             Voltages [V].
         """
-        X = state_matrix(traj.q, traj.qd, traj.qdd)
+        X = np.ascontiguousarray(state_matrix(traj.q, traj.qd, traj.qdd))
         if not np.all(np.isfinite(X)):
             raise ParameterError("traj: expected finite q, qd, qdd, got NaN or inf")
-        return self.fast.predict(X)
+        # the predictor's arrays are read-only: a plan is a function of X and this predictor
+        key = (X.shape, hashlib.blake2b(X.tobytes(), digest_size=16).digest())
+        hit = self._plans.get(key)
+        if hit is None or hit[0] is not self.fast:
+            hit = (self.fast, self.fast.predict(X))
+            self._plans[key] = hit
+            while len(self._plans) > self.PLANS_KEPT:
+                self._plans.popitem(last=False)
+        else:
+            self._plans.move_to_end(key)
+        return hit[1].copy()
 
     def voltage(self, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         """Feedforward voltage for one tick, shape (2,) [V].
