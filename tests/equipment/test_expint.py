@@ -106,8 +106,8 @@ def test_linear_flow_with_polynomial_forcing_is_exact(params, n_modes):
             disc = sig * sig + m21
             mus = np.sqrt(-m21) if disc < 0 else abs(m21) / (abs(sig) + np.sqrt(disc))
             nu = max(np.sqrt(abs(m21)), abs(m22))
-            got = X._flow1(*xi0, t, m21, m22, mus, nu, A[0, 0], A[0, 1], A[1, 0], A[1, 1],
-                           *W.ravel())
+            got = X._flow1(*xi0, t, m21, m22, min(0.2 / mus, 20.0 / nu), A[0, 0], A[0, 1],
+                           A[1, 0], A[1, 1], *X.oscillator_exp(m21, m22, t), *W.ravel())
             assert np.all(np.abs(np.array(got) - ref) <= 1e-10 * scale), (t, mus * t)
 
 

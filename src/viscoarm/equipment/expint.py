@@ -28,8 +28,8 @@ every step, in the state ``x_n`` (``z = (theta, delta)``, ``zd``):
    linear part it is the classical RK4).
 5. **Error control by the defect** of the step's continuous solution ``x(s)`` (the flow of 3 with
    the final forcing polynomial ``p``): ``x'(s) - f(x(s)) = p(s) - N(x(s))``, sampled at
-   ``s = h/3, 2h/3, h``, fitted by a cubic that vanishes at 0, integrated by the same exact flow
-   from rest: that is the local error (variation of constants). Its joint-velocity components must
+   ``s = 2h/3`` and ``h``, fitted by ``s (k1 + k2 s)`` (it vanishes at 0), integrated by the same
+   exact flow from rest: that is the local error (variation of constants). Its joint-velocity components must
    stay below ``tol`` [rad/s] per step (error per step: the controller needs fewer steps for the
    same global error than with error per unit step, measured); the next step is
    ``0.9 e^(-1/4)`` times the last (between 0.2x and 5x; ``e`` the error over ``tol``; the
@@ -37,6 +37,8 @@ every step, in the state ``x_n`` (``z = (theta, delta)``, ``zd``):
    the step (the smooth Coulomb friction ``tanh(qd / v_c)`` across a velocity reversal, the mode's
    oscillation in the remainder after a torque step); an embedded third-order estimate from the
    stage values did not (measured: it underestimated the local error by 10-3800x at such steps).
+   One interior sample costs one evaluation per step; with two (``h/3``, ``2h/3``, a cubic)
+   the same accuracy took more evaluations on the default reach (measured).
 
 Every tick starts at ``h0`` (``1 / omega_max``: a torque step excites the mode, which the first
 steps follow) and takes at most ``hmax``. The smooth Coulomb friction is what costs steps:
@@ -271,7 +273,6 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
     Nc = np.empty(dof)
     N5 = np.empty(dof)
     Nd = np.empty(dof)
-    dd = np.empty((2, dof))
     W = np.zeros((4, dof))
     Wd = np.zeros((4, dof))
     err = np.empty(m)
@@ -367,24 +368,18 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
                 x1[i] = x[i]
             for i in range(dof):
                 acc1[i] = acc[i]
-            # ---- defect p(s) - N(x(s)) at h/3, 2h/3 (and h: Nc - N5), its flow from rest ----
-            for q in range(2):
-                s_ = h * (q + 1) / 3.0
-                _flow(xi0, s_, W, 3, A, n, dof, om, xis)
-                _remainder(xis, tau_m, fric, c, dof, n, H, A, x, der, B, rhs, L, wk, acc, Nd)
-                for i in range(dof):
-                    dd[q, i] = W[0, i] + W[1, i] * s_ + 0.5 * W[2, i] * s_ * s_ - Nd[i]
-            s1 = h / 3.0
-            s2 = 2.0 * h / 3.0
-            s3 = h
-            for i in range(dof):             # defect = s (c1 + c2 s + c3 s^2), Lagrange form
-                l1 = dd[0, i] / s1 / ((s1 - s2) * (s1 - s3))
-                l2 = dd[1, i] / s2 / ((s2 - s1) * (s2 - s3))
-                l3 = (Nc[i] - N5[i]) / s3 / ((s3 - s1) * (s3 - s2))
+            # ---- defect p(s) - N(x(s)) at 2h/3 (and h: Nc - N5), its flow from rest ----
+            sq = 2.0 * h / 3.0
+            _flow(xi0, sq, W, 3, A, n, dof, om, xis)
+            _remainder(xis, tau_m, fric, c, dof, n, H, A, x, der, B, rhs, L, wk, acc, Nd)
+            for i in range(dof):             # defect = s (k1 + k2 s) through both samples
+                uq = (W[0, i] + W[1, i] * sq + 0.5 * W[2, i] * sq * sq - Nd[i]) / sq
+                uh = (Nc[i] - N5[i]) / h
+                k2 = (uh - uq) / (h - sq)
                 Wd[0, i] = 0.0
-                Wd[1, i] = l1 * s2 * s3 + l2 * s1 * s3 + l3 * s1 * s2
-                Wd[2, i] = -2.0 * (l1 * (s2 + s3) + l2 * (s1 + s3) + l3 * (s1 + s2))
-                Wd[3, i] = 6.0 * (l1 + l2 + l3)
+                Wd[1, i] = uq - k2 * sq
+                Wd[2, i] = 2.0 * k2
+                Wd[3, i] = 0.0
             _flow(zero, h, Wd, 4, A, n, dof, om, err)
             e = 0.0
             for i in range(2):
@@ -416,16 +411,18 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
 
 # ----------------------------------------------------------------------------------- one mode
 @njit(cache=True, inline="always")
-def _flow1(r0, r1, d0, rd0, rd1, dd0, t, m21, m22, mus, nu, cp0, cv0, cp1, cv1,
-           a0_, a1_, ad_, b0_, b1_, bd_, c0_, c1_, cd_, f0_, f1_, fd_):
+def _flow1(r0, r1, d0, rd0, rd1, dd0, t, m21, m22, t_taylor, cp0, cv0, cp1, cv1,
+           e00, e01, e10, e11, a0_, a1_, ad_, b0_, b1_, bd_, c0_, c1_, cd_, f0_, f1_, fd_):
     """:func:`_flow` for one mode in scalars: the exact linear flow from (r0, r1, d0, rd0, rd1,
     dd0) over ``t`` [s] with the forcing (a_ + b_ s + c_ s^2/2 + f_ s^3/6) on the rows (r0, r1,
-    delta). ``M = [[0, 1], [m21, m22]]``, ``C = [[cp0, cv0], [cp1, cv1]]``; ``mus`` [1/s] the
-    slower eigenvalue's modulus, ``nu`` [1/s] the scale of M.
+    delta). ``M = [[0, 1], [m21, m22]]``, ``C = [[cp0, cv0], [cp1, cv1]]``, ``E = exp(t M)``
+    (:func:`oscillator_exp`; used in the particular branch only). (At most 30 arguments: more
+    are passed as ``*args``, which numba cannot inline.)
 
     Two evaluations of the same solution, each where it is well conditioned: for
-    ``mus t >= 0.2`` (or ``nu t > 20``) the polynomial particular solution plus the closed-form
-    ``exp(t M)`` (:func:`oscillator_exp`), ``r`` through ``C M^-1``; below, the Taylor series of
+    ``t >= t_taylor`` [s] (``min(0.2 / mus, 20 / nu)``, ``mus`` the slower eigenvalue's modulus,
+    ``nu`` the scale of M) the polynomial particular solution plus ``E``, ``r`` through
+    ``C M^-1``; below, the Taylor series of
     the solution in ``t`` (the particular solution would cancel there: it is O(1/mus) against a
     response O(t))."""
     t2 = t * t
@@ -436,7 +433,7 @@ def _flow1(r0, r1, d0, rd0, rd1, dd0, t, m21, m22, mus, nu, cp0, cv0, cp1, cv1,
     q11 = a1_ * t + b1_ * t2 / 2.0 + c1_ * t3 / 6.0 + f1_ * t4 / 24.0
     q20 = a0_ * t2 / 2.0 + b0_ * t3 / 6.0 + c0_ * t4 / 24.0 + f0_ * t5 / 120.0
     q21 = a1_ * t2 / 2.0 + b1_ * t3 / 6.0 + c1_ * t4 / 24.0 + f1_ * t5 / 120.0
-    if mus * t < 0.2 and nu * t <= 20.0:
+    if t < t_taylor:
         # Taylor: y^(j+1) = M y^(j) + g_j; y = sum y^(j) t^j/j!, and its first two integrals
         u = d0
         v = dd0
@@ -482,7 +479,6 @@ def _flow1(r0, r1, d0, rd0, rd1, dd0, t, m21, m22, mus, nu, cp0, cv0, cp1, cv1,
     p11 = 2.0 * p20
     p00 = i00 * p10 + i01 * (p11 - ad_)
     p01 = p10
-    e00, e01, e10, e11 = oscillator_exp(m21, m22, t)
     yd = p00 + p10 * t + p20 * t2 + p30 * t3
     yv = p01 + p11 * t + p21 * t2
     u0 = d0 - p00
@@ -514,6 +510,13 @@ def _remainder1(r1, dl, rd0, rd1, dd, T0, T1, fr, c, H0, H1, cp0, cp1, cv0, cv1,
     b0, b1, b2 = flex1_accel_f(r1 + H1 * dl, dl, rd0 + H0 * dd, rd1 + H1 * dd, dd, T0, T1, fr, c)
     return (b0 - H0 * b2 - cp0 * dl - cv0 * dd, b1 - H1 * b2 - cp1 * dl - cv1 * dd,
             b2 - m21 * dl - m22 * dd, b0, b1, b2)
+
+
+@njit(cache=True, inline="always")
+def _square(e00, e01, e10, e11):
+    """The square of [[e00, e01], [e10, e11]]: exp(2 s M) from exp(s M)."""
+    return (e00 * e00 + e01 * e10, e00 * e01 + e01 * e11, e10 * e00 + e11 * e10,
+            e10 * e01 + e11 * e11)
 
 
 @njit(cache=True)
@@ -562,6 +565,7 @@ def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
         disc = sig * sig + m21
         mus = math.sqrt(-m21) if disc < 0.0 else abs(m21) / (abs(sig) + math.sqrt(disc))
         nu = max(math.sqrt(abs(m21)), abs(m22))
+        tt = min(0.2 / mus, 20.0 / nu)       # below: the Taylor branch of _flow1
         r0 = x0 - H0 * x2
         r1 = x1 - H1 * x2
         rd0 = x3 - H0 * x5
@@ -578,22 +582,27 @@ def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             if last:
                 h = span - t
             stats[0] += 1
+            # exp(s M) at s = h/2, h (squared), h/3 and 2h/3 (squared)
+            h00, h01, h10, h11 = oscillator_exp(m21, m22, 0.5 * h)
+            f00, f01, f10, f11 = _square(h00, h01, h10, h11)
+            g00, g01, g10, g11 = oscillator_exp(m21, m22, h / 3.0)
+            j00, j01, j10, j11 = _square(g00, g01, g10, g11)
             # stage a: W = (Nx)
-            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, 0.5 * h, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, n0, n1, nd,
+            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, 0.5 * h, m21, m22, tt,
+                                            cp0, cv0, cp1, cv1, h00, h01, h10, h11, n0, n1, nd,
                                             0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             na0, na1, nad, _, _, _ = _remainder1(s1, s2_, s3, s4, s5, T0, T1, fric, c, H0, H1,
                                                  cp0, cp1, cv0, cv1, m21, m22)
             # stage b: W = (Nx, 4 (Na - Nx) / h)
-            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, 0.5 * h, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, n0, n1, nd,
+            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, 0.5 * h, m21, m22, tt,
+                                            cp0, cv0, cp1, cv1, h00, h01, h10, h11, n0, n1, nd,
                                             4.0 * (na0 - n0) / h, 4.0 * (na1 - n1) / h,
                                             4.0 * (nad - nd) / h, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             nb0, nb1, nbd, _, _, _ = _remainder1(s1, s2_, s3, s4, s5, T0, T1, fric, c, H0, H1,
                                                  cp0, cp1, cv0, cv1, m21, m22)
             # stage c: W = (Nx, 2 (Nb - Nx) / h)
-            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, h, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, n0, n1, nd,
+            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, h, m21, m22, tt,
+                                            cp0, cv0, cp1, cv1, f00, f01, f10, f11, n0, n1, nd,
                                             2.0 * (nb0 - n0) / h, 2.0 * (nb1 - n1) / h,
                                             2.0 * (nbd - nd) / h, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             nc0, nc1, ncd, _, _, _ = _remainder1(s1, s2_, s3, s4, s5, T0, T1, fric, c, H0, H1,
@@ -605,49 +614,28 @@ def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             w30 = 4.0 * (n0 - na0 - nb0 + nc0) / (h * h)
             w31 = 4.0 * (n1 - na1 - nb1 + nc1) / (h * h)
             w3d = 4.0 * (nd - nad - nbd + ncd) / (h * h)
-            z0, z1, z2, z3, z4, z5 = _flow1(r0, r1, x2, rd0, rd1, x5, h, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, n0, n1, nd,
+            z0, z1, z2, z3, z4, z5 = _flow1(r0, r1, x2, rd0, rd1, x5, h, m21, m22, tt,
+                                            cp0, cv0, cp1, cv1, f00, f01, f10, f11, n0, n1, nd,
                                             w20, w21, w2d, w30, w31, w3d, 0.0, 0.0, 0.0)
             n50, n51, n5d, b0, b1, b2 = _remainder1(z1, z2, z3, z4, z5, T0, T1, fric, c, H0, H1,
                                                     cp0, cp1, cv0, cv1, m21, m22)
-            # ---- defect at h/3, 2h/3 and h; its flow from rest ----
-            sa = h / 3.0
-            sb = 2.0 * h / 3.0
-            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, sa, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, n0, n1, nd,
+            # ---- defect at 2h/3 and h; s (k1 + k2 s) through them; its flow from rest ----
+            sq = 2.0 * h / 3.0
+            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, sq, m21, m22, tt,
+                                            cp0, cv0, cp1, cv1, j00, j01, j10, j11, n0, n1, nd,
                                             w20, w21, w2d, w30, w31, w3d, 0.0, 0.0, 0.0)
             e0, e1, ed, _, _, _ = _remainder1(s1, s2_, s3, s4, s5, T0, T1, fric, c, H0, H1,
                                               cp0, cp1, cv0, cv1, m21, m22)
-            da0 = n0 + w20 * sa + 0.5 * w30 * sa * sa - e0
-            da1 = n1 + w21 * sa + 0.5 * w31 * sa * sa - e1
-            dad = nd + w2d * sa + 0.5 * w3d * sa * sa - ed
-            s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, sb, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, n0, n1, nd,
-                                            w20, w21, w2d, w30, w31, w3d, 0.0, 0.0, 0.0)
-            e0, e1, ed, _, _, _ = _remainder1(s1, s2_, s3, s4, s5, T0, T1, fric, c, H0, H1,
-                                              cp0, cp1, cv0, cv1, m21, m22)
-            db0 = n0 + w20 * sb + 0.5 * w30 * sb * sb - e0
-            db1 = n1 + w21 * sb + 0.5 * w31 * sb * sb - e1
-            dbd = nd + w2d * sb + 0.5 * w3d * sb * sb - ed
-            # cubic s (k1 + k2 s + k3 s^2) through (h/3, da), (2h/3, db), (h, Nc - N5)
-            ka = 1.0 / (sa * (sa - sb) * (sa - h))
-            kb = 1.0 / (sb * (sb - sa) * (sb - h))
-            kc = 1.0 / (h * (h - sa) * (h - sb))
-            la0, la1, lad = da0 * ka, da1 * ka, dad * ka
-            lb0, lb1, lbd = db0 * kb, db1 * kb, dbd * kb
-            lc0, lc1, lcd = (nc0 - n50) * kc, (nc1 - n51) * kc, (ncd - n5d) * kc
-            k10 = la0 * sb * h + lb0 * sa * h + lc0 * sa * sb
-            k11 = la1 * sb * h + lb1 * sa * h + lc1 * sa * sb
-            k1d = lad * sb * h + lbd * sa * h + lcd * sa * sb
-            k20 = -2.0 * (la0 * (sb + h) + lb0 * (sa + h) + lc0 * (sa + sb))
-            k21 = -2.0 * (la1 * (sb + h) + lb1 * (sa + h) + lc1 * (sa + sb))
-            k2d = -2.0 * (lad * (sb + h) + lbd * (sa + h) + lcd * (sa + sb))
-            k30 = 6.0 * (la0 + lb0 + lc0)
-            k31 = 6.0 * (la1 + lb1 + lc1)
-            k3d = 6.0 * (lad + lbd + lcd)
-            s0, s1, s2_, s3, s4, s5 = _flow1(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, h, m21, m22, mus, nu,
-                                            cp0, cv0, cp1, cv1, 0.0, 0.0, 0.0,
-                                            k10, k11, k1d, k20, k21, k2d, k30, k31, k3d)
+            u0 = (n0 + w20 * sq + 0.5 * w30 * sq * sq - e0) / sq
+            u1 = (n1 + w21 * sq + 0.5 * w31 * sq * sq - e1) / sq
+            ud = (nd + w2d * sq + 0.5 * w3d * sq * sq - ed) / sq
+            k20 = ((nc0 - n50) / h - u0) / (h - sq)
+            k21 = ((nc1 - n51) / h - u1) / (h - sq)
+            k2d = ((ncd - n5d) / h - ud) / (h - sq)
+            s0, s1, s2_, s3, s4, s5 = _flow1(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, h, m21, m22, tt,
+                                            cp0, cv0, cp1, cv1, f00, f01, f10, f11, 0.0, 0.0, 0.0,
+                                            u0 - k20 * sq, u1 - k21 * sq, ud - k2d * sq,
+                                            2.0 * k20, 2.0 * k21, 2.0 * k2d, 0.0, 0.0, 0.0)
             e = max(abs(s3 + H0 * s5), abs(s4 + H1 * s5)) / tol
             if not (e <= 1.0):
                 h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))

@@ -126,16 +126,11 @@ def exp4_reference(model, params, x, tau_m, span, tol, hmax, h0):
             Nc = F.remainder(acc, F.flow(xi0, h, [Nx, 2 * (Nb - Nx) / h]))[0]
             W = [Nx, (-3 * Nx + 2 * Na + 2 * Nb - Nc) / h, 4 * (Nx - Na - Nb + Nc) / h**2]
             N5, x1, acc1 = F.remainder(acc, F.flow(xi0, h, W))
-            s = np.array([h / 3, 2 * h / 3, h])
-            dfc = []
-            for si in s[:2]:
-                p = W[0] + W[1] * si + W[2] * si**2 / 2
-                dfc.append(p - F.remainder(acc, F.flow(xi0, si, W))[0])
-            dfc.append(Nc - N5)
-            # defect(s) = s (k1 + k2 s + k3 s^2) through the three samples
-            V = np.column_stack([s, s**2, s**3])
-            k = np.linalg.solve(V, np.array(dfc))
-            err = F.flow(np.zeros(2 * dof), h, [np.zeros(dof), k[0], 2 * k[1], 6 * k[2]])
+            sq = 2 * h / 3                      # defect s (k1 + k2 s) through 2h/3 and h
+            uq = (W[0] + W[1] * sq + W[2] * sq**2 / 2
+                  - F.remainder(acc, F.flow(xi0, sq, W))[0]) / sq
+            k2 = ((Nc - N5) / h - uq) / (h - sq)
+            err = F.flow(np.zeros(2 * dof), h, [np.zeros(dof), uq - k2 * sq, 2 * k2])
             err_qd = err[dof:dof + 2] + F.H @ err[dof + 2:]
             e = float(np.max(np.abs(err_qd))) / tol
             if not e <= 1.0:

@@ -198,12 +198,13 @@ class EquipmentParams:
                          "On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
                          "accurate and not faster.",
                          check="choice", choices=INTEGRATORS, optional=True)
-    exp_tolerance: float = _f(3e-9, "rad/s", ASSUMED,
+    exp_tolerance: float = _f(3e-8, "rad/s", ASSUMED,
                               "Largest local joint-velocity error of one step of the 'exp4' "
                               "integrator (its defect estimate; a simulation setting). Measured on "
                               "the 6 s default reach, four controllers, two noise seeds: max "
-                              "joint-angle error against the tight reference 0.4-7e-8 / "
-                              "0.5-3.5e-8 rad at 3e-9; up to 1.3e-7 / 5e-8 at 1e-8.",
+                              "joint-angle error against the tight reference 2.7-4.3e-8 / "
+                              "0.8-27e-8 rad (links 1 / 2) at 3e-8, and about the same at 1e-8 "
+                              "with 20 % more steps.",
                               optional=True)
     exp_max_step: float = _f(5e-3, "s", ASSUMED,
                              "Largest step of the 'exp4' integrator (it steps over the stiff "
