@@ -38,10 +38,12 @@ from .main import cli
               help="Target trajectory CSV (columns t, theta1, theta2 in s, rad) in place of "
                    "the default reach.")
 @click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
-              help="Integrator of the simulated arm (default: the preset's, rk4); ros2 steps "
-                   "over the stiff flexible mode (each flexible run ~30x cheaper; the full "
-                   "paper study, mostly SVR fitting, 37 s -> 31 s). Flexible arms only: with "
-                   "--quick (rigid arm) RK4 is faster and more accurate.")
+              help="Integrator of the simulated arm (default: the preset's, rk4); exp4 "
+                   "solves the stiff flexible mode exactly (each flexible run ~8x cheaper at "
+                   "the reference's accuracy), ros2 steps over it (~30x cheaper, less "
+                   "accurate; the full paper study, mostly SVR fitting, 37 s -> 31 s). "
+                   "Flexible arms only: on the rigid arm (--quick) exp4 is RK4 and ros2 is "
+                   "slower and less accurate.")
 def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
               trajectory, integrator) -> int:
     """Run the paper's study (section 5) on the simulated arm and write the report."""

@@ -59,9 +59,11 @@ def _k(text: str):
               help="Assumed modes of link 2 (default: the preset's).")
 @click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
               help="Simulated arm's integrator (default: the preset's equipment.integrator, "
-                   "rk4 in the shipped ones): rk4, the reference, or ros2, the fast one for the "
-                   "flexible arm (n_modes >= 1; its accuracy: viscoarm.loop.fused). The run "
-                   "goes through viscoarm.simulate (the fused compiled loop).")
+                   "rk4 in the shipped ones): rk4, the reference; exp4, the exponential "
+                   "integrator, about 8x faster on the flexible arm at the reference's accuracy "
+                   "(viscoarm.equipment.expint); or ros2, the fastest and least accurate "
+                   "(n_modes >= 1; its accuracy: viscoarm.loop.fused). The run goes through "
+                   "viscoarm.simulate (the fused compiled loop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 @click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")

@@ -76,7 +76,7 @@ def simulate(params, controller, trajectory, *, engine: str = "auto",
     trajectory : Trajectory
         Reference on the controller grid (``t[k] = k dt`` [s], ``q, qd`` (n, 2) [rad, rad/s]).
     engine : {"auto", "fused", "reference"}
-    integrator : {"rk4", "ros2"}, optional
+    integrator : {"rk4", "ros2", "exp4"}, optional
         The simulated arm's integrator (default ``params.equipment.integrator``); the run
         records it in ``meta["integrator"]``.
     seed : int or None

@@ -192,9 +192,9 @@ class EquipmentParams:
                          "viscoarm.equipment.expint, which solves the linearised modal subsystem "
                          "exactly and controls its error per step (exp_tolerance, exp_max_step). "
                          "Measured on that reach (viscoarm bench, benchmark 1): exp4 max "
-                         "joint-angle error about 5e-8 / 5e-8 rad against the tight reference "
-                         "(RK4: 1e-8 / 1.6e-7) at 0.12-0.16x the fused RK4 loop's time: the "
-                         "accuracy of the aim, not yet its 0.1x cost, so RK4 stays the default. "
+                         "joint-angle error 3.7e-8 / 2.6e-8 rad against the tight reference "
+                         "(RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time: the "
+                         "accuracy of the aim, not its 0.1x cost, so RK4 stays the default. "
                          "On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
                          "accurate and not faster.",
                          check="choice", choices=INTEGRATORS, optional=True)

@@ -84,7 +84,7 @@ class MonteCarloConfig:
     n_modes : int or None
         Modes of the simulated arm (None: the preset's).
     integrator : str or None
-        ``"rk4"`` or ``"ros2"`` (None: the preset's ``equipment.integrator``).
+        ``"rk4"``, ``"ros2"`` or ``"exp4"`` (None: the preset's ``equipment.integrator``).
     divergence : float
         Divergence threshold on max |e| [rad].
     trajectory : str
