@@ -55,6 +55,18 @@ def test_run_ros2_integrator_close_to_the_reference(capsys):
     assert "--integrator" in capsys.readouterr().err
 
 
+def test_run_exp4_integrator_matches_the_reference(capsys):
+    """--integrator exp4 runs the fused loop with the exponential integrator; at the reference's
+    accuracy (1e-8 rad against an encoder count of 4e-4) the run's RMSE is RK4's to 1 %."""
+    res = {}
+    for integ in ("rk4", "exp4"):
+        assert main(["run", "--feedforward", "mechanical", "--integrator", integ, "--json"]) == 0
+        res[integ] = json.loads(capsys.readouterr().out)
+    assert res["exp4"]["integrator"] == "exp4"
+    for a, b in zip(res["exp4"]["rmse"], res["rk4"]["rmse"]):
+        assert abs(a - b) < 0.01 * b
+
+
 def test_run_follows_the_preset_integrator_and_records_it(tmp_path, capsys):
     """A preset with equipment.integrator = "ros2" runs ROS2 without the flag; --integrator rk4
     overrides it, and the written run's parameters name the integrator that ran."""
