@@ -232,3 +232,16 @@ def test_cli_bad_input_exit_2(argv, match, capsys):
     assert main(["montecarlo", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("viscoarm: error:") and match in err and "Traceback" not in err
+
+
+def test_exp4_integrator_in_the_config(config, short):
+    """integrator = "exp4" in a Monte Carlo config: on the config's rigid arm it is RK4 (the same
+    study bit for bit); on the flexible arm the study runs it and names it."""
+    rk = run_study(4, "pd", config=MonteCarloConfig(**{**config.__dict__, "integrator": "rk4"}),
+                   seed=0, traj=short)
+    ex = run_study(4, "pd", config=MonteCarloConfig(**{**config.__dict__, "integrator": "exp4"}),
+                   seed=0, traj=short)
+    np.testing.assert_array_equal(rk.rmse, ex.rmse)
+    flex = MonteCarloConfig(**{**config.__dict__, "integrator": "exp4", "n_modes": 1})
+    s = run_study(3, "pd", config=flex, seed=0, traj=short).summary()
+    assert s["integrator"] == "exp4" and s["n_ok"] == 3
