@@ -332,16 +332,35 @@ class CoprimeFactorisation:
     @staticmethod
     def critical_k(nominal: NominalModel, dt: float, fc_diff=FC_DIFF, order: int = 2,
                    tol: float = 1e-6) -> float:
-        """Largest k in [0, 1) with M unimodular (bisection on the root radius)."""
-        def ok(k):
-            return CoprimeFactorisation(nominal, dt, k, fc_diff, order).unimodular()
-        lo, hi = 0.0, 1.0 - 1e-9
-        if ok(hi):
-            return hi
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-        return lo
+        """Largest k in [0, 1) with M unimodular (bisection on the root radius; ~50 ms, kept
+        by value of its arguments: every run's description asks for it)."""
+        key = (tuple(np.asarray(nominal.m_hat, float).tolist()),
+               tuple(np.asarray(nominal.B, float).tolist()), float(dt),
+               None if fc_diff is None else float(fc_diff), int(order), float(tol))
+        hit = _CRITICAL_K.get(key)
+        if hit is None:
+            if len(_CRITICAL_K) >= 64:
+                _CRITICAL_K.clear()
+            hit = _CRITICAL_K[key] = _critical_k(nominal, *key[2:])
+        return hit
+
+
+#: :meth:`CoprimeFactorisation.critical_k` by the values of its arguments
+_CRITICAL_K: dict = {}
+
+
+def _critical_k(nominal, dt, fc_diff, order, tol) -> float:
+    """The bisection of :meth:`CoprimeFactorisation.critical_k`."""
+
+    def ok(k):
+        return CoprimeFactorisation(nominal, dt, k, fc_diff, order).unimodular()
+    lo, hi = 0.0, 1.0 - 1e-9
+    if ok(hi):
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
 
 
 # --------------------------------------------------------------------------- the loop
