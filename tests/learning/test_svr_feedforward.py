@@ -92,3 +92,28 @@ def test_plugs_into_the_closed_loop_and_beats_no_feedforward():
     assert np.all(e_svr < e_none)
     np.testing.assert_allclose(run_svr.parts["feedforward"], ff.plan(traj), atol=1e-12)
     assert run_svr.meta["controller"]["feedforward"]["name"] == "svr"
+
+
+def test_plan_is_kept_per_reference_and_returned_as_a_copy():
+    """The plan of a reference is computed once per content of its states; every call gets its
+    own array, equal to the predictor's evaluation; another reference gets its own plan."""
+    from types import SimpleNamespace
+
+    from viscoarm.learning.feedforward import SVRFeedforwardController
+    from viscoarm.learning.svr import SVRFeedforward, from_dataset
+    from viscoarm.learning.synthetic import synthetic_dataset
+    X, y = from_dataset(synthetic_dataset(120, seed=3))
+    ff = SVRFeedforwardController(SVRFeedforward(C=0.1).fit(X, y))
+    rng = np.random.default_rng(0)
+    traj = SimpleNamespace(q=rng.normal(size=(50, 2)), qd=rng.normal(size=(50, 2)),
+                           qdd=rng.normal(size=(50, 2)))
+    calls = []
+    real = ff.fast.predict
+    ff.fast.predict = lambda Xs: calls.append(1) or real(Xs)
+    a = ff.plan(traj)
+    a[:] = 0.0                                   # the caller's copy, not the kept plan
+    b = ff.plan(traj)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(b, real(np.column_stack([traj.q, traj.qd, traj.qdd])))
+    other = SimpleNamespace(q=traj.q + 0.1, qd=traj.qd, qdd=traj.qdd)
+    assert not np.array_equal(ff.plan(other), b) and len(calls) == 2

@@ -12,7 +12,6 @@ its compiled loop.
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict
 
 import numpy as np
 from sklearn.exceptions import NotFittedError
@@ -55,7 +54,7 @@ class SVRFeedforwardController:
                                  "(call fit or load_model first)") from None
         self.model = model
         self.fast = model.fast_predictor()
-        self._plans: OrderedDict = OrderedDict()
+        self._plans: dict = {}
 
     def plan(self, traj) -> np.ndarray:
         """Feedforward voltage for every tick of a reference.
@@ -78,11 +77,9 @@ class SVRFeedforwardController:
         hit = self._plans.get(key)
         if hit is None or hit[0] is not self.fast:
             hit = (self.fast, self.fast.predict(X))
+            if len(self._plans) >= self.PLANS_KEPT:     # bounded; single dict operations only
+                self._plans.clear()                     # (threads may share a controller)
             self._plans[key] = hit
-            while len(self._plans) > self.PLANS_KEPT:
-                self._plans.popitem(last=False)
-        else:
-            self._plans.move_to_end(key)
         return hit[1].copy()
 
     def voltage(self, q_ref, qd_ref, qdd_ref) -> np.ndarray:
