@@ -9,8 +9,14 @@ path (:class:`~viscoarm.learning.fast.FastSVRPredictor`), which equals ``SVR.pre
 A learner with an out-of-distribution gate (:mod:`viscoarm.learning.gate`) is gated here too:
 ``plan`` applies the gate per movement of the reference (``gate_scope="movement"``) or
 pointwise, ``voltage`` pointwise.
+
+The plan of a reference is kept (by the content of its target states): studies and benchmarks
+run one controller on one reference many times, and the plan is most of a fast run's work outside
+its compiled loop.
 """
 from __future__ import annotations
+
+import hashlib
 
 import numpy as np
 from sklearn.exceptions import NotFittedError
@@ -40,6 +46,8 @@ class SVRFeedforwardController:
     """
 
     name = "svr"
+    #: plans kept, by the content of the reference's states (a few references per controller)
+    PLANS_KEPT = 8
 
     def __init__(self, model: SVRFeedforward):
         if not isinstance(model, SVRFeedforward):
@@ -52,6 +60,7 @@ class SVRFeedforwardController:
                                  "(call fit or load_model first)") from None
         self.model = model
         self.fast = model.fast_predictor()
+        self._plans: dict = {}
 
     def plan(self, traj) -> np.ndarray:
         """Feedforward voltage for every tick of a reference.
@@ -72,14 +81,23 @@ class SVRFeedforwardController:
     def plan_parts(self, traj) -> tuple[np.ndarray, np.ndarray]:
         """The learner's output [V] and the gate it is multiplied by in :meth:`plan`, each
         (n, 2), for every tick of ``traj`` (the gate per movement with
-        ``gate_scope="movement"``; ones without a gate)."""
-        X = state_matrix(traj.q, traj.qd, traj.qdd)
+        ``gate_scope="movement"``; ones without a gate). Kept by the content of the target
+        states (copies are returned)."""
+        X = np.ascontiguousarray(state_matrix(traj.q, traj.qd, traj.qdd))
         if not np.all(np.isfinite(X)):
             raise ParameterError("traj: expected finite q, qd, qdd, got NaN or inf")
-        out, gate = self.fast.predict_parts(X)
-        if getattr(self.model, "gate_scope", "point") == "movement" and self.fast.gated:
-            gate = per_movement(gate, traj.qd, traj.qdd)
-        return out, gate
+        # the predictor's arrays are read-only: the parts are a function of X and this predictor
+        key = (X.shape, hashlib.blake2b(X.tobytes(), digest_size=16).digest())
+        hit = self._plans.get(key)
+        if hit is None or hit[0] is not self.fast:
+            out, gate = self.fast.predict_parts(X)
+            if getattr(self.model, "gate_scope", "point") == "movement" and self.fast.gated:
+                gate = per_movement(gate, traj.qd, traj.qdd)
+            hit = (self.fast, out, gate)
+            if len(self._plans) >= self.PLANS_KEPT:     # bounded; single dict operations only
+                self._plans.clear()                     # (threads may share a controller)
+            self._plans[key] = hit
+        return hit[1].copy(), hit[2].copy()
 
     def voltage(self, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         """Feedforward voltage for one tick, shape (2,) [V].
