@@ -61,7 +61,7 @@ class _Frame:
 
     def remainder(self, acc, xi):
         """(N(xi) (2 + n,), x (q-coordinates), acc(x))."""
-        dof, n = self.dof, self.n
+        dof = self.dof
         x = self.to_q(xi)
         a = acc(x)
         at = np.concatenate([a[:2] - self.H @ a[2:], a[2:]])
