@@ -108,12 +108,13 @@ def test_plan_is_kept_per_reference_and_returned_as_a_copy():
     traj = SimpleNamespace(q=rng.normal(size=(50, 2)), qd=rng.normal(size=(50, 2)),
                            qdd=rng.normal(size=(50, 2)))
     calls = []
-    real = ff.fast.predict
-    ff.fast.predict = lambda Xs: calls.append(1) or real(Xs)
+    real = ff.fast.predict_parts
+    ff.fast.predict_parts = lambda Xs: calls.append(1) or real(Xs)
     a = ff.plan(traj)
     a[:] = 0.0                                   # the caller's copy, not the kept plan
     b = ff.plan(traj)
     assert len(calls) == 1
-    np.testing.assert_array_equal(b, real(np.column_stack([traj.q, traj.qd, traj.qdd])))
+    out, gate = real(np.column_stack([traj.q, traj.qd, traj.qdd]))
+    np.testing.assert_array_equal(b, out * gate)
     other = SimpleNamespace(q=traj.q + 0.1, qd=traj.qd, qdd=traj.qdd)
     assert not np.array_equal(ff.plan(other), b) and len(calls) == 2

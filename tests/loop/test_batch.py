@@ -17,7 +17,8 @@ def _short(p):
 @pytest.mark.parametrize("preset,n_modes,integrator,k,structure", [
     ("paper", 0, "rk4", 0.3, "coprime"), ("paper", 0, "rk4", None, "coprime"),
     ("paper", 0, "rk4", 0.3, "both"), ("paper", 1, "ros2", 0.3, "observer"),
-    ("flexible", None, "ros2", 0.3, "coprime"), ("flexible", 1, "rk4", 0.5, "coprime")])
+    ("flexible", None, "ros2", 0.3, "coprime"), ("flexible", 1, "rk4", 0.5, "coprime"),
+    ("paper", 1, "exp4", 0.3, "coprime"), ("flexible", 1, "exp4", 0.3, "both")])
 def test_a_zero_residual_slot_is_the_fused_run_bit_for_bit(preset, n_modes, integrator, k,
                                                           structure):
     p = load_params(preset)

@@ -337,6 +337,36 @@ def _clip(x, lo, hi):
 
 # ----------------------------------------------------------------------------------- the loop
 @njit(cache=True)
+def advance(y, tau_m, fric, fric_j, c, span, ns, eqp, integ, dof, tmp, k1, k2, k3, k4, B, rhs, L,
+            wk, W, piv, stats):
+    """Let the arm's state ``y`` run ``span`` [s] under the held motor torque ``tau_m`` [N m] in
+    place, with the integrator of code ``integ`` (0 RK4, 1 ROS2, 2 EXP4; ``ns`` substeps of the
+    fixed-step ones, EXP4 adaptive from ``eqp[25:28]``): the scalar kernels for the rigid and
+    one-mode arms, the array kernels for more modes. EXP4 on the rigid arm is RK4. A span EXP4
+    finds no step for is stopped as a blow-up (``y[0] = nan``). One dispatch for the fused loop
+    and the batch loop (:mod:`.batch_kernel`)."""
+    h = span / ns
+    if integ != 1 and dof == 2:            # RK4, and EXP4 on the rigid arm
+        _rk4_rigid_inplace(y, tau_m, fric, c, h, ns)
+    elif integ == 2:
+        if dof == 3:
+            ok = exp4_flex1_inplace(y, tau_m, fric, c, span, eqp[25], eqp[26], eqp[27], stats)
+        else:
+            ok = exp4_inplace(y, tau_m, fric, c, span, eqp[25], eqp[26], eqp[27], stats)
+        if not ok:
+            y[0] = np.nan
+    elif integ == 0 and dof == 3:
+        _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
+    elif integ == 0:
+        rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk, BLOWUP)
+    elif dof == 3:
+        _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, ns)
+    else:
+        ros2_inplace(y, tau_m, fric, fric_j, c, h, ns, tmp, k1, k2, k3, k4, W, piv, B, rhs, L,
+                     wk)
+
+
+@njit(cache=True)
 def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
                 Sb, Sa, SPb, SPa, u_limit, q_meas, q_true, qd_est, volts, v_fb, v_op, tau,
                 status, modes):
@@ -463,27 +493,8 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
         span = t_next - t_dev
         if span > 1e-12:
             ns = nsub[k]
-            h = span / ns
-            if integ != 1 and dof == 2:            # RK4, and EXP4 on the rigid arm
-                _rk4_rigid_inplace(y, tau_m, fric, c, h, ns)
-            elif integ == 2:
-                if dof == 3:
-                    ok = exp4_flex1_inplace(y, tau_m, fric, c, span, eqp[25], eqp[26], eqp[27],
-                                            stats)
-                else:
-                    ok = exp4_inplace(y, tau_m, fric, c, span, eqp[25], eqp[26], eqp[27], stats)
-                if not ok:                          # no step found: stopped as a blow-up
-                    y[0] = np.nan
-            elif integ == 0 and dof == 3:
-                _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
-            elif integ == 0:
-                rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk,
-                             BLOWUP)
-            elif dof == 3:
-                _ros2_flex1_inplace(y, tau_m, fric, fric_j, c, h, ns)
-            else:
-                ros2_inplace(y, tau_m, fric, fric_j, c, h, ns, tmp, k1, k2, k3, k4, W, piv,
-                              B, rhs, L, wk)
+            advance(y, tau_m, fric, fric_j, c, span, ns, eqp, integ, dof, tmp, k1, k2, k3, k4,
+                    B, rhs, L, wk, W, piv, stats)
             t_dev = t_next
         done = k + 1
         bad = False

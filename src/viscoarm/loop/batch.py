@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ParameterError, expect
 from . import batch_kernel as BK
-from .fused import ControllerPack, PlantPack
+from .fused import EQP_SIZE, ControllerPack, PlantPack
 
 
 class BatchLoop:
@@ -53,7 +53,7 @@ class BatchLoop:
         N, m = self.n, 2 * plant.dof
         self._a = a = {
             "X": np.zeros((N, m)), "C": np.zeros((N, plant.consts.size)),
-            "FR": np.zeros((N, 5)), "FRJ": np.zeros((N, 5)), "EQ": np.zeros((N, 25)),
+            "FR": np.zeros((N, 5)), "FRJ": np.zeros((N, 5)), "EQ": np.zeros((N, EQP_SIZE)),
             "NS": np.ones((N, n_ticks), np.int64), "CTL": np.zeros((N, ctrl.ctl.size)),
             "RQ": np.zeros((N, n_ticks, 2)), "RQD": np.zeros((N, n_ticks, 2)),
             "PLAN": np.zeros((N, n_ticks, 2)), "NO": np.zeros((N, n_ticks + 1, 2)),

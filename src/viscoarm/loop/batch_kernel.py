@@ -21,10 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..equipment.kernels import rk4_inplace
-from ..equipment.ros2 import BLOWUP, ros2_inplace
-from ._kernel import (_clip, _lti_step, _rk4_flex1_inplace, _rk4_rigid_inplace,
-                      _ros2_flex1_inplace, _write)
+from ..equipment.ros2 import BLOWUP
+from ._kernel import _clip, _lti_step, _write, advance
 
 MODE_CODES = {"volts": 0, "residual": 1, "impedance": 2}
 STATE_SIZE = 14
@@ -70,7 +68,7 @@ def workspace(m):
     dof = m // 2
     return (np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty((m, m)),
             np.empty(m, np.int64), np.zeros((dof, dof)), np.zeros((dof, dof)), np.zeros(dof),
-            np.zeros(dof), np.zeros(2), np.zeros(2), np.zeros(2))
+            np.zeros(dof), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
 
 
 @njit(cache=True)
@@ -80,7 +78,7 @@ def tick_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA
     docstring) if its flag is 0 and its reference is not used up; ``ws`` from
     :func:`workspace`. The command goes to ``VOLTS[i]`` [V], the true angle after the tick to
     ``QT[i]`` [rad]."""
-    tmp, k1, k2, k3, k4, W, piv, B, L, rhs, wk, tau_m, s_y, sp_out = ws
+    tmp, k1, k2, k3, k4, W, piv, B, L, rhs, wk, tau_m, s_y, sp_out, stats = ws
     m = X.shape[1]
     dof = m // 2
     n = RQ.shape[1]
@@ -173,21 +171,8 @@ def tick_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA
     t_next = (k + 1) * dt
     span = t_next - ST[i, 4]
     if span > 1e-12:
-        ns = NS[i, k]
-        h = span / ns
-        fric = FR[i]
-        if integ == 0 and dof == 2:
-            _rk4_rigid_inplace(y, tau_m, fric, c, h, ns)
-        elif integ == 0 and dof == 3:
-            _rk4_flex1_inplace(y, tau_m, fric, c, h, ns)
-        elif integ == 0:
-            rk4_inplace(y, tau_m, fric, c, h, ns, tmp, k1, k2, k3, k4, B, rhs, L, wk,
-                        BLOWUP)
-        elif dof == 3:
-            _ros2_flex1_inplace(y, tau_m, fric, FRJ[i], c, h, ns)
-        else:
-            ros2_inplace(y, tau_m, fric, FRJ[i], c, h, ns, tmp, k1, k2, k3, k4, W, piv,
-                         B, rhs, L, wk)
+        advance(y, tau_m, FR[i], FRJ[i], c, span, NS[i, k], eqp, integ, dof, tmp, k1, k2, k3,
+                k4, B, rhs, L, wk, W, piv, stats)
         ST[i, 4] = t_next
     bad = False
     for j in range(m):

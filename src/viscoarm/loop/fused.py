@@ -90,6 +90,10 @@ from .run import Run
 assert set(K.INTEGRATOR_CODES) == set(INTEGRATORS)      # one kernel code per integrator
 
 
+#: length of a plant's packed drive-chain and integrator settings (layout in :mod:`._kernel`)
+EQP_SIZE = 28
+
+
 # ------------------------------------------------------------------------------------ packing
 @dataclass(frozen=True)
 class PlantPack:
@@ -178,7 +182,7 @@ def pack_plant(params: Params, *, n_modes: int | None = None, integrator: str | 
     consts, fric = consts.copy(), fric.copy()      # the cached arrays stay untouched
     fric_j = fric.copy()
     fric_j[2:4] = 0.0
-    eqp = np.zeros(28)
+    eqp = np.zeros(EQP_SIZE)
     eqp[0] = 2.0 * eq.da_range / 2**eq.da_bits
     eqp[1] = float(2 ** (eq.da_bits - 1))
     eqp[2] = eq.da_range
