@@ -171,3 +171,25 @@ def test_bad_input_exit_2_one_line_no_traceback(tmp_path, capsys, case):
     assert err.startswith("viscoarm: error: ") and message in err, err
     assert "Traceback" not in captured.err + captured.out
     assert not (tmp_path / "out").exists()                       # nothing half-written
+
+
+def test_blown_up_pd_run_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
+    """The blow-up rule of viscoarm.simulate holds for viscoarm simulate too: extreme (if
+    individually valid) friction makes the PD run's state blow up; one line naming --preset,
+    exit 2, no OUT.csv / OUT.json (the runner alone would write a run of 1e15 rad errors)."""
+    preset = tmp_path / "stiff.toml"
+    preset.write_text('base = "paper"\n[equipment]\ncoulomb = [1e7, 1e7]\n'
+                      'coulomb_velocity = 1e-9\n')
+    out = tmp_path / "out" / "pd"
+    capsys.readouterr()
+    code = main(["simulate", "--pd", "--preset", str(preset), "--modes", "0", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "--preset" in err[0] and "blew up" in err[0], err
+    assert not list(tmp_path.rglob("pd*"))
+
+
+def test_pd_run_records_the_reference_engine(tmp_path):
+    assert main(["simulate", "--pd", "--modes", "0", "--out", str(tmp_path / "pd")]) == 0
+    meta = json.loads((tmp_path / "pd.json").read_text())
+    assert meta["engine"] == "reference" and meta["mode"] == "pd"

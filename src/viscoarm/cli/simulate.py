@@ -23,8 +23,10 @@ gives a CSV (columns ``t, theta1, theta2``).
 
 Both write ``OUT.csv`` (one row per tick: time, reference, voltages, motor torques, measured and
 true angles, encoder counts, status) and ``OUT.json`` (parameters, seed, version, options) through
-:meth:`viscoarm.loop.run.Run.save` (atomic). Bad input ends with one line on stderr and
-exit code 2.
+:meth:`viscoarm.loop.run.Run.save` (atomic). Both run through :func:`viscoarm.simulate` with
+the reference engine (the runner driving a ``SimulatedArm`` through the I/O protocol), so its
+blow-up rule holds here too: a preset whose simulated state blows up writes nothing. Bad input
+ends with one line on stderr and exit code 2.
 """
 from __future__ import annotations
 
@@ -205,8 +207,7 @@ def _pair(name: str, value, lo: float = 0.0) -> np.ndarray:
               help="Output stem: writes OUT.csv and OUT.json.")
 def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, q0, out) -> int:
     """Run the simulated equipment open loop from a voltage profile, or under a plain PD."""
-    from ..equipment.simulated import SimulatedArm
-    from ..loop.reference import run_closed_loop
+    from ..loop.engine import SimulationBlowUp, simulate as simulate_run
     from ..trajectories import Q_START, default_trajectory, load_trajectory_csv
     from ..params import params_from_dict
     from .common import load_preset
@@ -274,9 +275,11 @@ def simulate(voltages, use_pd, trajectory, kp, kd, fc, preset, seed, modes, dt, 
                                kd=np.asarray(kd, float).tolist(), fc=float(fc))
         meta.update(mode="pd", trajectory_file=None if trajectory is None else str(trajectory),
                     q0=np.asarray(q_start).tolist())
-    arm = SimulatedArm(params, seed=seed)
-    run = run_closed_loop(arm, controller, traj, params=params, seed=seed, q0=q_start,
-                          label=controller.label, meta=meta)
+    try:        # the reference engine: the runner driving a SimulatedArm, any controller
+        run = simulate_run(params, controller, traj, engine="reference", seed=seed, q0=q_start,
+                           label=controller.label, meta=meta)
+    except SimulationBlowUp as exc:     # extreme but individually valid preset values
+        raise ParameterError(f"--{exc}") from None
     try:
         csv_path, json_path = run.save(out)
     except OSError as exc:
