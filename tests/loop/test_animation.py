@@ -77,3 +77,26 @@ def test_animate_refuses_bad_arguments(flex_runs, tmp_path):
     with pytest.raises(ParameterError, match="scale"):
         fused.animate(tmp_path / "arm.gif", scale=-1)
     assert not list(tmp_path.iterdir())
+
+
+def test_animate_writes_through_the_atomic_writer(flex_runs, tmp_path):
+    """What is at the path and is not a regular file stays as it is (a FIFO, a folder); a path
+    the system refuses is a one-line OutputError (exit 2 in the CLI), no temporary file left;
+    a missing folder is created."""
+    import os
+    from viscoarm.errors import OutputError
+    _, fused, _ = flex_runs
+    fifo = tmp_path / "pipe.gif"
+    os.mkfifo(fifo)
+    (tmp_path / "dir.gif").mkdir()
+    (tmp_path / "a_file").write_text("x")
+    for bad, words in ((fifo, "FIFO"), (tmp_path / "dir.gif", "directory"),
+                       (tmp_path / "a_file" / "arm.gif", "a parent is a file")):
+        with pytest.raises(OutputError, match=words) as exc:
+            fused.animate(bad, dpi=30, max_frames=2)
+        assert "animation path" in str(exc.value) and "\n" not in str(exc.value)
+    assert fifo.is_fifo() and (tmp_path / "dir.gif").is_dir()
+    out = fused.animate(tmp_path / "new" / "arm.gif", dpi=30, max_frames=2)
+    assert out == tmp_path / "new" / "arm.gif" and out.stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a_file", "arm.gif", "dir.gif",
+                                                          "new", "pipe.gif"]

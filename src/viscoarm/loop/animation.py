@@ -10,6 +10,7 @@ micrometres, at 0.359 N m^2 millimetres. The joint angles drawn are the true one
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import os
 import tempfile
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..dynamics.modes import modal_data
 from ..errors import ParameterError, expect
+from ..fileio import atomic_write_bytes, check_output_path
 from ..params import ArmParams
 
 #: Largest drawn tip deflection as a fraction of L2 when the scale is chosen automatically
@@ -73,7 +75,8 @@ def animate_runs(runs: dict, path, *, params=None, fps: float = 10.0, scale: flo
         Label -> run; all on the same time grid (the same reference), drawn in turn colours.
     path : str or Path
         ``.gif`` (Pillow, always available) or ``.mp4`` (needs ffmpeg on the PATH); written
-        atomically.
+        atomically (:func:`viscoarm.fileio.atomic_write_bytes`: a folder, device node, FIFO or
+        socket there is refused, OS errors are one-line :class:`~viscoarm.errors.OutputError`).
     params : Params or ArmParams, optional
         The arm's geometry and mode shapes (default: each run's ``meta["params"]``).
     fps : float
@@ -105,6 +108,7 @@ def animate_runs(runs: dict, path, *, params=None, fps: float = 10.0, scale: flo
                              and scale > 0), "scale", "a positive factor", scale, ParameterError)
     expect(isinstance(runs, dict) and len(runs) > 0, "runs", "a dict label -> Run",
            type(runs).__name__, ParameterError)
+    path = check_output_path(path, "animation path")     # refused before the work, not after
     if suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
         raise ParameterError(f"animation path: expected .gif, or .mp4 with ffmpeg installed, "
                              f"got {str(path)!r} and no ffmpeg on the PATH")
@@ -167,21 +171,21 @@ def animate_runs(runs: dict, path, *, params=None, fps: float = 10.0, scale: flo
         txt.set_text(f"{head}: t = {t[k]:.2f} s\n{defl}")
         return []
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix,
-                               dir=str(path.parent) if str(path.parent) else ".")
-    os.close(fd)
-    try:
-        if suffix == ".gif":
-            _save_gif(fig, draw, frames, fps, tmp, [a[:4] for a in artists] + [(target, txt)])
+    try:                      # rendered in memory (or a private temporary folder), then
+        if suffix == ".gif":  # written by the one atomic writer
+            buf = io.BytesIO()
+            _save_gif(fig, draw, frames, fps, buf, [a[:4] for a in artists] + [(target, txt)])
+            data = buf.getvalue()
         else:
             anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
-            anim.save(tmp, writer=animation.FFMpegWriter(fps=fps), dpi=dpi)
-        os.replace(tmp, path)
+            with tempfile.TemporaryDirectory(prefix="viscoarm-animation-") as tmp:
+                movie = os.path.join(tmp, "animation.mp4")
+                anim.save(movie, writer=animation.FFMpegWriter(fps=fps), dpi=dpi)
+                with open(movie, "rb") as fh:
+                    data = fh.read()
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return atomic_write_bytes(path, data, what="animation path")
 
 
 def _save_gif(fig, draw, frames, fps, path, groups) -> None:
