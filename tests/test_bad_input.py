@@ -838,6 +838,7 @@ CASES = [
     ("analyze", ["--posture", "1"], ["--posture", "theta1,theta2"]),
     ("analyze", ["--posture", "1,nan"], ["--posture"]),
     ("analyze", ["--posture", "a,b"], ["--posture"]),
+    ("analyze", ["--posture", "100,100"], ["posture", "joint limits"]),
     ("analyze", ["--feedback", "bogus"], ["--feedback"]),
     ("analyze", ["--modes", "9"], ["--modes"]),
     ("analyze", ["--preset", "no-such-preset"], ["preset"]),

@@ -61,13 +61,20 @@ def small_signal_gain(params: Params) -> np.ndarray:
             * np.asarray(eq.Kt, float))
 
 
-def _posture(q) -> np.ndarray:
+def check_posture(q, params: Params | None = None) -> np.ndarray:
+    """``q`` as two finite joint angles [rad], within ``params``' joint limits if given."""
     try:
         q = np.array(q, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         q = np.array([np.nan])
     expect(q.shape == (2,) and bool(np.all(np.isfinite(q))), "q (posture)",
            "two finite joint angles [rad]", q.tolist(), ParameterError)
+    if params is not None:
+        lo = np.asarray(params.arm.q_min, float)
+        hi = np.asarray(params.arm.q_max, float)
+        expect(bool(np.all((lo <= q) & (q <= hi))), "q (posture)",
+               f"joint angles within the joint limits [{lo[0]:g}, {hi[0]:g}] x "
+               f"[{lo[1]:g}, {hi[1]:g}] rad", q.tolist(), ParameterError)
     return q
 
 
@@ -84,7 +91,7 @@ def linear_matrices(params: Params, q, *, n_modes: int | None = None):
     ----------
     params : Params
     q : array_like (2,)
-        Posture (theta1, theta2) [rad].
+        Posture (theta1, theta2) [rad], within the joint limits.
     n_modes : int, optional
         Retained modes of link 2 (default ``params.arm.n_modes``).
 
@@ -95,7 +102,7 @@ def linear_matrices(params: Params, q, *, n_modes: int | None = None):
     C : ndarray (2, 2 dof) [-]
     D : ndarray (2, 2) [rad/V], zero
     """
-    q = _posture(q)
+    q = check_posture(q, params)
     model = FlexibleModel(params, n_modes)
     dof = model.dof
     z0 = np.zeros(dof)
@@ -127,7 +134,8 @@ def linearize(params: Params, q, *, n_modes: int | None = None, discrete: bool =
     params : Params
         Arm and equipment (the chain's gains).
     q : array_like (2,)
-        Posture (theta1, theta2) [rad]; the model holds for small motions about it.
+        Posture (theta1, theta2) [rad] within the joint limits; the model holds for small
+        motions about it.
     n_modes : int, optional
         Retained modes of link 2 (default ``params.arm.n_modes``; 0 = rigid).
     discrete : bool

@@ -24,7 +24,7 @@ import numpy as np
 from ..control.feedback import ViscoelasticFeedback, chain_gain
 from ..errors import ParameterError, expect
 from ..params import Params
-from .linear import _control, _posture, linearize
+from .linear import _control, check_posture, linearize
 
 #: Bryson weights of the LQR baseline; assumed (the paper has no LQR): a tracking error of
 #: 5 mrad, a velocity error of 0.1 rad/s and 1 V of command cost alike. With them the design
@@ -78,7 +78,7 @@ def lqr_gains(params: Params, q, *, error_max=LQR_ERROR_MAX,
         Bryson's rule [rad], [rad/s], [V] (see the module docstring).
     """
     ct = _control()
-    q = _posture(q)
+    q = check_posture(q, params)
     vals = {}
     for nm, v in (("error_max", error_max), ("velocity_error_max", velocity_error_max),
                   ("volt_max", volt_max)):

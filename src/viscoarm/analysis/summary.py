@@ -30,7 +30,7 @@ from ..control.velocity import FC_VELOCITY
 from ..dynamics.nominal import nominal_model
 from ..errors import ParameterError, expect
 from ..params import Params
-from .linear import _control, _posture, linear_matrices
+from .linear import _control, check_posture, linear_matrices
 from .loops import (Loop, closed_loop_poles, critical_k, feedback_path, viscoelastic_loop,
                     _feedback_gains)
 
@@ -246,7 +246,7 @@ def analyze(params: Params, *, posture=None, k: float | None = 0.3, feedback=Non
     if posture is None:
         from ..trajectories import Q_START
         posture = Q_START
-    q = _posture(posture)
+    q = check_posture(posture, params)
     Rm, Dm, fb_name = _feedback_gains(params, R, D, feedback)
     dt = params.sample_time
     common = dict(R=Rm, D=Dm, n_modes=n_modes, fc_velocity=fc_velocity)

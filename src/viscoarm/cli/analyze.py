@@ -132,6 +132,9 @@ def analyze_cmd(preset, k_text, posture, feedback, modes, as_json, out_dir):
     out = None if out_dir is None else check_out_dir(out_dir)
     params = load_preset(preset)
     from ..analysis import summary
+    from ..analysis.linear import check_posture
+    if q is not None:                 # within the preset's joint limits, before any work
+        q = tuple(check_posture(q, params).tolist())
     fb = feedback_object(feedback, params, q)
     res = summary.analyze(params, posture=q, k=k, feedback=fb, n_modes=modes,
                           loops=out is not None)
@@ -140,10 +143,10 @@ def analyze_cmd(preset, k_text, posture, feedback, modes, as_json, out_dir):
         from ..analysis.plots import bode_figure, nyquist_figure
         from ..fileio import atomic_write_json, finite
         from ..report.figures import save_png
-        out.mkdir(parents=True, exist_ok=True)
-        save_png(bode_figure(built), out / "bode.png")
-        save_png(nyquist_figure(built), out / "nyquist.png")
-        atomic_write_json(out / "analysis.json", finite(res))
+        # the atomic writers make the folder; an OS error is a one-line OutputError (exit 2)
+        save_png(bode_figure(built), out / "bode.png", what="--out")
+        save_png(nyquist_figure(built), out / "nyquist.png", what="--out")
+        atomic_write_json(out / "analysis.json", finite(res), what="--out")
     if as_json:
         echo_json(res)
     else:

@@ -22,12 +22,13 @@ DPI = 100
 LINKS = ("link 1 (shoulder)", "link 2 (elbow)")
 
 
-def save_png(fig, path) -> None:
-    """Write ``fig`` as PNG to ``path`` atomically and close it."""
+def save_png(fig, path, *, what: str = "output") -> None:
+    """Write ``fig`` as PNG to ``path`` atomically and close it (``what`` names the output in
+    a one-line :class:`~viscoarm.errors.OutputError`)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue(), what=what)
 
 
 def _plain_log(ax) -> None:
