@@ -58,3 +58,33 @@ def test_rigid_plant_sweep(params):
     # the coupling (elbow torque reacting on the shoulder) dominates: the coupled plant's
     # norm is well above the decoupled one's
     assert vals[2] > 2 * est[2]["linear_hinf"]
+
+
+def test_compiled_rigid_simulation_equals_the_numpy_reference(params):
+    """The compiled kernel of the Lipschitz estimate against the numpy reference: a batch of
+    signals large enough to leave the linear range (mismatch 0.7 and 1.3 per signal)."""
+    from viscoarm.control.zoh_kernel import simulate_rigid_zoh_compiled
+
+    rng = np.random.default_rng(3)
+    tau = rng.normal(0, [2e-2, 4e-3], (2, 3, 80, 2))
+    q0 = np.array([0.4, 1.2])
+    for m in (0.7, 1.3):
+        ref = simulate_rigid_zoh(params, tau, q0, mismatch=m, n_sub=4)
+        fast = simulate_rigid_zoh_compiled(params, tau, q0, mismatch=m, n_sub=4)
+        assert fast.shape == ref.shape
+        assert np.abs(ref - q0).max() > 0.05          # far from the start: coupling matters
+        np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-14)
+    per_signal = simulate_rigid_zoh_compiled(params, tau[0], q0, mismatch=[0.7, 1.0, 1.3])
+    for i, m in enumerate((0.7, 1.0, 1.3)):
+        np.testing.assert_allclose(per_signal[i], simulate_rigid_zoh(params, tau[0, i], q0,
+                                                                     mismatch=m),
+                                   rtol=1e-12, atol=1e-14)
+
+
+def test_estimate_with_the_compiled_plant_equals_the_reference(params):
+    ref = lipschitz_estimate(params, 0.4, mismatch=1.3, n_freq=4, n_random=2, horizon=1.0,
+                             compiled=False)
+    fast = lipschitz_estimate(params, 0.4, mismatch=1.3, n_freq=4, n_random=2, horizon=1.0)
+    assert fast["worst"] == ref["worst"]
+    assert fast["estimate"] == pytest.approx(ref["estimate"], rel=1e-12)
+    assert fast["k_crit"] == ref["k_crit"]

@@ -133,7 +133,7 @@ def _cancel_integrator(cf: CoprimeFactorisation, Ntrue):
 def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant: str = "rigid",
                        fc_diff=FC_DIFF, order: int = 2, horizon: float = 2.0,
                        amplitude=None, n_random: int = 8, n_freq: int = 12, q0=None,
-                       n_sub: int = 4, seed: int = 0) -> dict:
+                       n_sub: int = 4, seed: int = 0, compiled: bool = True) -> dict:
     """Estimate ``||[A(N + dN) - A N] M^-1||_Lip`` for one k (see the module docstring).
 
     Parameters
@@ -164,6 +164,10 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
         RK4 steps per sample for the rigid plant.
     seed : int
         Seed of the random signals.
+    compiled : bool
+        Integrate the rigid plant with the compiled kernel
+        (:func:`~.zoh_kernel.simulate_rigid_zoh_compiled`, equal to the numpy reference
+        :func:`simulate_rigid_zoh` to 1e-12, tested) or with the reference itself.
 
     Returns
     -------
@@ -194,6 +198,10 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
 
     Minv = cf.M.inverse()
     Ntrue = nominal_plant_operator(nm.scaled(mismatch), dt)
+    if compiled and plant == "rigid":
+        from .zoh_kernel import simulate_rigid_zoh_compiled as rigid_zoh
+    else:
+        rigid_zoh = simulate_rigid_zoh
 
     def ratios_of(deltas):
         deltas = np.asarray(deltas)
@@ -203,7 +211,7 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
         with np.errstate(all="ignore"):
             om = _apply_batch(Minv, np.concatenate([w1, w2]))
             if plant == "rigid":
-                y = simulate_rigid_zoh(params, om, q0, mismatch=mismatch, n_sub=n_sub) - q0
+                y = rigid_zoh(params, om, q0, mismatch=mismatch, n_sub=n_sub) - q0
             else:
                 y = _apply_batch(Ntrue, om)
             out = _apply_batch(cf.A, y) - _apply_batch(cf.A, _apply_batch(cf.N_hat, om))

@@ -90,6 +90,7 @@ elbow (m22_hat = 5.4e-4 kg m^2, 1.5e-3 rad per count, 2.34e-3 N m/V) is the nois
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -332,16 +333,27 @@ class CoprimeFactorisation:
     @staticmethod
     def critical_k(nominal: NominalModel, dt: float, fc_diff=FC_DIFF, order: int = 2,
                    tol: float = 1e-6) -> float:
-        """Largest k in [0, 1) with M unimodular (bisection on the root radius)."""
-        def ok(k):
-            return CoprimeFactorisation(nominal, dt, k, fc_diff, order).unimodular()
-        lo, hi = 0.0, 1.0 - 1e-9
-        if ok(hi):
-            return hi
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-        return lo
+        """Largest k in [0, 1) with M unimodular (bisection on the root radius); a pure
+        function of its arguments' values, so remembered per process (a bisection builds
+        about twenty factorisations)."""
+        return _critical_k(tuple(float(x) for x in nominal.m_hat),
+                           tuple(float(x) for x in nominal.B), float(dt),
+                           None if fc_diff is None else float(fc_diff), int(order), float(tol))
+
+
+@functools.lru_cache(maxsize=64)
+def _critical_k(m_hat: tuple, B: tuple, dt: float, fc_diff, order: int, tol: float) -> float:
+    nominal = NominalModel(m_hat=np.array(m_hat), B=np.array(B))
+
+    def ok(k):
+        return CoprimeFactorisation(nominal, dt, k, fc_diff, order).unimodular()
+    lo, hi = 0.0, 1.0 - 1e-9
+    if ok(hi):
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
 
 
 # --------------------------------------------------------------------------- the loop
