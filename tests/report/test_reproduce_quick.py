@@ -182,7 +182,7 @@ def test_interrupted_stage_leaves_no_entry_and_is_redone(study_copy, monkeypatch
 
     stages = tuple(dataclasses.replace(s, compute=killed) if s.id == "refinement" else s
                    for s in S.STAGES)
-    monkeypatch.setattr(sys.modules["viscoarm.report.reproduce"], "STAGES", stages)
+    monkeypatch.setattr(S, "STAGES", stages)
     (out / "results.json").unlink()
     (out / "report.html").unlink()
     with pytest.raises(KeyboardInterrupt):
@@ -207,7 +207,7 @@ def test_failing_stage_is_reported_and_dependants_skipped(study_copy, monkeypatc
 
     stages = tuple(dataclasses.replace(s, compute=broken) if s.id == "c_sweep" else s
                    for s in S.STAGES)
-    monkeypatch.setattr(sys.modules["viscoarm.report.reproduce"], "STAGES", stages)
+    monkeypatch.setattr(S, "STAGES", stages)
     code = main(["reproduce", "--quick", "--out", str(out)])
     assert code == 1
     res = json.loads((out / "results.json").read_text())

@@ -94,3 +94,35 @@ def test_k_sweep_lipschitz_estimates_in_workers_equal_the_direct_estimate():
     assert row["lipschitz"] == direct["estimate"] and row["robust"] == direct["robust"]
     assert res["k_crit"] == direct["k_crit"]
 
+
+
+def test_autotune_proxy_scores_equal_the_per_fold_refits(setup):
+    """The proxy's grid on reused kernel matrices (two workers) against the reference: one
+    SVRFeedforward per fold and grid point, as many fits as the grid has points."""
+    from viscoarm.learning.svr import from_dataset
+    from viscoarm.studies.autotune import _blocked_cv_mse, proxy_scores
+
+    X, y = from_dataset(setup[2][0])
+    grid = [(0.05, 0.01, "paper"), (100.0, 0.005, "paper"), (1.0, 0.05, "scale")]
+    fast = proxy_scores(X, y, grid, n_jobs=2)
+    assert fast.shape == (3, 2)
+    for (C, e, g), row in zip(grid, fast):
+        for j in range(2):
+            ref = _blocked_cv_mse(X, y, j, C=C, epsilon=e, gamma=g, features="paper")
+            assert row[j] == pytest.approx(ref, rel=1e-9)
+
+
+def test_ablation_reusing_the_k_sweeps_runs_gives_the_same_rows(setup):
+    from viscoarm.studies.operator import known_from_sweep
+
+    p, traj, _ = setup
+    sweep = k_sweep(p, traj, ks=(0.0, 0.3), mismatches=(1.3,), n_modes=0, lipschitz=False,
+                    seed=4)
+    calls = []
+    known = known_from_sweep(sweep, "mechanical", 4)
+    assert set(known) == {("mechanical", 1.3, None, 4), ("mechanical", 1.3, 0.3, 4)}
+    reused = ablation(p, traj, k=0.3, mismatches=(1.3,), n_modes=0, seeds=(4,),
+                      known_rmse=known, progress=calls.append)
+    fresh = ablation(p, traj, k=0.3, mismatches=(1.3,), n_modes=0, seeds=(4,))
+    assert reused["rows"] == fresh["rows"]
+    assert calls[-1] == 2                  # only the no-feedforward pair was run again

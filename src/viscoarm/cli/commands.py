@@ -1,4 +1,6 @@
-"""Registers every subcommand module on the ``cli`` group (one import line each)."""
+"""Registers every subcommand module on the ``cli`` group at once (one import line each); the
+command line itself loads them one by one (:class:`viscoarm.cli.main.LazyGroup`, whose
+``COMMANDS`` table must name the same modules)."""
 from .main import cli  # noqa: F401
 from . import bench  # noqa: F401
 from . import device  # noqa: F401

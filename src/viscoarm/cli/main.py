@@ -6,6 +6,7 @@ are registered below.
 """
 from __future__ import annotations
 
+import importlib
 import sys
 
 import click
@@ -13,21 +14,41 @@ import click
 from .. import __version__
 from ..errors import ViscoarmError
 
+#: Every subcommand and the module of :mod:`viscoarm.cli` that defines it (``@cli.command``);
+#: a module is imported when its command is used (or listed by ``--help``), so that one
+#: command does not pay for the imports of all the others. Keep alphabetical.
+COMMANDS = {"bench": "bench", "device-sim": "device", "montecarlo": "montecarlo",
+            "reproduce": "reproduce", "run": "run", "simulate": "simulate", "train": "train",
+            "viscoelasticity": "viscoelasticity"}
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are loaded on first use (click's documented pattern:
+    ``list_commands`` and ``get_command`` overridden)."""
+
+    def list_commands(self, ctx) -> list[str]:
+        return sorted(set(COMMANDS) | set(self.commands))
+
+    def get_command(self, ctx, cmd_name):
+        if cmd_name not in self.commands and cmd_name in COMMANDS:
+            importlib.import_module(f"{__package__}.{COMMANDS[cmd_name]}")
+        return super().get_command(ctx, cmd_name)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="viscoarm")
 def cli() -> None:
     """viscoarm: human-like viscoelastic control of a two-link robot arm (MDPI 2022)."""
 
 
 def _register() -> None:
-    # one line per subcommand module; keep alphabetical
+    """Register every subcommand now (:mod:`.commands`), for tools that walk ``cli.commands``;
+    :func:`main` does not need it (:class:`LazyGroup` loads the command it runs)."""
     from . import commands  # noqa: F401  (simulate, run, ... defined there)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns (and exits with) the exit code."""
-    _register()
     try:
         rv = cli.main(args=argv, prog_name="viscoarm", standalone_mode=False)
         code = rv if isinstance(rv, int) else 0

@@ -222,6 +222,46 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
             _per_link("gamma", self.gamma, strict=True)
         return C, eps, feature_codes(self.features)
 
+    def _design(self, X, y_link, codes, link: int):
+        """Standardised features ``Z`` (n, F) of ``link``, their ``mean`` and ``scale``
+        [feature units] and the kernel coefficient ``gamma`` (the rule of ``self.gamma``)."""
+        F = build_features(X, codes)
+        if self.standardize:
+            sc = StandardScaler().fit(F)
+            mean, scale = sc.mean_.copy(), sc.scale_.copy()
+        else:
+            mean, scale = np.zeros(F.shape[1]), np.ones(F.shape[1])
+        Z = standardise(F, mean, scale)
+        return Z, mean, scale, self._link_gamma(link, Z, y_link)
+
+    def link_design(self, X, y, link: int):
+        """What :meth:`fit` gives ``link``'s SVR, without fitting it.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, 6)
+            States (``STATE_COLUMNS``) [rad, rad/s, rad/s^2].
+        y : array_like, shape (n, 2)
+            Voltages [V] (the ``"paper"`` kernel width depends on them, eq. 45).
+        link : {0, 1}
+
+        Returns
+        -------
+        Z : ndarray, shape (n, F)
+            Standardised features of ``link`` (the SVR's inputs).
+        mean, scale : ndarray, shape (F,)
+            The standardisation [feature units]; apply it to new rows with
+            :func:`standardise` on ``build_features(X_new, codes)``.
+        gamma : float
+            Kernel coefficient [1/(unit of z)^2].
+        """
+        _, _, codes = self._validated()
+        X = check_state_matrix(X, "X")
+        y = _check_volts(y, X.shape[0])
+        if link not in (0, 1):
+            raise ParameterError(f"link: expected 0 or 1, got {link!r}")
+        return self._design(X, y[:, link], codes[link], link)
+
     def _link_gamma(self, link: int, Z: np.ndarray, y: np.ndarray) -> float:
         if isinstance(self.gamma, str) and self.gamma == "paper":
             var = float(np.var(y))          # eq. 45, 1/N
@@ -258,14 +298,7 @@ class SVRFeedforward(RegressorMixin, BaseEstimator):
         y = _check_volts(y, X.shape[0])
         estimators, means, scales, gammas = [], [], [], []
         for link in range(2):
-            F = build_features(X, codes[link])
-            if self.standardize:
-                sc = StandardScaler().fit(F)
-                mean, scale = sc.mean_.copy(), sc.scale_.copy()
-            else:
-                mean, scale = np.zeros(F.shape[1]), np.ones(F.shape[1])
-            Z = standardise(F, mean, scale)
-            g = self._link_gamma(link, Z, y[:, link])
+            Z, mean, scale, g = self._design(X, y[:, link], codes[link], link)
             svr = SVR(kernel="rbf", C=C[link], epsilon=eps[link], gamma=g, tol=self.tol,
                       max_iter=self.max_iter, cache_size=self.cache_size)
             svr.fit(Z, y[:, link])

@@ -13,8 +13,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from ..errors import ParameterError
 
 PAPER = "paper"
@@ -275,6 +273,7 @@ def assumptions(params: Params) -> list[dict]:
     return out
 
 
-def per_joint(value) -> np.ndarray:
-    """(joint 1, joint 2) tuple as a float array of shape (2,)."""
+def per_joint(value):
+    """(joint 1, joint 2) tuple as a float ndarray of shape (2,)."""
+    import numpy as np      # here, not at the top: reading parameters needs no numpy
     return np.asarray(value, dtype=float)

@@ -8,7 +8,6 @@ turn numbers into words are named below.
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import spearmanr
 
 from . import paper
 from .paper import printed as P
@@ -84,6 +83,7 @@ def table3(rows: list, n_seeds: int) -> list:
                            " - the paper's sweep " + ("rises" if p_bad else "stays flat")
                            + " there, ours " + ("rises." if o_bad else "stays flat."))))
         if len(common) >= 3:
+            from scipy.stats import spearmanr
             rho = spearmanr([pr[c][j] for c in common], [ours[c][j] for c in common]).statistic
             out.append(_finding(
                 "table3", "agree" if rho >= 0.5 else "differ",

@@ -49,7 +49,6 @@ from pathlib import Path
 from .. import __version__
 from ..errors import ParameterError, expect
 from ..fileio import is_existing_file, jsonable
-from ..dynamics.validation import check_arm
 from ..params import INTEGRATORS, Params, load_params
 
 #: Bumped when the stage code changes what it stores (invalidates every cache entry).
@@ -277,6 +276,32 @@ def load_target(trajectory, params: Params):
     return load_trajectory_csv(path, params), digest
 
 
+def check_options(*, seed, quick: bool, n_jobs, scheduler, integrator) -> int:
+    """Check the options that need no file (seed, job count, scheduler address, integrator
+    name); returns the job count (``n_jobs`` or :func:`default_jobs`).
+
+    Raises
+    ------
+    ParameterError
+        One line naming the option, what was expected and what came.
+    """
+    expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed",
+           "an integer >= 0", seed, ParameterError)
+    if n_jobs is None:
+        n_jobs = default_jobs(quick)
+    int_jobs = isinstance(n_jobs, int) and not isinstance(n_jobs, bool)
+    max_jobs = 4 * max(1, os.cpu_count() or 1)     # beyond that: a typo, not a speed-up
+    expect(int_jobs and (1 <= n_jobs <= max_jobs or n_jobs == -1), "jobs",
+           f"an integer in [1, {max_jobs}] (4 per core; or -1 for all cores)", n_jobs,
+           ParameterError)
+    expect(scheduler is None or (isinstance(scheduler, str) and scheduler.strip() != ""),
+           "scheduler", "a Dask scheduler address such as tcp://host:8786", scheduler,
+           ParameterError)
+    expect(integrator is None or integrator in INTEGRATORS, "integrator",
+           f"one of {', '.join(INTEGRATORS)}", integrator, ParameterError)
+    return n_jobs
+
+
 def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
                 n_jobs: int | None = None, scheduler: str | None = None,
                 viscoelasticity=None, trajectory=None,
@@ -312,24 +337,13 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         One-line message for a bad seed, job count, preset (from ``load_params``),
         viscoelasticity entry or file, or trajectory file.
     """
+    from ..dynamics.validation import check_arm
     from ..studies.operator import K_VALUES, MISMATCHES
     from ..studies.paper_tables import PAPER_CS
     from ..trajectories import default_trajectory
 
-    expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed",
-           "an integer >= 0", seed, ParameterError)
-    if n_jobs is None:
-        n_jobs = default_jobs(quick)
-    int_jobs = isinstance(n_jobs, int) and not isinstance(n_jobs, bool)
-    max_jobs = 4 * max(1, os.cpu_count() or 1)     # beyond that: a typo, not a speed-up
-    expect(int_jobs and (1 <= n_jobs <= max_jobs or n_jobs == -1), "jobs",
-           f"an integer in [1, {max_jobs}] (4 per core; or -1 for all cores)", n_jobs,
-           ParameterError)
-    expect(scheduler is None or (isinstance(scheduler, str) and scheduler.strip() != ""),
-           "scheduler", "a Dask scheduler address such as tcp://host:8786", scheduler,
-           ParameterError)
-    expect(integrator is None or integrator in INTEGRATORS, "integrator",
-           f"one of {', '.join(INTEGRATORS)}", integrator, ParameterError)
+    n_jobs = check_options(seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler,
+                           integrator=integrator)
     params = check_arm(load_params(preset))
     if integrator is not None:
         params = params.replace(**{"equipment.integrator": integrator})
@@ -370,16 +384,18 @@ DIGEST_EXCLUDE = ("cli/", "bench/", "studies/montecarlo", "loop/realtime.py",
                   "report/compare.py", "report/schema.py")
 
 
-@functools.lru_cache(maxsize=1)
-def code_digest() -> str:
+@functools.lru_cache(maxsize=2)
+def code_digest(exclude: tuple = DIGEST_EXCLUDE) -> str:
     """SHA-256 of the package's source and data files (``viscoarm/**/*.py``, ``*.toml``, less
-    :data:`DIGEST_EXCLUDE`), so that a changed model, controller or study invalidates the cache
-    even without a version bump (a development checkout); computed once per process (~5 ms)."""
+    ``exclude``, by default :data:`DIGEST_EXCLUDE`), so that a changed model, controller or
+    study invalidates the cache even without a version bump (a development checkout); computed
+    once per process (~5 ms). ``exclude=()`` digests every file (the study memo of
+    :mod:`viscoarm.report.warm`, which holds the report's own output)."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
     for p in sorted(list(root.rglob("*.py")) + list(root.rglob("*.toml"))):
         rel = p.relative_to(root).as_posix()
-        if "__pycache__" in p.parts or rel.startswith(DIGEST_EXCLUDE):
+        if "__pycache__" in p.parts or (exclude and rel.startswith(exclude)):
             continue
         h.update(rel.encode())
         h.update(b"\0")

@@ -11,7 +11,8 @@ stored. Then publishes the outputs::
     DIR/runs/<stage>/*.csv    one CSV (+ JSON metadata) per closed-loop run
     DIR/datasets/*.csv        training datasets (+ JSON sidecars)
     DIR/models/*.npz          SVR model files (viscoarm.learning.save_model format)
-    DIR/cache/                the stage cache (safe to delete: everything is recomputed)
+    DIR/cache/                the stage cache (safe to delete: everything is recomputed) and
+                              the study memo of the warm path (:mod:`viscoarm.report.warm`)
 
 Killed at any point, the folder never holds a ``results.json`` or ``report.html`` that looks
 complete and is not: both are removed before the outputs are republished and written
@@ -28,8 +29,7 @@ from pathlib import Path
 from ..errors import ParameterError, ViscoarmError
 from ..fileio import atomic_write_json, atomic_write_text
 from .cache import StageCache, make_readable, publish
-from .config import StudyConfig, make_config, stage_key
-from .stages import STAGES, StageContext
+from .config import StudyConfig, check_options, make_config, stage_key
 
 RESULTS = "results.json"
 REPORT = "report.html"
@@ -107,6 +107,8 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
     only : sequence of str, optional
         Run these stages and the stages they need, no others.
     """
+    from .stages import STAGES, StageContext
+
     reporter = reporter or NullReporter()
     cache = StageCache(out / "cache")
     traj = cfg.target_trajectory()
@@ -251,12 +253,26 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     >>> [r["C"] for r in res["table3"]]                      # the quick C-sweep
     [100.0, 1.0, 0.1, 0.01]
     """
-    from .html import render
-    from .results import build_results
-    from .schema import SCHEMA, validate
+    from . import warm
 
     t_start = time.perf_counter()
     out = check_out_dir(out)
+    inputs = {"preset": preset, "seed": seed, "quick": quick,
+              "viscoelasticity": viscoelasticity, "trajectory": trajectory,
+              "integrator": integrator}
+    reporter = reporter or NullReporter()
+    if only is None and scheduler is None:      # every stage cached: the warm path
+        jobs = check_options(seed=seed, quick=quick, n_jobs=n_jobs, scheduler=None,
+                             integrator=integrator)
+        memo_key = warm.memo_key(**inputs)
+        memo = warm.read_memo(out / "cache", memo_key)
+        found = memo and warm.warm_stages(StageCache(out / "cache"), memo, reporter)
+        if found:
+            entries, records = found
+            _unpublish(out)
+            _publish(out, entries)
+            results = warm.warm_results(memo, records, n_jobs=jobs, scheduler=None)
+            return _write_outputs(out, results, records, t_start)
     cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler,
                       viscoelasticity=viscoelasticity, trajectory=trajectory,
                       integrator=integrator)
@@ -268,14 +284,32 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
         raise ParameterError(f"--out: expected a folder that can be created, got {str(out)!r} "
                              f"({exc.__class__.__name__}: {exc.strerror or exc})")
     entries, records = run_stages(cfg, out, reporter=reporter, only=only)
-    for name in (RESULTS, REPORT):          # nothing complete-looking while republishing
-        p = out / name
-        if p.exists():
-            p.unlink()
+    _unpublish(out)
     _publish(out, entries)
+    from .results import build_results
     traj = cfg.target_trajectory()
     public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
     results = build_results(cfg, traj, entries, public_records, time.perf_counter() - t_start)
+    results = _write_outputs(out, results, records, t_start)
+    if only is None and results["complete"]:
+        warm.write_memo(out / "cache", warm.memo_key(**inputs), public_records, results)
+    return results
+
+
+def _unpublish(out: Path) -> None:
+    """Remove results.json and report.html: nothing complete-looking while republishing."""
+    for name in (RESULTS, REPORT):
+        p = out / name
+        if p.exists():
+            p.unlink()
+
+
+def _write_outputs(out: Path, results: dict, records: list, t_start: float) -> dict:
+    """Validate ``results`` and write the schema, the failed stages' tracebacks, report.html and
+    results.json (last); returns ``results`` with the total wall time filled in."""
+    from .html import render
+    from .schema import SCHEMA, validate
+
     errors = validate(results, SCHEMA)
     if errors:      # our own bug: never write a results.json that breaks its schema
         raise ViscoarmError("results.json: expected a document valid against its schema, got "

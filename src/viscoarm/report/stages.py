@@ -39,7 +39,18 @@ import numpy as np
 from ..loop.run import Run
 from .cache import CacheEntry
 from .config import StudyConfig
-from . import figures as F
+
+
+class _Figures:
+    """:mod:`viscoarm.report.figures`, imported (with matplotlib) on first use: the stage table
+    is read on every call, also when every stage comes from the cache and nothing is drawn."""
+
+    def __getattr__(self, name):
+        from . import figures
+        return getattr(figures, name)
+
+
+F = _Figures()
 
 
 # ------------------------------------------------------------------------------ context
@@ -354,12 +365,15 @@ def _operator_settings(cfg):
 
 
 def _operator_units(cfg):
+    from ..control.system import DEFAULT_K
     nk, nm = len(cfg.ks), len(cfg.mismatches)
-    return nk * nm + sum(1 for k in cfg.ks if k > 0) * nm + 4 * nm
+    # the ablation's mechanical-feedforward runs the k sweep made already are not repeated
+    reused = sum(1 for k in (0.0, DEFAULT_K) if k in cfg.ks) * nm
+    return nk * nm + sum(1 for k in cfg.ks if k > 0) * nm + 4 * nm - reused
 
 
 def _operator(ctx: StageContext) -> dict:
-    from ..studies.operator import UNSTABLE_RMSE, ablation, k_sweep
+    from ..studies.operator import UNSTABLE_RMSE, ablation, k_sweep, known_from_sweep
     from ..control.system import DEFAULT_K
 
     cfg, s0 = ctx.cfg, ctx.cfg.noise_seeds[0]
@@ -376,7 +390,8 @@ def _operator(ctx: StageContext) -> dict:
         ctx.save_run(f"k{k:g}_x{m:g}", run, k=float(k), mismatch=float(m))
     ab = ablation(ctx.params, ctx.traj, k=DEFAULT_K, mismatches=cfg.mismatches,
                   feedforwards=("none", "mechanical"), seeds=(s0,), n_jobs=ctx.n_jobs,
-                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done), **_gains(ctx))
+                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done),
+                  known_rmse=known_from_sweep(ks, "mechanical", s0), **_gains(ctx))
     ab_rows = [{"feedforward": r["feedforward"], "mismatch": float(r["mismatch"]),
                 "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
                 "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}

@@ -18,18 +18,80 @@ from .paper_tables import _svr_task
 from .parallel import run_tasks
 from .spec import RunSpec, execute
 
-def _blocked_cv_mse(X, y, link: int, *, C, epsilon, gamma, features, n_folds: int = 5) -> float:
-    """Mean squared voltage error of link ``link`` over contiguous k-fold blocks [V^2]."""
-    n = len(X)
+N_FOLDS = 5
+
+
+def _fold_mask(n: int, i: int, n_folds: int = N_FOLDS) -> np.ndarray:
+    """Rows of the ``i``-th of ``n_folds`` contiguous blocks (the held-out fold)."""
     edges = np.linspace(0, n, n_folds + 1).astype(int)
+    test = np.zeros(n, bool)
+    test[edges[i]:edges[i + 1]] = True
+    return test
+
+
+def _blocked_cv_mse(X, y, link: int, *, C, epsilon, gamma, features,
+                    n_folds: int = N_FOLDS) -> float:
+    """Mean squared voltage error of link ``link`` over contiguous k-fold blocks [V^2].
+
+    The slow, obvious reference of :func:`proxy_scores` (one :class:`SVRFeedforward` per fold
+    and grid point); the tests compare the two."""
     errs = []
     for i in range(n_folds):
-        test = np.zeros(n, bool)
-        test[edges[i]:edges[i + 1]] = True
+        test = _fold_mask(len(X), i, n_folds)
         m = SVRFeedforward(features=features, C=C, epsilon=epsilon, gamma=gamma)
         m.fit(X[~test], y[~test])
         errs.append(np.mean((m.predict(X[test])[:, link] - y[test, link]) ** 2))
     return float(np.mean(errs))
+
+
+def _proxy_fold_task(task) -> np.ndarray:
+    """Worker: squared voltage error of one link on one held-out fold, for every (C, epsilon)
+    of the grid, on one kernel matrix (:func:`viscoarm.learning.kernel_grid.link_grid_predict`)."""
+    from ..learning.kernel_grid import link_grid_predict
+    X, y, link, gamma, features, fold, n_folds, c_eps = task
+    test = _fold_mask(len(X), fold, n_folds)
+    pred = link_grid_predict(SVRFeedforward(features=features, gamma=gamma), X[~test],
+                             y[~test], X[test], link, c_eps)
+    return np.mean((pred - y[test, link]) ** 2, axis=1)
+
+
+def proxy_scores(X, y, grid, *, features="paper", n_folds: int = N_FOLDS, n_jobs=1,
+                 scheduler=None) -> np.ndarray:
+    """Blocked k-fold CV error of the voltage regression for every grid point and link.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, 6)
+        States (``STATE_COLUMNS``) [rad, rad/s, rad/s^2].
+    y : ndarray, shape (n, 2)
+        Voltages [V].
+    grid : sequence of (C, epsilon, gamma)
+        ``gamma`` a kernel-width rule of :class:`SVRFeedforward` (``"paper"``, ``"scale"``).
+    n_jobs, scheduler
+        Where the (link, gamma, fold) tasks run (:func:`~.parallel.run_tasks`).
+
+    Returns
+    -------
+    ndarray, shape (len(grid), 2)
+        Mean over the folds of the held-out mean squared error of each link [V^2], the same
+        as :func:`_blocked_cv_mse` per grid point (each (link, fold, gamma) kernel is computed
+        once and reused across C and epsilon).
+    """
+    gammas = list(dict.fromkeys(g for _, _, g in grid))
+    tasks, where = [], []
+    for link in range(2):
+        for g in gammas:
+            idx = [i for i, gp in enumerate(grid) if gp[2] == g]
+            c_eps = [(grid[i][0], grid[i][1]) for i in idx]
+            for fold in range(n_folds):
+                tasks.append((X, y, link, g, features, fold, n_folds, c_eps))
+                where.append((link, idx))
+    errs = run_tasks(_proxy_fold_task, tasks, n_jobs=n_jobs, scheduler=scheduler)
+    per_fold = np.empty((len(grid), 2, n_folds))
+    for t, (link, idx), e in zip(tasks, where, errs):
+        per_fold[idx, link, t[5]] = e
+    return np.array([[float(np.mean(list(per_fold[i, j]))) for j in range(2)]
+                     for i in range(len(grid))])
 
 
 AUTO_CS = (0.01, 0.05, 0.1, 1.0, 10.0, 100.0)
@@ -65,9 +127,10 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
     choices = {"sweep": ([sweep_C[0], sweep_C[1]], [DEFAULT_EPSILON] * 2, ["paper"] * 2, 0.0)}
     t0 = time.perf_counter()
     best = [None, None]
-    for C, e, g in grid:
+    scores = proxy_scores(X, y, grid, features="paper", n_jobs=n_jobs, scheduler=scheduler)
+    for (C, e, g), mse_links in zip(grid, scores):
         for j in range(2):
-            mse = _blocked_cv_mse(X, y, j, C=C, epsilon=e, gamma=g, features="paper")
+            mse = mse_links[j]
             if best[j] is None or mse < best[j][0]:
                 best[j] = (mse, C, e, g)
     choices["cv-proxy"] = ([best[0][1], best[1][1]], [best[0][2], best[1][2]],

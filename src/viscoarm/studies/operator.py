@@ -74,6 +74,14 @@ def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="me
     return {"rows": rows, "k_crit": k_crit, "runs": out_runs}
 
 
+def known_from_sweep(sweep: dict, feedforward: str, seed: int) -> dict:
+    """The runs of a :func:`k_sweep` result as ``known_rmse`` for :func:`ablation`:
+    ``{(feedforward, mismatch, k or None, seed): rmse}`` (k = 0 is the loop without operator).
+    ``feedforward`` and ``seed`` must be the ones the sweep ran with."""
+    return {(feedforward, float(r["mismatch"]), None if r["k"] == 0 else float(r["k"]), seed):
+            np.asarray(r["rmse"], float) for r in sweep["rows"]}
+
+
 def _lipschitz_task(task):
     """Worker: the Lipschitz estimate of one (k, mismatch) on the rigid arm (picklable)."""
     params, k, m, seed = task
@@ -82,25 +90,36 @@ def _lipschitz_task(task):
 
 def ablation(params, traj, *, k=DEFAULT_K, mismatches=MISMATCHES, feedforwards=("none", "mechanical"),
              seeds=(0,), n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
-             D=None) -> dict:
+             D=None, known_rmse=None) -> dict:
     """With and without the operator loop, nominal plant and with inertia mismatch.
 
     Returns ``{"rows": [{"feedforward", "mismatch", "rmse_without", "rmse_with",
     "improvement" (1 - with/without per link)}]}``; RMSE averaged over ``seeds``. ``R``, ``D``
     (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run (``None``:
     :func:`viscoarm.human.default_gains`).
+
+    ``known_rmse`` maps ``(feedforward, mismatch, k or None, seed)`` to the RMSE (2,) [rad]
+    of a run already made with the same parameters, trajectory, gains and model of the arm
+    (:func:`k_sweep` runs the mechanical feedforward's); those runs are not repeated (a run
+    is deterministic given its spec, so the rows are the same).
     """
-    specs = []
+    known = dict(known_rmse or {})
+    specs, rmses = [], []
     for ff in feedforwards:
         for m in mismatches:
             plant = scale_inertia(params, m)
             for kk in (None, k):
                 for s in seeds:
+                    rmses.append(known.get((ff, float(m), None if kk is None else float(kk), s)))
+                    if rmses[-1] is not None:
+                        continue
                     specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=kk,
                                          seed=1000 + s, plant_params=plant, n_modes=n_modes,
                                          R=R, D=D, label=f"{ff}, k={kk}, x{m:g}",
                                          tags={"ff": ff, "m": m, "k": kk}))
-    rmses = run_tasks(_rmse_task, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
+    ran = iter(run_tasks(_rmse_task, specs, n_jobs=n_jobs, scheduler=scheduler,
+                         progress=progress))
+    rmses = [np.asarray(r, float) if r is not None else next(ran) for r in rmses]
     rows = []
     per = len(seeds)
     i = 0
