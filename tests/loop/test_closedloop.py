@@ -154,6 +154,26 @@ def test_run_save_load_round_trip(pd_run, tmp_path):
         Run.load(tmp_path / "missing")
 
 
+def test_csv_text_is_what_the_csv_module_writes(pd_run):
+    """The joined repr() rows against csv.writer row by row (the obvious reference), with a
+    non-finite value among them."""
+    import csv
+    import dataclasses
+    import io
+
+    _, run = pd_run
+    volts = run.volts.copy()
+    volts[5] = [np.nan, np.inf]
+    run = dataclasses.replace(run, volts=volts)
+    cols = run._columns()
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols.keys())
+    for row in np.column_stack([np.asarray(v, float) for v in cols.values()]):
+        w.writerow([repr(float(x)) for x in row])
+    assert run.to_csv_text() == buf.getvalue()
+
+
 def test_metrics(pd_run):
     _, run = pd_run
     m = tracking_metrics(run)

@@ -126,3 +126,26 @@ def test_ablation_reusing_the_k_sweeps_runs_gives_the_same_rows(setup):
     fresh = ablation(p, traj, k=0.3, mismatches=(1.3,), n_modes=0, seeds=(4,))
     assert reused["rows"] == fresh["rows"]
     assert calls[-1] == 2                  # only the no-feedforward pair was run again
+
+
+def test_training_data_of_the_fused_engine_equals_the_reference_engines():
+    """The PD data on the flexible arm (one mode, RK4) logged by the fused compiled loop
+    against the reference runner: angles and voltages within the engines' 1e-9 (here, as
+    logged from encoder counts, to the bit), and the parallel collection equal to the serial
+    one."""
+    from viscoarm.studies.generalisation import excitation_trajectories
+    from viscoarm.studies.training import collect_groups
+
+    p = load_params("paper")
+    groups = [(default_trajectory(p), 0), (excitation_trajectories(p, quick=True), 100)]
+    ref = collect_groups(p, groups, engine="reference")
+    fused = collect_groups(p, groups, n_jobs=2)
+    for (dr, rr), (df, rf) in zip(ref, fused):
+        assert rr[0].meta["engine"] == "reference" and rf[0].meta["engine"].startswith("fastloop")
+        np.testing.assert_allclose(df.X, dr.X, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(df.y, dr.y, rtol=0, atol=1e-9)
+        for a, b in zip(rr, rf):
+            np.testing.assert_allclose(b.q_true, a.q_true, rtol=0, atol=1e-9)
+    assert fused[1][0].n_samples == sum(r.t.size for r in fused[1][1])
+    (serial, _), = collect_groups(p, groups[1:])
+    np.testing.assert_array_equal(serial.X, fused[1][0].X)

@@ -104,12 +104,12 @@ class Run:
         """The run as CSV text (see module docstring for the columns)."""
         cols = self._columns()
         buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(cols.keys())
+        csv.writer(buf, lineterminator="\n").writerow(cols.keys())
         data = np.column_stack([np.asarray(v, float) for v in cols.values()])
-        for row in data:
-            w.writerow([repr(float(x)) for x in row])
-        return buf.getvalue()
+        # each value as repr(float), the shortest text that reads back to the same number
+        # (a number never needs CSV quoting)
+        return buf.getvalue() + "".join([",".join(map(repr, row)) + "\n"
+                                         for row in data.tolist()])
 
     def save(self, path) -> tuple[Path, Path]:
         """Write ``path`` with suffix .csv and .json (atomically); returns both paths."""

@@ -223,14 +223,14 @@ def _viscoelasticity(ctx: StageContext) -> dict:
 
 # 2 -------------------------------------------------------------------------------------
 def _training(ctx: StageContext) -> dict:
-    from ..studies.training import collect_training_data
+    from ..studies.training import collect_per_seed
     from ..learning.dataset import DEFAULT_FC
 
     rows = []
     first = None
-    for i, s in enumerate(ctx.cfg.noise_seeds):
-        ds, runs = collect_training_data(ctx.params, ctx.traj, seed=s, return_runs=True,
-                                         **_gains(ctx))
+    collected = collect_per_seed(ctx.params, ctx.traj, ctx.cfg.noise_seeds, n_jobs=ctx.n_jobs,
+                                 scheduler=ctx.scheduler, **_gains(ctx))
+    for i, (s, (ds, runs)) in enumerate(zip(ctx.cfg.noise_seeds, collected)):
         name = ctx.save_dataset(f"training_seed{s}", ds, seed=s)
         ctx.save_run(f"pd_training_seed{s}", runs[0], seed=s)
         first = ds if first is None else first
@@ -506,19 +506,24 @@ def _refinement_settings(cfg):
 
 def _refinement(ctx: StageContext) -> dict:
     from ..control.system import DEFAULT_K
-    from ..studies.refinement import refinement
+    from ..studies.refinement import refinement_arms
     p = _beyond_params(ctx.cfg)
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
-    res = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                     seed=ctx.cfg.beyond_seeds[0], C=C, progress=ctx.progress, **_gains(ctx))
+    dataset = None
+    if ctx.cfg.beyond_n_modes == ctx.cfg.n_modes:     # the training stage logged it already
+        dataset = load_datasets(ctx.inputs["training"])[0]
+    # the second arm, the same retraining without the operator loop: the loop's 1/(1 - k)
+    # gain acts on the learned part of the logged voltage, and this arm shows the learning
+    # without it
+    res, plain = refinement_arms(p, ctx.traj, [{}, {"k": None}], n_jobs=ctx.n_jobs,
+                                 scheduler=ctx.scheduler,
+                                 iterations=ctx.cfg.refinement_iterations,
+                                 seed=ctx.cfg.beyond_seeds[0], C=C, dataset=dataset,
+                                 **_gains(ctx))
     rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
     for it, run in res.get("runs", {}).items():
         ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
-    # the same retraining without the operator loop: the loop's 1/(1 - k) gain acts on the
-    # learned part of the logged voltage, and this arm shows the learning without it
-    plain = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                       seed=ctx.cfg.beyond_seeds[0], C=C, k=None,
-                       progress=ctx.sub_progress(len(rows)), **_gains(ctx))
+    ctx.progress(2 * len(rows))
     rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
                   for r in plain["rows"]]
     ctx.save_figure("fig_refinement", F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
@@ -552,7 +557,7 @@ STAGES = (
     Stage("autotune", "7b", "Beyond the paper: automatic hyperparameter choice",
           ("training", "c_sweep"), _autotune_settings, _autotune,
           lambda c: 3 * len(c.beyond_seeds)),
-    Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("c_sweep",),
+    Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("training", "c_sweep"),
           _refinement_settings, _refinement, lambda c: 2 * (c.refinement_iterations + 1)),
 )
 STAGE_IDS = tuple(s.id for s in STAGES)

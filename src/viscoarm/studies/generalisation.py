@@ -13,7 +13,7 @@ from ..learning.train import DEFAULT_EPSILON, train_feedforward
 from ..trajectories import Q_START, curved_reach, default_trajectory, reach
 from .parallel import run_tasks
 from .spec import RunSpec, execute
-from .training import collect_training_data
+from .training import collect_groups
 
 #: Hand displacement of every reach of the generalisation study [m] (as the default reach).
 REACH_LENGTH = 0.06 * np.sqrt(2)
@@ -78,17 +78,19 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
     target = default_trajectory(params)
     excite = excitation_trajectories(params, quick=quick)
     tests = test_trajectories(params, quick=quick)
-    ds_target = collect_training_data(params, target, seed=seed, n_modes=n_modes, R=R, D=D)
-    ds_excite = collect_training_data(params, excite, seed=seed + 100, n_modes=n_modes, R=R,
-                                      D=D)
+    (ds_target, _), (ds_excite, _) = collect_groups(
+        params, [(target, seed), (excite, seed + 100)], n_modes=n_modes, R=R, D=D,
+        n_jobs=n_jobs, scheduler=scheduler)
     members = {"none": "none", "mechanical": "mechanical"}
     info = {"none": ("-", "-", "-"), "mechanical": ("-", "-", "-")}
+    fits = []
     for name, feats, training, gamma, resid in LEARNERS:   # fit once, test everywhere
         ds = ds_target if training == "target" else ds_excite
-        members[name] = train_feedforward(ds, C=C, features=feats, gamma=gamma,
-                                          epsilon=DEFAULT_EPSILON,
-                                          residual_params=params if resid else None)
+        fits.append((ds, {"C": C, "features": feats, "gamma": gamma, "epsilon": DEFAULT_EPSILON,
+                          "residual_params": params if resid else None}))
         info[name] = (feats, training, gamma)
+    learned = run_tasks(_fit_task, fits, n_jobs=n_jobs, scheduler=scheduler)
+    members.update(zip([lrn[0] for lrn in LEARNERS], learned))
     specs, keys = [], []
     for traj in tests:
         for name, ff in members.items():
@@ -107,6 +109,12 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
     return {"rows": rows, "train_trajectories": [t.name for t in excite],
             "target_trajectory": target.name, "test_trajectories": [t.name for t in tests],
             "runs": out_runs}
+
+
+def _fit_task(task):
+    """Worker: :func:`~viscoarm.learning.train.train_feedforward` on one dataset."""
+    ds, hp = task
+    return train_feedforward(ds, **hp)
 
 
 def summarise_generalisation(result: dict) -> list[dict]:

@@ -11,7 +11,8 @@ from .spec import RunSpec, execute
 from .training import collect_training_data, dataset_from_run
 
 def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1), k=DEFAULT_K,
-               features: str = "paper", n_modes=None, progress=None, R=None, D=None) -> dict:
+               features: str = "paper", n_modes=None, progress=None, R=None, D=None,
+               dataset=None) -> dict:
     """Iteration 0 trains on PD data (the paper); iteration i retrains on the data logged in
     the closed-loop run of iteration i - 1 (learned feedforward on, the same controller), then
     runs again on fresh sensor noise. Returns ``{"rows": [{"iteration", "rmse"}], "runs"}``.
@@ -25,8 +26,13 @@ def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1)
     so the mechanism is not settled.) Measured (rigid arm, ``iterations=4``, seeds 0 and
     1, mean RMSE of the two links at the last iteration over iteration 0): k = 0.1 0.54 / 0.33,
     k = 0.3 1.43 / 1.29 (best at iterations 1-2), k = 0.5 1.80 / 1.82; ``k=None`` improves
-    (the report runs both arms, stage 7c)."""
-    ds = collect_training_data(params, traj, seed=seed, n_modes=n_modes, R=R, D=D)
+    (the report runs both arms, stage 7c).
+
+    ``dataset``: the PD data of iteration 0 if already logged (``collect_training_data(params,
+    traj, seed=seed, n_modes=n_modes, R=R, D=D)``, e.g. by the study's training stage); None
+    logs it here."""
+    ds = dataset if dataset is not None else collect_training_data(params, traj, seed=seed,
+                                                                   n_modes=n_modes, R=R, D=D)
     rows, runs = [], {}
     for it in range(iterations + 1):
         ff = train_feedforward(ds, C=tuple(C), features=features)
@@ -39,3 +45,18 @@ def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1)
         if progress:
             progress(it + 1)
     return {"rows": rows, "runs": runs}
+
+
+def _refinement_task(task):
+    """Worker: one :func:`refinement` (picklable, module level)."""
+    args, kw = task
+    return refinement(*args, **kw)
+
+
+def refinement_arms(params, traj, arms, *, n_jobs: int = 1, scheduler=None, **kw) -> list:
+    """:func:`refinement` once per keyword set of ``arms`` (e.g. with and without the operator
+    loop: ``[{}, {"k": None}]``), the arms as tasks of their own (each is sequential: an
+    iteration needs the previous one's data); ``kw`` is shared. Returns the results in order."""
+    from .parallel import run_tasks
+    return run_tasks(_refinement_task, [((params, traj), {**kw, **arm}) for arm in arms],
+                     n_jobs=n_jobs, scheduler=scheduler)

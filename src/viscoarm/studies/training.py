@@ -1,7 +1,8 @@
 """Training data for the SVR feedforward, logged under PD control as the paper does (section 4.2).
 
 ``collect_training_data`` runs the PD baseline (no feedforward, no operator design) on a target
-trajectory through the simulated equipment, logs the voltage applied to each motor driver and the
+trajectory on the simulated equipment (the fused compiled loop by default, equal to the
+reference runner to 1e-9), logs the voltage applied to each motor driver and the
 measured angles, and processes them like the paper (RC filter on link 2's velocity). Several
 excitation trajectories can be logged the same way and joined (``learning.dataset.concat``).
 """
@@ -23,9 +24,23 @@ def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | N
     return dataset_from_arrays(run.t, run.q, None, run.volts, fc_link2=fc_link2, meta=m)
 
 
+def _pd_run_task(task):
+    """Worker: one logged PD run and its dataset (picklable, module level)."""
+    params, traj, seed, fc_link2, feedforward, n_modes, R, D, engine = task
+    from ..control.system import make_controller
+
+    ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
+                           R=R, D=D)
+    run = simulate(params, ctrl, traj, engine=engine, seed=seed, n_modes=n_modes,
+                   label="PD (training)")
+    return dataset_from_run(run, fc_link2=fc_link2,
+                            meta={"params": params.name, "controller": "pd"}), run
+
+
 def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | None = DEFAULT_FC,
                           feedforward="none", n_modes: int | None = None,
-                          return_runs: bool = False, R=None, D=None):
+                          return_runs: bool = False, R=None, D=None, n_jobs: int = 1,
+                          scheduler=None, engine: str = "auto"):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -45,20 +60,52 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
     R, D : array_like, shape (2, 2), optional
         Viscoelastic gains [N m/rad], [N m s/rad] whose diagonals are the PD gains (default
         :func:`viscoarm.human.default_gains`, through ``make_controller``).
+    n_jobs, scheduler
+        Where the runs go, one task per trajectory (:func:`~.parallel.run_tasks`; each run
+        has its own seed, so the dataset does not depend on it).
+    engine : {"auto", "fused", "reference"}
+        :func:`viscoarm.loop.engine.simulate`'s engine: ``"auto"`` runs the fused compiled
+        loop (it supports the PD baseline and the learned feedforwards), equal to the
+        reference engine to 1e-9 rad (tested); the dataset, built from the encoder-quantised
+        angles and the commanded voltages, is then the same to the bit in practice (tested on
+        the study's reach).
     """
-    from ..control.system import make_controller
-
-    if not isinstance(trajs, (list, tuple)):
-        trajs = [trajs]
-    datasets, runs = [], []
-    for i, traj in enumerate(trajs):
-        ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
-                               R=R, D=D)
-        run = simulate(params, ctrl, traj, engine="reference", seed=seed + i, n_modes=n_modes,
-                       label="PD (training)")
-        runs.append(run)
-        datasets.append(dataset_from_run(run, fc_link2=fc_link2,
-                                         meta={"params": params.name, "controller": "pd"}))
-    ds = datasets[0] if len(datasets) == 1 else concat(datasets)
+    ((ds, runs),) = collect_groups(params, [(trajs, seed)], fc_link2=fc_link2,
+                                   feedforward=feedforward, n_modes=n_modes, R=R, D=D,
+                                   n_jobs=n_jobs, scheduler=scheduler, engine=engine)
     return (ds, runs) if return_runs else ds
 
+
+def collect_groups(params, groups, *, fc_link2: float | None = DEFAULT_FC, feedforward="none",
+                   n_modes: int | None = None, R=None, D=None, n_jobs: int = 1,
+                   scheduler=None, engine: str = "auto") -> list:
+    """Several :func:`collect_training_data` calls whose runs go out as one set of tasks.
+
+    ``groups`` is a list of ``(trajs, seed)``; returns ``[(Dataset, [Run]), ...]``, group by
+    group, each what ``collect_training_data(params, trajs, seed=seed, return_runs=True, ...)``
+    returns (the runs are independent: each has its own seed).
+    """
+    from .parallel import run_tasks
+
+    tasks, sizes = [], []
+    for trajs, seed in groups:
+        trajs = list(trajs) if isinstance(trajs, (list, tuple)) else [trajs]
+        tasks += [(params, traj, seed + i, fc_link2, feedforward, n_modes, R, D, engine)
+                  for i, traj in enumerate(trajs)]
+        sizes.append(len(trajs))
+    done = iter(run_tasks(_pd_run_task, tasks, n_jobs=n_jobs, scheduler=scheduler))
+    out = []
+    for n in sizes:
+        part = [next(done) for _ in range(n)]
+        datasets, runs = [d for d, _ in part], [r for _, r in part]
+        out.append((datasets[0] if n == 1 else concat(datasets), runs))
+    return out
+
+
+
+def collect_per_seed(params, traj, seeds, *, R=None, D=None, n_jobs: int = 1,
+                     scheduler=None) -> list:
+    """``[collect_training_data(params, traj, seed=s, return_runs=True, R=R, D=D) for s in
+    seeds]`` as one set of tasks: ``[(Dataset, [Run]), ...]``."""
+    return collect_groups(params, [(traj, s) for s in seeds], R=R, D=D, n_jobs=n_jobs,
+                          scheduler=scheduler)
