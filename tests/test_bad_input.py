@@ -101,6 +101,7 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.bench.reproduce", "bench_reproduce"),
              ("viscoarm.equipment.device_server", "DeviceServer.serve"),
              ("viscoarm.report.reproduce", "run_stages"),
+             ("viscoarm.studies.parallel", "warm_workers"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 

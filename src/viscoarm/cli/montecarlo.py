@@ -45,7 +45,7 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ..errors import ParameterError
-    from ..studies.montecarlo import load_config, parse_controller, run_study
+    from ..studies.montecarlo.config import load_config, parse_controller
 
     if out_path is not None and not out_path.endswith((".json", ".csv")):
         raise ParameterError(f"--out: expected a .json or .csv file name, got {out_path!r}")
@@ -59,12 +59,23 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
         raise ParameterError(f"--model: expected an SVR model file for controller {controller!r}, "
                              "got none")
     config = load_config(config_path)
+    if scheduler is None and workers > 1 and spec["feedforward"] != "svr":
+        # every input checked (the arm of the configuration too): start the worker processes
+        # now, so that their imports overlap with this process's (the study's modules)
+        from ..dynamics.validation import check_arm
+        from ..params import load_params
+        from ..studies.parallel import warm_workers
+        check_arm(load_params(config.preset))
+        warm_workers(workers, "viscoarm.studies.montecarlo.study:warm_worker", controller,
+                     config_path, None)
+    from ..studies.montecarlo.study import run_study
+
     err = Console(stderr=True)
     with Progress(TextColumn("montecarlo"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=err, transient=True,
                   disable=not err.is_terminal) as bar:
         task = bar.add_task("runs", total=n)
-        result = run_study(n, controller, config=config, seed=seed, workers=workers,
+        result = run_study(n, controller, config=config_path, seed=seed, workers=workers,
                            scheduler=scheduler, model=model_path, chunk_size=chunk_size,
                            progress=lambda done, total: bar.update(task, completed=done))
     summary = result.summary()

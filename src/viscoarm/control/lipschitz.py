@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import freqz, lfilter
 
 from ..dynamics.nominal import nominal_model
 from ..dynamics.rigid import forward_dynamics
@@ -90,6 +89,7 @@ def simulate_rigid_zoh(params: Params, tau, q0, *, mismatch: float = 1.0, n_sub:
 
 def _apply_batch(op, x) -> np.ndarray:
     """Apply an LTIOperator along axis -2 of x (..., n, 2)."""
+    from scipy.signal import lfilter
     return np.stack([lfilter(op.b[j], op.a[j], x[..., j], axis=-1) for j in range(2)], -1)
 
 
@@ -110,6 +110,7 @@ def linear_hinf(params: Params, k: float, *, mismatch: float = 1.3, fc_diff=FC_D
     # k S N_true - k F Delta, the shared integrator cancelled exactly, then M^-1
     Q = (_cancel_integrator(cf, Ntrue) + cf.SP.scaled(-k)) @ cf.M.inverse()
     w = np.linspace(1e-4, np.pi, n_freq)
+    from scipy.signal import freqz
     g = [np.abs(freqz(Q.b[j], Q.a[j], worN=w)[1]).max() for j in range(2)]
     return float(max(g))
 
@@ -192,6 +193,7 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
 
     def smooth_noise(count, fmax):
         x = rng.standard_normal((count, n, 2))
+        from scipy.signal import lfilter
         b, a = _butter_lp(fmax, dt)
         x = lfilter(b, a, x, axis=1)
         return x / np.maximum(np.abs(x).max(1, keepdims=True), 1e-300)

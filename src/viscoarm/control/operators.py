@@ -95,7 +95,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter
 
 from ..dynamics.nominal import NominalModel, nominal_model, zoh_phi
 from ..errors import ParameterError, expect
@@ -258,6 +257,7 @@ def diff_filter(dt: float, fc: float | None, order: int = 2) -> LTIOperator:
     fny = 0.5 / dt
     expect(0 < fc < fny, "fc_diff", f"a cut-off in (0, {fny}) Hz or None", fc, ParameterError)
     expect(int(order) == order and order >= 1, "order", "an integer >= 1", order, ParameterError)
+    from scipy.signal import butter
     b, a = butter(int(order), fc, fs=1.0 / dt)
     return LTIOperator([b, b], [a, a], "F")
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ..errors import ParameterError
 
@@ -87,4 +86,5 @@ class VelocityEstimator:
         q = np.asarray(q, float)
         q0 = q[0] if q0 is None else np.asarray(q0, float)
         x = np.diff(np.concatenate([q0[None], q]), axis=0) / self.dt
+        from scipy.signal import lfilter
         return lfilter([self.a], [1.0, -(1.0 - self.a)], x, axis=0)

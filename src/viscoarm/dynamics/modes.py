@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..params import ArmParams
 
@@ -37,6 +36,8 @@ def mode_roots(n_modes: int, mass_ratio: float = 0.0) -> np.ndarray:
 
     The function is scaled by 1/cosh to keep it O(1) for large roots.
     """
+    from scipy.optimize import brentq     # here: a rigid arm (no modes) does not need SciPy
+
     roots = []
     f = lambda x: characteristic(x, mass_ratio) / np.cosh(x)  # noqa: E731
     grid = np.linspace(1e-3, (n_modes + 1) * np.pi, 4000 * (n_modes + 1))

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.linalg
 
 from ..dynamics import mass_matrix
 from ..errors import ParameterError
@@ -103,6 +102,7 @@ def loop_modes(M, R, D) -> LoopModes:
     """
     M, R, D = (np.asarray(a, dtype=float) for a in (M, R, D))
     m, r, d = np.diag(M), np.diag(R), np.diag(D)
+    import scipy.linalg
     w2, phi = scipy.linalg.eigh(R, M)          # R phi = w^2 M phi, phi^T M phi = I
     w = np.sqrt(w2)
     zeta = np.einsum("ik,ij,jk->k", phi, D, phi) / (2.0 * w)

@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ..control.velocity import rc_coefficient
 from ..errors import InputFileError, ParameterError
@@ -190,6 +189,7 @@ def rc_filter(x, fc: float = DEFAULT_FC, dt: float = 0.01, *, axis: int = 0, y0=
     prev = x0 if y0 is None else np.broadcast_to(np.asarray(y0, dtype=float), x0.shape)
     # direct form II transposed: y_k = a x_k + z_{k-1}, z_k = (1 - a) y_k,
     # so z_{-1} = (1 - a) y_{-1}
+    from scipy.signal import lfilter
     y, _ = lfilter([a], [1.0, -(1.0 - a)], x, axis=axis, zi=(1.0 - a) * prev)
     return y
 

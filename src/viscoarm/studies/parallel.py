@@ -7,9 +7,58 @@ picklable (module-level functions, dataclasses, numpy arrays, fitted scikit-lear
 """
 from __future__ import annotations
 
+import importlib
+import os
+import threading
 from typing import Callable, Iterable
 
 from ..errors import ViscoarmError
+
+#: Background threads starting joblib's worker processes (:func:`warm_workers`), and what
+#: was started already in this process.
+_WARMING: list = []
+_WARMED: set = set()
+
+
+def _warm_task(target: str, args: tuple) -> None:
+    """Worker: import ``"module:function"`` and call it with ``args`` (start-up work)."""
+    module, _, name = target.partition(":")
+    fn = getattr(importlib.import_module(module), name) if name else None
+    if fn is not None:
+        fn(*args)
+
+
+def warm_workers(n_jobs: int, target: str, *args) -> None:
+    """Start ``n_jobs`` local worker processes now, in the background, each running
+    ``target`` once (``"module:function"`` called with ``args``, or just ``"module"`` to
+    import): the imports and the loading of compiled code a fresh worker pays then overlap
+    with what this process does before it hands them work. The next :func:`run_tasks` (or
+    :func:`wait_for_workers`) waits for the start-up to finish and reuses the processes
+    (joblib's reusable pool). With ``n_jobs`` 1 nothing happens; a failure of the start-up
+    task is left to the real tasks to report. The same call twice in a process starts once.
+    """
+    key = repr((n_jobs, target, args))
+    if n_jobs == 1 or key in _WARMED:
+        return
+    _WARMED.add(key)
+    count = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+
+    def start():
+        from joblib import Parallel, delayed
+        try:
+            Parallel(n_jobs=n_jobs)(delayed(_warm_task)(target, args) for _ in range(count))
+        except Exception:          # noqa: BLE001  (the real tasks will say what is wrong)
+            pass
+
+    th = threading.Thread(target=start, name="viscoarm-warm-workers", daemon=True)
+    th.start()
+    _WARMING.append(th)
+
+
+def wait_for_workers() -> None:
+    """Wait for the start-up of :func:`warm_workers` (no overlapping pools)."""
+    while _WARMING:
+        _WARMING.pop().join()
 
 
 def run_tasks(fn: Callable, tasks: Iterable, *, n_jobs: int = 1, scheduler=None,
@@ -61,6 +110,7 @@ def run_tasks(fn: Callable, tasks: Iterable, *, n_jobs: int = 1, scheduler=None,
                 progress(i + 1)
         return out
     from joblib import Parallel, delayed
+    wait_for_workers()
     out = Parallel(n_jobs=n_jobs)(delayed(fn)(t) for t in tasks)
     if progress:
         progress(len(tasks))

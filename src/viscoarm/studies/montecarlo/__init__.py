@@ -18,10 +18,18 @@ with joblib (``workers > 1``), or on a Dask cluster (``scheduler=`` address or
 ``distributed.Client``). Workers sample their own chunk (only the seed travels).
 """
 from .config import (DEFAULT_CONFIG, DISTRIBUTIONS, MonteCarloConfig, Uncertainty, config_from_dict,
-                     load_config)
+                     load_config, parse_controller)
 from .sampling import sample_generator, sample_plant
-from .study import MonteCarloResult, build_controller, parse_controller, run_study
 
 __all__ = ["DEFAULT_CONFIG", "DISTRIBUTIONS", "MonteCarloConfig", "Uncertainty",
            "config_from_dict", "load_config", "sample_generator", "sample_plant",
            "MonteCarloResult", "build_controller", "parse_controller", "run_study"]
+
+
+def __getattr__(name):
+    # the study itself imports the compiled loop (numba): loaded when asked for, so that
+    # reading and checking a configuration stays light (the command line checks first)
+    if name in ("MonteCarloResult", "build_controller", "run_study"):
+        from . import study
+        return getattr(study, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

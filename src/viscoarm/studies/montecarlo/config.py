@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import InputFileError
+from ...errors import InputFileError, ParameterError
 from ...params import INTEGRATORS, ArmParams, EquipmentParams
 from ...params.loader import MAX_MODES
 
@@ -257,3 +257,30 @@ def load_config(path=None) -> MonteCarloConfig:
     except (tomllib.TOMLDecodeError, ValueError) as exc:   # ValueError: int > 4300 digits
         raise InputFileError(f"config {source}: expected valid TOML, got a syntax error ({exc})") from None
     return config_from_dict(data, source)
+
+
+def parse_controller(name: str) -> dict:
+    """``"viscoelastic+svr+operator"`` -> ``{"feedback", "feedforward", "operator"}``.
+
+    Syntax: ``FEEDBACK[+FEEDFORWARD][+operator]`` with FEEDBACK in ``pd``, ``viscoelastic`` and
+    FEEDFORWARD in ``mechanical``, ``svr``; ``full`` is ``viscoelastic+svr+operator``.
+    """
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"--controller: expected e.g. 'pd' or 'viscoelastic+mechanical', "
+                             f"got {name!r}")
+    if name == "full":
+        name = "viscoelastic+svr+operator"
+    tokens = name.split("+")
+    if tokens[0] not in FEEDBACKS:
+        raise ParameterError(f"--controller: expected it to start with {' or '.join(FEEDBACKS)}, "
+                             f"got {name!r}")
+    spec = {"feedback": tokens[0], "feedforward": "none", "operator": False}
+    for t in tokens[1:]:
+        if t in FEEDFORWARDS and spec["feedforward"] == "none":
+            spec["feedforward"] = t
+        elif t == "operator" and not spec["operator"]:
+            spec["operator"] = True
+        else:
+            raise ParameterError(f"--controller: expected FEEDBACK[+mechanical|+svr][+operator], "
+                                 f"got {name!r} (token {t!r})")
+    return spec

@@ -13,37 +13,10 @@ from ...fileio import atomic_write_json, atomic_write_text
 from ...loop.fused import OUTCOMES, ControllerPack, fast_run_many, pack_controller
 from ...dynamics.validation import check_arm
 from ...params import Params, load_params
-from .config import FEEDBACKS, FEEDFORWARDS, PERCENTILES, MonteCarloConfig, load_config
+from .config import PERCENTILES, MonteCarloConfig, load_config, parse_controller  # noqa: F401
 from .sampling import sample_plant
 
 # ------------------------------------------------------------------------------- controllers
-def parse_controller(name: str) -> dict:
-    """``"viscoelastic+svr+operator"`` -> ``{"feedback", "feedforward", "operator"}``.
-
-    Syntax: ``FEEDBACK[+FEEDFORWARD][+operator]`` with FEEDBACK in ``pd``, ``viscoelastic`` and
-    FEEDFORWARD in ``mechanical``, ``svr``; ``full`` is ``viscoelastic+svr+operator``.
-    """
-    if not isinstance(name, str) or not name:
-        raise ParameterError(f"--controller: expected e.g. 'pd' or 'viscoelastic+mechanical', "
-                             f"got {name!r}")
-    if name == "full":
-        name = "viscoelastic+svr+operator"
-    tokens = name.split("+")
-    if tokens[0] not in FEEDBACKS:
-        raise ParameterError(f"--controller: expected it to start with {' or '.join(FEEDBACKS)}, "
-                             f"got {name!r}")
-    spec = {"feedback": tokens[0], "feedforward": "none", "operator": False}
-    for t in tokens[1:]:
-        if t in FEEDFORWARDS and spec["feedforward"] == "none":
-            spec["feedforward"] = t
-        elif t == "operator" and not spec["operator"]:
-            spec["operator"] = True
-        else:
-            raise ParameterError(f"--controller: expected FEEDBACK[+mechanical|+svr][+operator], "
-                                 f"got {name!r} (token {t!r})")
-    return spec
-
-
 def build_controller(name: str, params: Params, traj, config: MonteCarloConfig | None = None,
                      model=None):
     """The :class:`~viscoarm.control.system.ControlSystem` named ``name`` on the nominal
@@ -180,6 +153,12 @@ class MonteCarloResult:
         return path
 
 
+def _nominal(nominal, pack, traj, config):
+    """The run on the nominal plant (seed 0), the study's reference point."""
+    return fast_run_many([nominal], pack, traj, [0], n_modes=config.n_modes,
+                         integrator=config.integrator, divergence=config.divergence)
+
+
 @dataclass(frozen=True)
 class _Chunk:
     nominal: Params
@@ -202,6 +181,12 @@ def _run_chunk(chunk: _Chunk):
     values = (np.stack([d[2] for d in drawn]) if drawn
               else np.zeros((0, len(chunk.config.columns()))))
     return chunk.start, values, np.asarray(seeds, np.int64), res
+
+
+def warm_worker(controller: str, config=None, model=None) -> None:
+    """Start-up work of a fresh worker process (:func:`~viscoarm.studies.parallel.warm_workers`):
+    the imports and the compiled code of a study of ``controller``, loaded by one run."""
+    run_study(1, controller, config=config, model=model)
 
 
 def _chunks(n: int, workers: int, chunk_size: int | None) -> list[tuple[int, int]]:
@@ -247,9 +232,23 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
         raise ParameterError(f"--workers: expected an integer >= 1, got {workers!r}")
     if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
         raise ParameterError(f"chunk_size: expected an integer >= 1, got {chunk_size!r}")
+    given = config
     if not isinstance(config, MonteCarloConfig):
         config = load_config(config)
+    spec = parse_controller(controller)
     nominal = check_arm(load_params(config.preset))
+    if spec["feedforward"] == "svr":                  # checked before any worker starts
+        if model is None:
+            raise ParameterError(f"--model: expected an SVR model file for controller "
+                                 f"{controller!r}, got none")
+        if isinstance(model, (str, Path)):
+            from ...learning.modelfile import load_model
+            model = load_model(model)
+    if scheduler is None and workers > 1:
+        # fresh workers import and load the compiled loop while this process builds the
+        # controller (a no-op if the command line started them already)
+        from ..parallel import warm_workers
+        warm_workers(int(workers), f"{__name__}:warm_worker", controller, given, model)
     if traj is None:
         from ...trajectories import default_trajectory
         traj = default_trajectory(nominal)
@@ -281,9 +280,14 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
         backend = "serial"
     else:
         from joblib import Parallel, delayed
+
+        from ..parallel import wait_for_workers
+        wait_for_workers()
         results = []
-        for r in Parallel(n_jobs=int(workers), return_as="generator")(
-                delayed(_run_chunk)(t) for t in tasks):
+        chunks = Parallel(n_jobs=int(workers), return_as="generator")(
+            delayed(_run_chunk)(t) for t in tasks)      # dispatched now, in the background
+        nom = _nominal(nominal, pack, traj, config)     # meanwhile, here
+        for r in chunks:
             results.append(r)
             tick(len(r[2]))
         backend = f"joblib ({workers} workers)"
@@ -292,8 +296,8 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     values = np.concatenate([r[1] for r in results])
     seeds = np.concatenate([r[2] for r in results])
     cat = lambda name: np.concatenate([getattr(r[3], name) for r in results])  # noqa: E731
-    nom = fast_run_many([nominal], pack, traj, [0], n_modes=config.n_modes,
-                        integrator=config.integrator, divergence=config.divergence)
+    if backend != f"joblib ({workers} workers)":
+        nom = _nominal(nominal, pack, traj, config)
     return MonteCarloResult(n=int(n), controller=controller, seed=int(seed), config=config,
                             columns=config.columns(), values=values, noise_seeds=seeds,
                             rmse=cat("rmse"), outcome=cat("outcome"), max_error=cat("max_error"),
