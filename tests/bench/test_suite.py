@@ -29,18 +29,22 @@ def short(params):
 @pytest.fixture(scope="module")
 def results(short):
     import viscoarm.bench.reproduce as R
-    real = R._once
+    import viscoarm.bench.suite as S
+    import viscoarm.bench.workload as W
+    real = R._once, R.reference_workload, W.reference_workload
 
     def once(out, args, timeout):        # the study itself is benchmarks/bench_reproduce.py
         return {"wall_s": 1.0, "returncode": 0}
     R._once = once
+    R.reference_workload = W.reference_workload = lambda: 2.0   # measured: test_workload
     try:
         return run_benchmarks(quick=True, repeats=1, traj=short, mc_sizes=(3, 6),
-                              mc_parallel_n=6, svr_kwargs={"n_train": 100, "n_calls": 20,
-                                                           "n_sklearn_calls": 5,
-                                                           "features": ("paper",)})
+                              mc_parallel_n=6, mc_cold_n=4,
+                              svr_kwargs={"n_train": 100, "n_calls": 20,
+                                          "n_sklearn_calls": 5, "features": ("paper",)})
     finally:
-        R._once = real
+        R._once, R.reference_workload, W.reference_workload = real
+        assert S.Workloads is W.Workloads
 
 
 def test_all_benchmarks_run(results):
@@ -57,7 +61,41 @@ def test_all_benchmarks_run(results):
     assert svr["max_abs_diff_V"] <= 1e-9
     rep = results["results"]["reproduce"]
     assert rep["quick"] and rep["cold"]["returncode"] == 0 and rep["warm"]["wall_s"] > 0
+    cold = mc["cold_cli"]
+    assert cold["n"] == 4 and cold["workers"] == 2 and cold["speedup"] > 0
     json.dumps(results)                       # JSON-serialisable as --json prints it
+
+
+def test_every_time_has_its_workloads_beside_it(results):
+    """The workload was measured before and after every benchmark (2.0 s here, faked) and
+    every ``*_s`` number of a result has its ``*_wl`` twin."""
+    assert results["reference_workload"]["times_s"] == [2.0] * (1 + len(BENCHMARKS))
+    assert results["workload_s"] == {name: 2.0 for name in BENCHMARKS}
+
+    def check(obj):
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                if k.endswith("_s") and not k.startswith("workload") and isinstance(v, float):
+                    assert obj[k[:-2] + "_wl"] == v / 2.0, k
+                check(v)
+        elif isinstance(obj, list):
+            for v in obj:
+                check(v)
+    check(results["results"])
+    mc = results["results"]["montecarlo"]
+    assert mc["cold_cli"]["one_worker_wl"] == mc["cold_cli"]["one_worker_s"] / 2.0
+    text = format_report(results)
+    assert "reference workload" in text and " wl" in text
+
+
+def test_reference_workload_is_the_shared_definition():
+    from viscoarm.bench.workload import WORKLOAD_CS, reference_workload, workload_data
+    from viscoarm.studies.paper_tables import PAPER_CS
+
+    X, y = workload_data()
+    assert X.shape == (600, 4) and y.shape == (600,) and WORKLOAD_CS == PAPER_CS
+    assert abs(X.mean()) < 0.1 and abs(X.std() - 1) < 0.05
+    assert reference_workload() > 0
 
 
 def test_full_controller_accuracy_block(results):

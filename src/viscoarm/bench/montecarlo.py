@@ -5,8 +5,16 @@ the parameter distributions of ``montecarlo_default.toml``) at several N on one 
 process), then at the largest N on ``workers`` local processes (joblib; the pool is started and
 warmed first so that process start-up and numba cache loading are not counted). The whole study
 is timed (sampling, packing, the compiled batches), medians over interleaved repetitions.
+
+:func:`bench_montecarlo_cold` times the command a user types, ``viscoarm montecarlo --n N
+--workers W``, end to end in fresh processes (start-up, imports, fresh workers, the study),
+one worker against ``W`` interleaved: the aim is at least 1.6x with two workers at N = 2000.
 """
 from __future__ import annotations
+
+import subprocess
+import sys
+import time
 
 import numpy as np
 
@@ -83,3 +91,34 @@ def bench_montecarlo(sizes=(10, 100, 1000), repeats: int = 3, *, workers: int = 
     a = run_study(min(sizes), controller, seed=0)
     out["check_rmse_mean_rad"] = np.nanmean(a.rmse, axis=0).tolist()
     return out
+
+
+_CLI = "import sys; from viscoarm.cli.main import main; sys.exit(main())"
+
+
+def bench_montecarlo_cold(n: int = 2000, workers: int = 2, repeats: int = 3, *,
+                          controller: str = "viscoelastic", timeout: float = 600.0) -> dict:
+    """``viscoarm montecarlo --n n --workers 1`` and ``--workers workers``, each in a fresh
+    process (cold: nothing imported, no worker started), interleaved ``repeats`` times.
+
+    Returns
+    -------
+    dict
+        ``{"n", "workers", "controller", "one_worker_s", "workers_s"`` (medians of the wall
+        times end to end [s]), ``"times_s"`` (all), ``"speedup"`` (one / workers),
+        ``"runs_per_s"`` (N / median, per worker count)``}``.
+    """
+    times = {1: [], int(workers): []}
+    for _ in range(max(1, int(repeats))):
+        for w in times:
+            cmd = [sys.executable, "-c", _CLI, "montecarlo", "--n", str(int(n)), "--workers",
+                   str(w), "--controller", controller, "--json"]
+            t0 = time.perf_counter()
+            subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=True)
+            times[w].append(time.perf_counter() - t0)
+    med = {w: float(np.median(v)) for w, v in times.items()}
+    return {"n": int(n), "workers": int(workers), "controller": controller,
+            "one_worker_s": med[1], "workers_s": med[int(workers)],
+            "times_s": {str(w): v for w, v in times.items()},
+            "speedup": med[1] / med[int(workers)],
+            "runs_per_s": {str(w): n / m for w, m in med.items()}}

@@ -3,6 +3,12 @@
 Each benchmark times its methods side by side (interleaved repetitions, medians) on this
 machine and reports ratios; :func:`aims` compares the numbers with the performance aims. Numbers are
 what they are: nothing is tuned to pass.
+
+Absolute times do not travel between machines; ratios to a fixed workload do. The reference
+workload (:mod:`viscoarm.bench.workload`: 21 scikit-learn SVR fits) is measured before the
+first benchmark and after each one, and every absolute time of a benchmark is also given in
+workloads (``..._wl`` beside each ``..._s`` in the JSON, "wl" in the report): its time over the
+mean of the workloads measured just before and just after that benchmark.
 """
 from __future__ import annotations
 
@@ -11,17 +17,40 @@ import time
 import numpy as np
 
 from .timing import machine
+from .workload import Workloads
 
 BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce")
 
 #: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
-        "mc_1000_s": 2.0, "mc_two_worker_speedup": 1.6}
+        "mc_1000_s": 2.0, "mc_two_worker_speedup": 1.6, "mc_cold_two_worker_speedup": 1.6,
+        "reproduce_cold_workloads": 7.5, "reproduce_warm_workloads": 0.15}
+
+
+def with_workloads(obj, workload_s: float):
+    """``obj`` with, beside every number or list of numbers under a key ending in ``_s`` (a
+    time [s]), the same in reference workloads under the key ending in ``_wl``."""
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            out[k] = with_workloads(v, workload_s)
+            if (isinstance(k, str) and k.endswith("_s") and not k.startswith("workload")
+                    and k[:-2] + "_wl" not in obj):
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None:
+                    out[k[:-2] + "_wl"] = v / workload_s
+                elif isinstance(v, list) and v and all(isinstance(x, (int, float))
+                                                        and not isinstance(x, bool) for x in v):
+                    out[k[:-2] + "_wl"] = [x / workload_s for x in v]
+        return out
+    if isinstance(obj, list):
+        return [with_workloads(v, workload_s) for v in obj]
+    return obj
 
 
 def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None,
                    traj=None, mc_sizes=None, mc_parallel_n=None, svr_kwargs=None,
-                   reproduce_quick: bool = True, progress=None) -> dict:
+                   reproduce_quick: bool | None = None, mc_cold_n: int | None = None,
+                   progress=None) -> dict:
     """Run the selected benchmarks and return one JSON-serialisable dict.
 
     Parameters
@@ -38,8 +67,12 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
         Monte Carlo sizes (default (10, 100, 1000), quick (10, 100)) and parallel N.
     svr_kwargs : dict, optional
         Extra arguments of :func:`viscoarm.bench.svr.bench_svr`.
-    reproduce_quick : bool
-        Time ``viscoarm reproduce --quick`` (True) or the full study, cold then warm.
+    reproduce_quick : bool, optional
+        Time ``viscoarm reproduce --quick`` (True) or the full study (False), cold then warm
+        (default: ``quick``); the full study also runs cold on one job (parallel speed-up).
+    mc_cold_n : int, optional
+        N of the cold ``viscoarm montecarlo`` comparison, 1 against 2 workers in fresh
+        processes (default 2000, quick 200; 0 skips it).
     progress : callable, optional
         ``progress(name)`` before each benchmark.
     """
@@ -49,9 +82,14 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             from ..errors import ParameterError
             raise ParameterError(f"--only: expected names from {', '.join(BENCHMARKS)}, got {s!r}")
     rep = int(repeats if repeats is not None else (2 if quick else 5))
+    reproduce_quick = quick if reproduce_quick is None else reproduce_quick
     out = {"machine": machine(), "quick": bool(quick), "repeats": rep, "results": {},
-           "elapsed_s": {}}
-    for name in sel:
+           "elapsed_s": {}, "workload_s": {}}
+    wl = Workloads()
+    if progress:
+        progress("reference workload")
+    wl.measure()
+    for i, name in enumerate(sel):
         if progress:
             progress(name)
         t0 = time.perf_counter()
@@ -81,11 +119,18 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             sizes = mc_sizes or ((10, 100) if quick else (10, 100, 1000))
             pn = mc_parallel_n or (200 if quick else max(sizes))
             r = bench_montecarlo(sizes, max(1, rep if not quick else 1), parallel_n=pn)
+            cold_n = (200 if quick else 2000) if mc_cold_n is None else int(mc_cold_n)
+            if cold_n > 0:
+                from .montecarlo import bench_montecarlo_cold
+                r["cold_cli"] = bench_montecarlo_cold(cold_n, 2, 1 if quick else 3)
         else:
             from .reproduce import bench_reproduce
-            r = bench_reproduce(quick=reproduce_quick)
-        out["results"][name] = r
+            r = bench_reproduce(quick=reproduce_quick, compare_jobs=not reproduce_quick)
         out["elapsed_s"][name] = time.perf_counter() - t0
+        wl.measure()
+        out["workload_s"][name] = wl.around(i)
+        out["results"][name] = with_workloads(r, out["workload_s"][name])
+    out["reference_workload"] = wl.summary()
     out["aims"] = aims(out["results"])
     return out
 
@@ -130,7 +175,28 @@ def aims(results: dict) -> dict:
         if "parallel" in mc:
             s = mc["parallel"]["speedup"]
             a["two workers >= 1.6x one"] = {"value": s, "met": s >= AIMS["mc_two_worker_speedup"]}
+        if "cold_cli" in mc:
+            c = mc["cold_cli"]
+            s = c["speedup"]
+            a[f"viscoarm montecarlo --n {c['n']}: two fresh workers >= 1.6x one, end to end"] = {
+                "value": s, "met": s >= AIMS["mc_cold_two_worker_speedup"]}
+    rp = results.get("reproduce")
+    if rp and not rp.get("quick", True) and "cold" in rp:
+        c, w = rp["cold"]["workloads"], rp["warm"]["workloads"]
+        a["viscoarm reproduce cold <= 7.5 reference workloads"] = {
+            "value": c, "met": c <= AIMS["reproduce_cold_workloads"]}
+        a["viscoarm reproduce warm <= 0.15 reference workloads"] = {
+            "value": w, "met": w <= AIMS["reproduce_warm_workloads"]}
+        par = rp.get("aims", {}).get("parallel")
+        if par:
+            a["viscoarm reproduce: --jobs 2 >= 1.6x --jobs 1, cold"] = {
+                "value": par["speedup"], "met": par["met"]}
     return a
+
+
+def _wl(t: float, w: float) -> str:
+    """A time [s] beside its reference workloads."""
+    return f"{t / w:.3g} wl"
 
 
 def format_report(res: dict) -> str:
@@ -140,7 +206,15 @@ def format_report(res: dict) -> str:
          f"interleaved repetitions)",
          f"machine: {m.get('cpu', m.get('processor'))}, {m.get('cpu_count')} cores, "
          f"{m.get('platform')}, python {m.get('python')}, numba {m.get('numba')}, "
-         f"mujoco {m.get('mujoco')}, load {m.get('load_average_1min', float('nan')):.2f}", ""]
+         f"mujoco {m.get('mujoco')}, load {m.get('load_average_1min', float('nan')):.2f}"]
+    ws = res.get("workload_s", {})
+    rw = res.get("reference_workload")
+    if rw:
+        L.append(f"reference workload (wl: {rw['definition']}): "
+                 + ", ".join(f"{t:.2f}" for t in rw["times_s"]) + " s, measured before the "
+                 "first benchmark and after each; a benchmark's times in wl use the mean of "
+                 "the two around it: " + ", ".join(f"{k} {v:.2f} s" for k, v in ws.items()))
+    L.append("")
     r = res["results"]
     if "full" in r:
         f = r["full"]
@@ -155,6 +229,11 @@ def format_report(res: dict) -> str:
                      f"{v['max_dq_true_rad']:>15.2e}")
         L.append("   (max|dq|: true angles against the RK4 reference run; 'x real time' uses the "
                  "compiled loop time where there is one)")
+        if "full" in ws:
+            L.append("   in reference workloads [1e-3 wl], call / loop: " + "; ".join(
+                f"{n} {1e3 * v['median_s'] / ws['full']:.3f}"
+                + ("" if v["kernel_s"] is None else f" / {1e3 * v['kernel_s'] / ws['full']:.3f}")
+                for n, v in f["variants"].items()))
         acc = f.get("accuracy")
         if acc:
             L.append("   integration error on the run's own held torques, max |q_true - tight| "
@@ -194,6 +273,9 @@ def format_report(res: dict) -> str:
                      f"({j['ratio_mujoco_loop_over_fastloop_kernel']:.1f}x loop only)")
             L.append(f"   mj_step alone {1e3 * t['mj_step_only']:.1f} ms; MuJoCo through the "
                      f"I/O protocol {1e3 * t['mujoco_protocol']:.1f} ms")
+            if "mujoco" in ws:
+                L.append("   in reference workloads: " + ", ".join(
+                    f"{k} {_wl(v, ws['mujoco'])}" for k, v in t.items()))
             if "max_error_rad" in j:
                 e = j["max_error_rad"]
                 L.append(f"   max error vs solve_ivp DOP853 (rtol 1e-10) on the same held torques: "
@@ -208,13 +290,19 @@ def format_report(res: dict) -> str:
         else:
             from .svr import format_bench
             L.append("3. " + format_bench(r["svr"]).replace("\n", "\n   "))
+            if "svr" in ws:
+                L.append("   in reference workloads [1e-9 wl] per tick, fast / SVR.predict: "
+                         + ", ".join(f"{k} {1e3 * v['fast_us'] / ws['svr']:.3f} / "
+                                     f"{1e3 * v['svr_predict_us'] / ws['svr']:.3f}"
+                                     for k, v in r["svr"]["results"].items()))
     if "montecarlo" in r:
         c = r["montecarlo"]
         L.append("")
         L.append(f"4. Monte Carlo ({c['controller']}, default config), one worker:")
+        w = ws.get("montecarlo", float("nan"))
         for n, v in c["one_worker"].items():
-            L.append(f"   N = {n:>5}: {v['median_s']:.3f} s, {v['runs_per_s']:.0f} runs/s, "
-                     f"{1e3 * v['s_per_run']:.2f} ms/run")
+            L.append(f"   N = {n:>5}: {v['median_s']:.3f} s = {_wl(v['median_s'], w)}, "
+                     f"{v['runs_per_s']:.0f} runs/s, {1e3 * v['s_per_run']:.2f} ms/run")
         L.append(f"   per-run cost largest / next largest N: {c['linearity']:.2f} (1 = linear)")
         if "fit" in c:
             L.append(f"   fit: {1e3 * c['fit']['overhead_s']:.1f} ms per study + "
@@ -226,8 +314,15 @@ def format_report(res: dict) -> str:
                      + f" ms (spread {100 * c['marginal']['spread']:.1f} %)")
         if "parallel" in c:
             p = c["parallel"]
-            L.append(f"   N = {p['n']} on {p['workers']} workers: {p['median_s']:.3f} s vs "
-                     f"{p['one_worker_s']:.3f} s: speed-up {p['speedup']:.2f}x")
+            L.append(f"   N = {p['n']} on {p['workers']} warm workers: {p['median_s']:.3f} s "
+                     f"({_wl(p['median_s'], w)}) vs {p['one_worker_s']:.3f} s "
+                     f"({_wl(p['one_worker_s'], w)}): speed-up {p['speedup']:.2f}x")
+        if "cold_cli" in c:
+            p = c["cold_cli"]
+            L.append(f"   viscoarm montecarlo --n {p['n']}, fresh processes end to end: "
+                     f"--workers 1 {p['one_worker_s']:.2f} s ({_wl(p['one_worker_s'], w)}), "
+                     f"--workers {p['workers']} {p['workers_s']:.2f} s "
+                     f"({_wl(p['workers_s'], w)}): speed-up {p['speedup']:.2f}x")
     if "reproduce" in r:
         from .reproduce import format_bench as format_reproduce
         L.append("")

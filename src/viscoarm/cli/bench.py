@@ -2,8 +2,11 @@
 
 1 full-controller 6 s run (flexible paper arm); 2 MuJoCo vs the compiled path (rigid PD loop,
 with the error of both against a tight reference); 3 SVR fast path vs ``SVR.predict``; 4 Monte
-Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end.
-Prints ratios (medians over interleaved repetitions) and the performance aims, met or not.
+Carlo runs/s, the speed-up of two warm workers and of ``viscoarm montecarlo --workers 2`` from a
+cold start; 5 ``viscoarm reproduce`` end to end, cold and warm (the full study; ``--quick``: the
+quick one), and cold on one job. Prints ratios (medians over interleaved repetitions), every
+absolute time beside the reference workload measured in the same run
+(:mod:`viscoarm.bench.workload`), and the performance aims, met or not.
 """
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ from .main import cli
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 @click.option("--quick", is_flag=True,
               help="Fewer repetitions, Monte Carlo at N = 10, 100 (parallel 200), no reference "
-                   "path in benchmark 1.")
+                   "path in benchmark 1, the quick reproduce study (the full one takes minutes).")
 @click.option("--repeats", type=click.IntRange(1, None), default=None,
               help="Repetitions per benchmark (default 5, quick 2).")
 @click.option("--only", default=None, metavar="LIST",

@@ -144,6 +144,11 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
         keys[stage.id] = key
         rec["key"] = key
         entry, why = cache.load(stage.id, key)
+        if entry is None and cfg.n_jobs != 1 and cfg.scheduler is None:
+            # the first stage to compute: start the worker processes now, so that their
+            # start-up overlaps with what this process does before it hands them work
+            from ..studies.parallel import warm_workers
+            warm_workers(cfg.n_jobs, "viscoarm.studies.spec:warm_worker", cfg.params)
         if entry is not None:
             reporter.stage_start(stage, 1)
             reporter.stage_progress(stage, 1)

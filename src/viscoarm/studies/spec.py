@@ -104,3 +104,22 @@ def execute(spec: RunSpec, *, fast: bool = True):
                    describe=False, on_blowup="record")
     run.meta["params"] = spec.params.to_dict()
     return run
+
+
+def warm_worker(params: Params) -> None:
+    """Start-up work of a fresh worker process of a study
+    (:func:`~viscoarm.studies.parallel.warm_workers`): the study modules imported, the
+    compiled loop loaded by a 0.4 s run of ``params``'s arm with the mechanical feedforward
+    and one with a small learned one."""
+    import numpy as np
+
+    from . import autotune, generalisation, operator, paper_tables, refinement  # noqa: F401
+    from ..learning.svr import SVRFeedforward
+    from ..learning.feedforward import SVRFeedforwardController
+    from ..trajectories import default_trajectory
+
+    traj = default_trajectory(params, t_hold_before=0.05, t_move=0.3, t_hold_after=0.05)
+    execute(RunSpec(params=params, traj=traj, feedforward="mechanical"))
+    X = np.column_stack([traj.q, traj.qd, traj.qdd])
+    model = SVRFeedforward(C=1.0).fit(X, np.column_stack([traj.qd[:, 0], traj.qdd[:, 1]]))
+    execute(RunSpec(params=params, traj=traj, feedforward=SVRFeedforwardController(model)))
