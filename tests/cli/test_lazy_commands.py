@@ -21,7 +21,8 @@ def test_one_command_imports_only_its_own_module():
     code = ("import sys, json\n"
             "from viscoarm.cli.main import main\n"
             "rc = main(['viscoelasticity', 'list'])\n"
-            "print(json.dumps([rc, sorted(m for m in sys.modules if m.startswith('viscoarm.cli.'))]))\n")
+            "mods = sorted(m for m in sys.modules if m.startswith('viscoarm.cli.'))\n"
+            "print(json.dumps([rc, mods]))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     rc, mods = json.loads(proc.stdout.strip().splitlines()[-1])

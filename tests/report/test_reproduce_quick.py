@@ -235,3 +235,26 @@ def test_same_seed_same_numbers_other_seed_other_numbers(quick_study, tmp_path):
     assert [r["C"] for r in rows] == [r["C"] for r in cold["c_sweep"]["rows"]]
     assert all(r["rmse"] != c["rmse"] for r, c in zip(rows, cold["c_sweep"]["rows"]))
     assert entries["training"].data["rows"][0]["seed"] == 100
+
+
+def test_a_failed_file_write_fails_its_stage_and_skips_the_dependants(study_copy, monkeypatch):
+    """Runs and figures are written on the writer thread; a write that fails there fails the
+    stage (no entry committed), exactly as an error in its computation would."""
+    from viscoarm.loop.run import Run
+    out, _ = study_copy
+    for p in (out / "cache").glob("c_sweep-*/entry.json"):
+        p.unlink()
+    real = Run.save
+
+    def broken(self, path):
+        if "svr_C" in str(path):
+            raise OSError(28, "No space left on device")
+        return real(self, path)
+    monkeypatch.setattr(Run, "save", broken)
+    res = reproduce(out, quick=True)
+    st = {s["id"]: s for s in res["stages"]}
+    assert st["c_sweep"]["status"] == "failed" and "No space left" in st["c_sweep"]["error"]
+    assert not list((out / "cache").glob("c_sweep-*/entry.json"))
+    for dep in ("feedforward", "hand_path", "autotune", "refinement"):
+        assert st[dep]["status"] == "skipped"
+    assert res["complete"] is False and validate(res) == []

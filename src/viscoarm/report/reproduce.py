@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ..errors import ParameterError, ViscoarmError
@@ -126,59 +127,97 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
                 wanted.add(sid)
                 todo += list(by_id[sid].needs)
     entries, records, keys = {}, {}, {}
-    for stage in STAGES:
-        if wanted is not None and stage.id not in wanted:
-            continue
-        t0 = time.perf_counter()
-        rec = {"id": stage.id, "number": stage.number, "title": stage.title, "status": None,
-               "wall_s": 0.0, "compute_s": None, "key": "", "error": None}
-        missing = _needs_failed(stage, records)
-        if missing is not None:
-            rec.update(status="skipped", error=f"needs stage {missing!r}, which did not finish")
-            records[stage.id] = rec
-            reporter.stage_start(stage, 1)
-            reporter.stage_end(stage, rec)
-            continue
-        upstream = {n: keys[n] for n in stage.needs}
-        key = stage_key(stage.id, stage.settings(cfg), upstream)
-        keys[stage.id] = key
-        rec["key"] = key
-        entry, why = cache.load(stage.id, key)
-        if entry is None and cfg.n_jobs != 1 and cfg.scheduler is None:
-            # the first stage to compute: start the worker processes now, so that their
-            # start-up overlaps with what this process does before it hands them work
-            from ..studies.parallel import warm_workers
-            warm_workers(cfg.n_jobs, "viscoarm.studies.spec:warm_worker", cfg.params)
-        if entry is not None:
-            reporter.stage_start(stage, 1)
-            reporter.stage_progress(stage, 1)
-            rec.update(status="cached", compute_s=entry.compute_s)
-        else:
-            total = stage.units(cfg)
-            reporter.stage_start(stage, total)
-            folder = cache.begin(stage.id, key)
-            ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
-                               inputs={n: entries[n] for n in stage.needs},
-                               progress=lambda done, _s=stage: reporter.stage_progress(_s, done))
-            try:
-                data = stage.compute(ctx)
-                data = {**data, "runs": ctx.runs, "figures": ctx.figures,
-                        "datasets": ctx.datasets, "models": ctx.models}
-                entry = cache.commit(stage.id, key, _finite(data), time.perf_counter() - t0)
-                rec.update(status="computed", compute_s=entry.compute_s)
-            except KeyboardInterrupt:
-                raise
-            except Exception as exc:      # recorded, reported, the study goes on
-                msg = " ".join(str(exc).split()) or exc.__class__.__name__
-                rec.update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
-                rec["traceback"] = traceback.format_exc(limit=6)
-                entry = None
-        if entry is not None:
-            entries[stage.id] = entry
-        rec["wall_s"] = time.perf_counter() - t0
-        records[stage.id] = rec
-        reporter.stage_end(stage, rec)
+    # files (runs, figures) are written on one thread of their own, in order, then the stage's
+    # entry is committed there: the next stage starts meanwhile; a stage that needs another
+    # waits for that one's commit
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer")
+    pending = {}
+
+    def settle(sid):
+        fut = pending.pop(sid, None)
+        if fut is None:
+            return
+        try:
+            entries[sid] = fut.result()
+        except Exception as exc:          # a write or the commit failed: the stage did
+            msg = " ".join(str(exc).split()) or exc.__class__.__name__
+            records[sid].update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
+            records[sid]["traceback"] = "".join(traceback.format_exception(exc, limit=6))
+
+    try:
+        for stage in STAGES:
+            if wanted is not None and stage.id not in wanted:
+                continue
+            for n in stage.needs:
+                settle(n)
+            _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer,
+                       pending, StageContext)
+        for sid in list(pending):
+            settle(sid)
+    finally:
+        writer.shutdown(wait=True, cancel_futures=True)
+    entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
     return entries, list(records.values())
+
+
+def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer, pending,
+               StageContext) -> None:
+    """Load one stage from the cache, or compute it and hand its commit to ``writer``."""
+    t0 = time.perf_counter()
+    rec = {"id": stage.id, "number": stage.number, "title": stage.title, "status": None,
+           "wall_s": 0.0, "compute_s": None, "key": "", "error": None}
+    missing = _needs_failed(stage, records)
+    if missing is not None:
+        rec.update(status="skipped", error=f"needs stage {missing!r}, which did not finish")
+        records[stage.id] = rec
+        reporter.stage_start(stage, 1)
+        reporter.stage_end(stage, rec)
+        return
+    upstream = {n: keys[n] for n in stage.needs}
+    key = stage_key(stage.id, stage.settings(cfg), upstream)
+    keys[stage.id] = key
+    rec["key"] = key
+    entry, why = cache.load(stage.id, key)
+    if entry is None and cfg.n_jobs != 1 and cfg.scheduler is None:
+        # the first stage to compute: start the worker processes now, so that their
+        # start-up overlaps with what this process does before it hands them work
+        from ..studies.parallel import warm_workers
+        warm_workers(cfg.n_jobs, "viscoarm.studies.spec:warm_worker", cfg.params)
+    if entry is not None:
+        reporter.stage_start(stage, 1)
+        reporter.stage_progress(stage, 1)
+        rec.update(status="cached", compute_s=entry.compute_s)
+        entries[stage.id] = entry
+    else:
+        total = stage.units(cfg)
+        reporter.stage_start(stage, total)
+        folder = cache.begin(stage.id, key)
+        ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
+                           inputs={n: entries[n] for n in stage.needs},
+                           progress=lambda done, _s=stage: reporter.stage_progress(_s, done),
+                           writer=writer)
+        try:
+            data = stage.compute(ctx)
+            data = _finite({**data, "runs": ctx.runs, "figures": ctx.figures,
+                            "datasets": ctx.datasets, "models": ctx.models})
+            compute_s = time.perf_counter() - t0
+            writes = list(ctx.pending)
+
+            def commit(sid=stage.id, data=data, compute_s=compute_s):
+                for f in writes:           # done already (one thread, in order); a failed
+                    f.result()             # write fails the stage here
+                return cache.commit(sid, key, data, compute_s)
+            pending[stage.id] = writer.submit(commit)
+            rec.update(status="computed", compute_s=compute_s)
+        except KeyboardInterrupt:
+            raise
+        except Exception as exc:      # recorded, reported, the study goes on
+            msg = " ".join(str(exc).split()) or exc.__class__.__name__
+            rec.update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
+            rec["traceback"] = traceback.format_exc(limit=6)
+    rec["wall_s"] = time.perf_counter() - t0
+    records[stage.id] = rec
+    reporter.stage_end(stage, rec)
 
 
 def _finite(obj):

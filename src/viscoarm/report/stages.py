@@ -75,6 +75,16 @@ class StageContext:
     figures: list = field(default_factory=list)
     datasets: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)
+    #: ``submit(fn) -> Future`` running file writes (runs, figures) off this thread, in order,
+    #: or None (written at once); :attr:`pending` holds the futures of this stage.
+    writer: object = None
+    pending: list = field(default_factory=list)
+
+    def _write(self, fn) -> None:
+        if self.writer is None:
+            fn()
+        else:
+            self.pending.append(self.writer.submit(fn))
 
     @property
     def params(self):
@@ -93,7 +103,8 @@ class StageContext:
         stem = slug(name)
         if stem in self.runs:
             raise RuntimeError(f"duplicate run name {stem!r} in one stage")
-        run.save(self.folder / "runs" / stem)
+        path = self.folder / "runs" / stem
+        self._write(lambda: run.save(path))
         r = run.rmse()
         self.runs[stem] = {"file": f"runs/{stem}", "label": str(run.meta.get("label", name)),
                            "rmse": [float(x) if np.isfinite(x) else None for x in r],
@@ -116,10 +127,18 @@ class StageContext:
         return stem
 
     def save_figure(self, fig_id: str, fig, *, paper_figure, title: str, caption: str) -> dict:
-        """Write ``figures/<fig_id>.png`` and record it (``paper_figure`` None if ours)."""
+        """Write ``figures/<fig_id>.png`` and record it (``paper_figure`` None if ours).
+
+        ``fig`` is a matplotlib Figure or a function of no argument that draws one; with a
+        :attr:`writer`, the function runs on the writer's thread (the only thread that then
+        touches matplotlib), after the writes submitted before it."""
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.png"}
-        F.save_png(fig, self.folder / rec["file"])
+        path = self.folder / rec["file"]
+        if callable(fig):
+            self._write(lambda: F.save_png(fig(), path))
+        else:
+            F.save_png(fig, path)
         self.figures.append(rec)
         return rec
 
@@ -200,13 +219,14 @@ def _viscoelasticity(ctx: StageContext) -> dict:
             "minor": float(minor[n]), "angle_deg": float(np.degrees(angle[n]))}
            for n, i in enumerate(idx)]
     ctx.progress(1)
-    ctx.save_figure("fig06_viscoelasticity", F.fig6_viscoelasticity(human, sc), paper_figure=6,
+    ctx.save_figure("fig06_viscoelasticity", lambda: F.fig6_viscoelasticity(human, sc),
+                    paper_figure=6,
                     title="Multi-joint arm stiffness and viscosity",
                     caption=f"Figure 6: joint stiffness R [N m/rad] and viscosity D [N m s/rad] "
                             f"of the human arm ({human.name}, {human.citation}) and the values "
                             f"scaled to the robot at the start posture, used by the feedback "
                             f"controller (log scale); {why}.")
-    ctx.save_figure("fig07_ellipses", F.fig7_ellipses(q, sc.R, ctx.params), paper_figure=7,
+    ctx.save_figure("fig07_ellipses", lambda: F.fig7_ellipses(q, sc.R, ctx.params), paper_figure=7,
                     title="Multi-joint viscoelasticity along the path",
                     caption="Figure 7: hand stiffness ellipses K = J^-T R J^-1 [N/m] of the "
                             "scaled stiffness at seven postures along the target hand path "
@@ -240,7 +260,7 @@ def _training(ctx: StageContext) -> dict:
                      "pd_rmse": _flist(runs[0].rmse())})
         ctx.progress(i + 1)
     s0 = ctx.cfg.noise_seeds[0]
-    ctx.save_figure("fig08_training", F.fig8_training(first, s0), paper_figure=8,
+    ctx.save_figure("fig08_training", lambda: F.fig8_training(first, s0), paper_figure=8,
                     title="Training data of link 1 and link 2",
                     caption=f"Figure 8: training data logged under PD control on the target "
                             f"trajectory (noise seed {s0}): voltage applied to each motor "
@@ -270,12 +290,13 @@ def _c_sweep(ctx: StageContext) -> dict:
     rows = [{"C": float(r["C"]), "rmse": _flist(r["rmse"]), "rmse_std": _flist(r["rmse_std"]),
              "rmse_seeds": [_flist(x) for x in r["rmse_seeds"]]} for r in res["rows"]]
     chosen = [float(c) for c in res["chosen_C"]]
-    ctx.save_figure("fig10_c_sweep", F.fig10_c_sweep(res["runs"]), paper_figure=10,
+    ctx.save_figure("fig10_c_sweep", lambda: F.fig10_c_sweep(res["runs"]), paper_figure=10,
                     title="The experimental results (C-sweep)",
                     caption="Figure 10: proposed control system with the SVR feedforward "
                             "trained at each C: angle of link 1 and link 2 [rad] against the "
                             "target, and tracking error [mrad] (first noise seed).")
-    ctx.save_figure("fig10b_table3", F.fig_table3(rows, paper.TABLE3, paper.TABLE3_READ, chosen),
+    ctx.save_figure("fig10b_table3",
+                    lambda: F.fig_table3(rows, paper.TABLE3, paper.TABLE3_READ, chosen),
                     paper_figure=None, title="Table 3 as a plot",
                     caption="Table 3 as a plot: RMSE [mrad] against C, ours (mean and std over "
                             "the noise seeds) and the paper's; the dotted line is our choice of "
@@ -313,18 +334,19 @@ def _feedforward(ctx: StageContext) -> dict:
             for r in res["rows"]]
     runs = res["runs"]
     ctx.save_figure("fig11_none_vs_mechanical",
-                    F.fig11_13(runs, ("none", "mechanical"), 11,
+                    lambda: F.fig11_13(runs, ("none", "mechanical"), 11,
                                "no feedforward vs mechanical-model feedforward"),
                     paper_figure=11, title="FF none vs mechanical model",
                     caption="Figure 11: comparison of no feedforward and the feedforward of the "
                             "mechanical (dynamic) model; angles [rad] and tracking errors [mrad].")
     ctx.save_figure("fig12_none_vs_svr",
-                    F.fig11_13(runs, ("none", "svr"), 12, "no feedforward vs SVR feedforward"),
+                    lambda: F.fig11_13(runs, ("none", "svr"), 12,
+                                       "no feedforward vs SVR feedforward"),
                     paper_figure=12, title="FF none vs SVR",
                     caption=f"Figure 12: comparison of no feedforward and the SVR feedforward "
                             f"(C = {C[0]:g} / {C[1]:g} for link 1 / link 2); angles [rad] and "
                             f"tracking errors [mrad].")
-    ctx.save_figure("fig13_all", F.fig11_13(runs, ("none", "mechanical", "svr"), 13,
+    ctx.save_figure("fig13_all", lambda: F.fig11_13(runs, ("none", "mechanical", "svr"), 13,
                                             "comparison of all control results"),
                     paper_figure=13, title="All control results",
                     caption="Figure 13: no feedforward, mechanical-model feedforward and SVR "
@@ -347,7 +369,7 @@ def _hand_path(ctx: StageContext) -> dict:
                      "hand_rmse_move_m": _f(np.sqrt(np.mean(e[move]**2))),
                      "hand_final_m": _f(np.mean(e[last]))})
     ctx.progress(1)
-    ctx.save_figure("fig14_hand_path", F.fig14_hand(runs), paper_figure=14,
+    ctx.save_figure("fig14_hand_path", lambda: F.fig14_hand(runs), paper_figure=14,
                     title="Multi-joint arm movement trajectory",
                     caption="Figure 14: hand position [m], target and measured (encoder angles "
                             "through the forward kinematics) with the proposed control system "
@@ -396,7 +418,7 @@ def _operator(ctx: StageContext) -> dict:
                 "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
                 "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}
                for r in ab["rows"]]
-    ctx.save_figure("fig_operator_k_sweep", F.fig_k_sweep(rows, k_crit), paper_figure=None,
+    ctx.save_figure("fig_operator_k_sweep", lambda: F.fig_k_sweep(rows, k_crit), paper_figure=None,
                     title="Operator design: k sweep",
                     caption=f"Operator design (paper section 4.3, eq. 58-59), mechanical-model "
                             f"feedforward: tracking RMSE [mrad] against the design parameter k "
@@ -405,7 +427,7 @@ def _operator(ctx: StageContext) -> dict:
                             f"limit). Right: the numerical Lipschitz estimate of "
                             f"||[A(N + dN) - A N] M^-1|| (robust stability if < 1) and the "
                             f"critical k of the discrete Bezout loop.")
-    ctx.save_figure("fig_operator_ablation", F.fig_ablation(ab_rows), paper_figure=None,
+    ctx.save_figure("fig_operator_ablation", lambda: F.fig_ablation(ab_rows), paper_figure=None,
                     title="Operator design: ablation",
                     caption=f"The same controller with and without the operator loop "
                             f"(k = {DEFAULT_K:g}), nominal arm and with inertia mismatch: RMSE "
@@ -456,7 +478,8 @@ def _generalisation(ctx: StageContext) -> dict:
                 "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
                for s in summarise_generalisation(res)]
     tests = [str(t) for t in res.get("test_trajectories", [])]
-    ctx.save_figure("fig_generalisation", F.fig_generalisation(rows, tests), paper_figure=None,
+    ctx.save_figure("fig_generalisation", lambda: F.fig_generalisation(rows, tests),
+                    paper_figure=None,
                     title="Generalisation to unseen trajectories",
                     caption="Beyond the paper: RMSE [mrad] of each feedforward (rows) on each "
                             "test trajectory (columns); * marks the one trajectory a learner was "
@@ -489,7 +512,7 @@ def _autotune(ctx: StageContext) -> dict:
              "gamma": [str(g) for g in np.atleast_1d(r.get("gamma", ["paper", "paper"]))],
              "rmse_test": _flist(r["rmse_test"]), "cost_s": float(r["cost_s"])}
             for r in res["rows"]]
-    ctx.save_figure("fig_autotune", F.fig_autotune(rows), paper_figure=None,
+    ctx.save_figure("fig_autotune", lambda: F.fig_autotune(rows), paper_figure=None,
                     title="Automatic hyperparameter choice",
                     caption="Beyond the paper: test RMSE [mrad] (fresh noise seeds) of the SVR "
                             "feedforward with hyperparameters chosen by the C-sweep (the "
@@ -526,7 +549,7 @@ def _refinement(ctx: StageContext) -> dict:
     ctx.progress(2 * len(rows))
     rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
                   for r in plain["rows"]]
-    ctx.save_figure("fig_refinement", F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
+    ctx.save_figure("fig_refinement", lambda: F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
                     paper_figure=None, title="Iterative refinement",
                     caption="Beyond the paper: RMSE [mrad] per iteration; iteration 0 is trained "
                             "on PD data (the paper), iteration i on the data logged in the "
