@@ -102,6 +102,7 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.equipment.device_server", "DeviceServer.serve"),
              ("viscoarm.report.reproduce", "run_stages"),
              ("viscoarm.studies.parallel", "warm_workers"),
+             ("viscoarm.studies.parallel", "start_helpers"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 

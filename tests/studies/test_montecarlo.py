@@ -124,7 +124,21 @@ def test_prefix_and_chunking_and_joblib_give_the_same_study(config, short):
     np.testing.assert_array_equal(a.rmse, b.rmse[:6])
     np.testing.assert_array_equal(a.values, b.values[:6])
     np.testing.assert_array_equal(a.rmse, c.rmse)
-    assert c.backend.startswith("joblib")
+    assert c.backend.startswith("local (2 processes")
+    d = run_study(9, "pd", config=config, seed=1, traj=short, workers=3, chunk_size=1)
+    np.testing.assert_array_equal(b.rmse, d.rmse)
+    np.testing.assert_array_equal(b.values, d.values)
+    np.testing.assert_array_equal(b.noise_seeds, d.noise_seeds)
+
+
+def test_shared_tasks_come_back_in_order_from_both_sides():
+    """This process takes tasks from the back, the helpers from the front; every result lands
+    in its task's place, every task runs once."""
+    from viscoarm.studies.parallel import share_tasks
+    seen = []
+    out = share_tasks(abs, list(range(-20, 0)), 1, on_result=seen.append)
+    assert out == [abs(i) for i in range(-20, 0)]
+    assert sorted(seen) == sorted(out)
 
 
 def test_dask_local_cluster(config, short):

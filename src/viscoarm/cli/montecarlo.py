@@ -28,7 +28,7 @@ from .main import cli
 @click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
               help="Study seed (run i draws from SeedSequence(seed, spawn_key=(i,))).")
 @click.option("--workers", type=click.IntRange(1, None), default=1, show_default=True,
-              help="Local worker processes (joblib).")
+              help="Processes running the study: this one and WORKERS - 1 more (local).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Dask scheduler address (tcp://host:8786): run the chunks on that cluster.")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
@@ -60,14 +60,15 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
                              "got none")
     config = load_config(config_path)
     if scheduler is None and workers > 1 and spec["feedforward"] != "svr":
-        # every input checked (the arm of the configuration too): start the worker processes
-        # now, so that their imports overlap with this process's (the study's modules)
+        # every input checked (the simulated arm of the configuration too): start the helper
+        # processes now, so that their imports overlap with this process's
         from ..dynamics.validation import check_arm
         from ..params import load_params
-        from ..studies.parallel import warm_workers
-        check_arm(load_params(config.preset))
-        warm_workers(workers, "viscoarm.studies.montecarlo.study:warm_worker", controller,
-                     config_path, None)
+        from ..studies.parallel import start_helpers
+        p = load_params(config.preset)
+        check_arm(p if config.n_modes is None else p.replace(**{"arm.n_modes": config.n_modes}))
+        start_helpers(workers - 1, "viscoarm.studies.montecarlo.study:warm_worker", controller,
+                      config_path, None)
     from ..studies.montecarlo.study import run_study
 
     err = Console(stderr=True)

@@ -55,6 +55,69 @@ def warm_workers(n_jobs: int, target: str, *args) -> None:
     _WARMING.append(th)
 
 
+def helper_pool(n: int):
+    """The pool of ``n`` helper processes of :func:`share_tasks`: loky's reusable executor
+    (the process pool joblib uses), so that helpers started early are the ones used."""
+    from joblib.externals.loky import get_reusable_executor
+    return get_reusable_executor(max_workers=int(n))
+
+
+def start_helpers(n: int, target: str, *args) -> None:
+    """Start ``n`` helper processes now, each running ``target`` once (``"module:function"``
+    called with ``args``: imports, compiled code), without waiting: their start-up overlaps
+    with what this process does before :func:`share_tasks`. ``n`` < 1 does nothing; the
+    same call twice in a process starts once."""
+    key = repr(("helpers", n, target, args))
+    if n < 1 or key in _WARMED:
+        return
+    _WARMED.add(key)
+    pool = helper_pool(n)
+    for _ in range(int(n)):
+        pool.submit(_warm_task, target, args)
+
+
+def share_tasks(fn: Callable, tasks, n_helpers: int, *, on_result=None) -> list:
+    """``[fn(t) for t in tasks]`` computed by this process and ``n_helpers`` helper processes
+    (:func:`helper_pool`) together: the helpers take tasks from the front (two queued each),
+    this process from the back, until none is left; results in task order.
+
+    With two cores, "two workers" are then this process and one more: one process start-up
+    instead of two, and no third process competing for the cores while they start.
+    ``on_result(result)`` is called as each task finishes (in completion order).
+    """
+    from collections import deque
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    pool = helper_pool(n_helpers)
+    queue = deque(enumerate(tasks))
+    out = [None] * len(queue)
+    running = {}
+
+    def finished(i, r):
+        out[i] = r
+        if on_result:
+            on_result(r)
+
+    def feed():
+        while queue and len(running) < 2 * n_helpers:
+            i, t = queue.popleft()
+            running[pool.submit(fn, t)] = i
+
+    feed()
+    while queue or running:
+        for f in [f for f in running if f.done()]:
+            finished(running.pop(f), f.result())
+        feed()
+        if queue:
+            i, t = queue.pop()
+            finished(i, fn(t))
+        elif running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for f in done:
+                finished(running.pop(f), f.result())
+    return out
+
+
 def wait_for_workers() -> None:
     """Wait for the start-up of :func:`warm_workers` (no overlapping pools)."""
     while _WARMING:

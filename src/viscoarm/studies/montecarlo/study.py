@@ -184,14 +184,22 @@ def _run_chunk(chunk: _Chunk):
 
 
 def warm_worker(controller: str, config=None, model=None) -> None:
-    """Start-up work of a fresh worker process (:func:`~viscoarm.studies.parallel.warm_workers`):
+    """Start-up work of a fresh helper process (:func:`~viscoarm.studies.parallel.start_helpers`):
     the imports and the compiled code of a study of ``controller``, loaded by one run."""
     run_study(1, controller, config=config, model=model)
 
 
+def start_study_helpers(workers: int, controller: str, config=None, model=None) -> None:
+    """Start the ``workers - 1`` helper processes of a local study of ``workers`` now (the
+    command line, before its own imports), so that :func:`run_study` finds them warm (the same
+    call again is a no-op)."""
+    from ..parallel import start_helpers
+    start_helpers(int(workers) - 1, f"{__name__}:warm_worker", controller, config, model)
+
+
 def _chunks(n: int, workers: int, chunk_size: int | None) -> list[tuple[int, int]]:
     if chunk_size is None:
-        chunk_size = max(1, min(250, math.ceil(n / max(1, 4 * workers))))
+        chunk_size = max(1, min(250, math.ceil(n / max(1, 8 * workers))))
     return [(s, min(n, s + chunk_size)) for s in range(0, n, chunk_size)]
 
 
@@ -212,13 +220,15 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     seed : int
         Study seed (>= 0).
     workers : int
-        Local worker processes (joblib) when no scheduler is given; 1 = in this process.
+        Processes running the chunks when no scheduler is given: this one and
+        ``workers - 1`` helper processes (:func:`viscoarm.studies.parallel.share_tasks`);
+        1 = this process alone.
     scheduler : str or distributed.Client, optional
         Dask scheduler address (``tcp://host:8786``) or client: chunks go to that cluster.
     model : path or SVRFeedforward, optional
         SVR model for ``+svr`` controllers.
     chunk_size : int, optional
-        Runs per task (default: about four tasks per worker, at most 250).
+        Runs per task (default: about eight tasks per worker, at most 250).
     progress : callable, optional
         ``progress(done_runs, n)`` after each finished chunk.
     traj : Trajectory, optional
@@ -236,7 +246,10 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     if not isinstance(config, MonteCarloConfig):
         config = load_config(config)
     spec = parse_controller(controller)
-    nominal = check_arm(load_params(config.preset))
+    nominal = load_params(config.preset)
+    # the models of the arm that is simulated (no modes: no modal analysis to check)
+    check_arm(nominal if config.n_modes is None
+              else nominal.replace(**{"arm.n_modes": config.n_modes}))
     if spec["feedforward"] == "svr":                  # checked before any worker starts
         if model is None:
             raise ParameterError(f"--model: expected an SVR model file for controller "
@@ -245,10 +258,9 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
             from ...learning.modelfile import load_model
             model = load_model(model)
     if scheduler is None and workers > 1:
-        # fresh workers import and load the compiled loop while this process builds the
+        # helper processes import and load the compiled loop while this process builds the
         # controller (a no-op if the command line started them already)
-        from ..parallel import warm_workers
-        warm_workers(int(workers), f"{__name__}:warm_worker", controller, given, model)
+        start_study_helpers(int(workers), controller, given, model)
     if traj is None:
         from ...trajectories import default_trajectory
         traj = default_trajectory(nominal)
@@ -279,25 +291,16 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
             tick(t.stop - t.start)
         backend = "serial"
     else:
-        from joblib import Parallel, delayed
-
-        from ..parallel import wait_for_workers
-        wait_for_workers()
-        results = []
-        chunks = Parallel(n_jobs=int(workers), return_as="generator")(
-            delayed(_run_chunk)(t) for t in tasks)      # dispatched now, in the background
-        nom = _nominal(nominal, pack, traj, config)     # meanwhile, here
-        for r in chunks:
-            results.append(r)
-            tick(len(r[2]))
-        backend = f"joblib ({workers} workers)"
+        from ..parallel import share_tasks
+        results = share_tasks(_run_chunk, tasks, int(workers) - 1,
+                              on_result=lambda r: tick(len(r[2])))
+        backend = f"local ({workers} processes: this one and {int(workers) - 1} more)"
     results.sort(key=lambda r: r[0])
     wall = time.perf_counter() - t0
     values = np.concatenate([r[1] for r in results])
     seeds = np.concatenate([r[2] for r in results])
     cat = lambda name: np.concatenate([getattr(r[3], name) for r in results])  # noqa: E731
-    if backend != f"joblib ({workers} workers)":
-        nom = _nominal(nominal, pack, traj, config)
+    nom = _nominal(nominal, pack, traj, config)
     return MonteCarloResult(n=int(n), controller=controller, seed=int(seed), config=config,
                             columns=config.columns(), values=values, noise_seeds=seeds,
                             rmse=cat("rmse"), outcome=cat("outcome"), max_error=cat("max_error"),
