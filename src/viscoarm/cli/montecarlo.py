@@ -67,8 +67,7 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
         from ..studies.parallel import start_helpers
         p = load_params(config.preset)
         check_arm(p if config.n_modes is None else p.replace(**{"arm.n_modes": config.n_modes}))
-        start_helpers(workers - 1, "viscoarm.studies.montecarlo.study:warm_worker", controller,
-                      config_path, None)
+        start_helpers(workers - 1, "viscoarm.studies.montecarlo.study")
     from ..studies.montecarlo.study import run_study
 
     err = Console(stderr=True)

@@ -55,20 +55,41 @@ def warm_workers(n_jobs: int, target: str, *args) -> None:
     _WARMING.append(th)
 
 
+#: Helper process pools of :func:`share_tasks`, one per size, kept for the process's life.
+_POOLS: dict = {}
+
+
+def helper_start_method() -> str:
+    """How :func:`helper_pool` starts its processes: ``"fork"`` on Linux (a helper is a copy
+    of this process: its imports and its loaded compiled code come with it, no start-up to
+    pay), ``"spawn"`` elsewhere (a fresh interpreter: :func:`start_helpers` then starts the
+    helpers early, so that their imports overlap with this process's)."""
+    import sys
+    return "fork" if sys.platform.startswith("linux") else "spawn"
+
+
 def helper_pool(n: int):
-    """The pool of ``n`` helper processes of :func:`share_tasks`: loky's reusable executor
-    (the process pool joblib uses), so that helpers started early are the ones used."""
-    from joblib.externals.loky import get_reusable_executor
-    return get_reusable_executor(max_workers=int(n))
+    """The pool of ``n`` helper processes of :func:`share_tasks` (a ``concurrent.futures``
+    process pool started by :func:`helper_start_method`), created once per size and kept;
+    shut down at exit. Processes start at the first task submitted to the pool."""
+    n = int(n)
+    if n not in _POOLS:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        ctx = multiprocessing.get_context(helper_start_method())
+        _POOLS[n] = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    return _POOLS[n]
 
 
 def start_helpers(n: int, target: str, *args) -> None:
     """Start ``n`` helper processes now, each running ``target`` once (``"module:function"``
-    called with ``args``: imports, compiled code), without waiting: their start-up overlaps
-    with what this process does before :func:`share_tasks`. ``n`` < 1 does nothing; the
-    same call twice in a process starts once."""
+    called with ``args``, or ``"module"`` to import it), without waiting: their start-up
+    overlaps with what this process does before :func:`share_tasks`. Only where helpers are
+    fresh interpreters (:func:`helper_start_method` "spawn"): forked helpers are started by
+    :func:`share_tasks` itself, as copies of this process ready to work. ``n`` < 1 does
+    nothing; the same call twice in a process starts once."""
     key = repr(("helpers", n, target, args))
-    if n < 1 or key in _WARMED:
+    if n < 1 or key in _WARMED or helper_start_method() != "spawn":
         return
     _WARMED.add(key)
     pool = helper_pool(n)
@@ -81,9 +102,11 @@ def share_tasks(fn: Callable, tasks, n_helpers: int, *, on_result=None) -> list:
     (:func:`helper_pool`) together: the helpers take tasks from the front (two queued each),
     this process from the back, until none is left; results in task order.
 
-    With two cores, "two workers" are then this process and one more: one process start-up
-    instead of two, and no third process competing for the cores while they start.
-    ``on_result(result)`` is called as each task finishes (in completion order).
+    With two cores, "two workers" are then this process and one more: one helper instead of
+    two, and no third process competing for the cores. With forked helpers (Linux), call it
+    once this process has imported and loaded what ``fn`` needs (compiled code included):
+    the helpers start as copies of it. ``on_result(result)`` is called as each task finishes
+    (in completion order).
     """
     from collections import deque
     from concurrent.futures import FIRST_COMPLETED, wait

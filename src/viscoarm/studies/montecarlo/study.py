@@ -183,18 +183,13 @@ def _run_chunk(chunk: _Chunk):
     return chunk.start, values, np.asarray(seeds, np.int64), res
 
 
-def warm_worker(controller: str, config=None, model=None) -> None:
-    """Start-up work of a fresh helper process (:func:`~viscoarm.studies.parallel.start_helpers`):
-    the imports and the compiled code of a study of ``controller``, loaded by one run."""
-    run_study(1, controller, config=config, model=model)
-
-
-def start_study_helpers(workers: int, controller: str, config=None, model=None) -> None:
+def start_study_helpers(workers: int) -> None:
     """Start the ``workers - 1`` helper processes of a local study of ``workers`` now (the
-    command line, before its own imports), so that :func:`run_study` finds them warm (the same
-    call again is a no-op)."""
+    command line, before its own imports): each imports this module (the compiled loop's
+    modules with it) while this process prepares; the compiled code itself loads with the
+    first chunk, in parallel with this process's own. The same call again is a no-op."""
     from ..parallel import start_helpers
-    start_helpers(int(workers) - 1, f"{__name__}:warm_worker", controller, config, model)
+    start_helpers(int(workers) - 1, __name__)
 
 
 def _chunks(n: int, workers: int, chunk_size: int | None) -> list[tuple[int, int]]:
@@ -242,7 +237,6 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
         raise ParameterError(f"--workers: expected an integer >= 1, got {workers!r}")
     if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
         raise ParameterError(f"chunk_size: expected an integer >= 1, got {chunk_size!r}")
-    given = config
     if not isinstance(config, MonteCarloConfig):
         config = load_config(config)
     spec = parse_controller(controller)
@@ -260,7 +254,7 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     if scheduler is None and workers > 1:
         # helper processes import and load the compiled loop while this process builds the
         # controller (a no-op if the command line started them already)
-        start_study_helpers(int(workers), controller, given, model)
+        start_study_helpers(int(workers))
     if traj is None:
         from ...trajectories import default_trajectory
         traj = default_trajectory(nominal)
@@ -292,6 +286,7 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
         backend = "serial"
     else:
         from ..parallel import share_tasks
+        nom = _nominal(nominal, pack, traj, config)   # loads the compiled loop here first
         results = share_tasks(_run_chunk, tasks, int(workers) - 1,
                               on_result=lambda r: tick(len(r[2])))
         backend = f"local ({workers} processes: this one and {int(workers) - 1} more)"
@@ -300,7 +295,8 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     values = np.concatenate([r[1] for r in results])
     seeds = np.concatenate([r[2] for r in results])
     cat = lambda name: np.concatenate([getattr(r[3], name) for r in results])  # noqa: E731
-    nom = _nominal(nominal, pack, traj, config)
+    if scheduler is not None or workers == 1:
+        nom = _nominal(nominal, pack, traj, config)
     return MonteCarloResult(n=int(n), controller=controller, seed=int(seed), config=config,
                             columns=config.columns(), values=values, noise_seeds=seeds,
                             rmse=cat("rmse"), outcome=cat("outcome"), max_error=cat("max_error"),
