@@ -101,8 +101,8 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.bench.reproduce", "bench_reproduce"),
              ("viscoarm.equipment.device_server", "DeviceServer.serve"),
              ("viscoarm.report.reproduce", "run_stages"),
-             ("viscoarm.studies.parallel", "warm_workers"),
              ("viscoarm.studies.parallel", "start_helpers"),
+             ("viscoarm.studies.parallel", "helper_pool"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 

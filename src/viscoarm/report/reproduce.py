@@ -22,6 +22,7 @@ others still run, and ``results.json`` says ``"complete": false``.
 """
 from __future__ import annotations
 
+import os
 import time
 import traceback
 from concurrent.futures import ThreadPoolExecutor
@@ -127,6 +128,11 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
                 wanted.add(sid)
                 todo += list(by_id[sid].needs)
     entries, records, keys = {}, {}, {}
+    if cfg.n_jobs != 1 and cfg.scheduler is None:
+        # forked helpers are made now, before the writer thread exists (spawned ones start
+        # at the first stage that computes, see _run_stage)
+        from ..studies.parallel import fork_helpers
+        fork_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1))
     # files (runs, figures) are written on one thread of their own, in order, then the stage's
     # entry is committed there: the next stage starts meanwhile; a stage that needs another
     # waits for that one's commit
@@ -179,10 +185,11 @@ def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer
     rec["key"] = key
     entry, why = cache.load(stage.id, key)
     if entry is None and cfg.n_jobs != 1 and cfg.scheduler is None:
-        # the first stage to compute: start the worker processes now, so that their
-        # start-up overlaps with what this process does before it hands them work
-        from ..studies.parallel import warm_workers
-        warm_workers(cfg.n_jobs, "viscoarm.studies.spec:warm_worker", cfg.params)
+        # the first stage to compute: where helpers are fresh interpreters, start them now,
+        # so that their start-up overlaps with this process's work (forked helpers need none)
+        from ..studies.parallel import start_helpers
+        start_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1),
+                      "viscoarm.studies.spec:warm_worker", cfg.params)
     if entry is not None:
         reporter.stage_start(stage, 1)
         reporter.stage_progress(stage, 1)

@@ -1,6 +1,9 @@
-"""Run independent tasks serially, in parallel on this machine (joblib), or on a Dask cluster.
+"""Run independent tasks serially, in parallel on this machine, or on a Dask cluster.
 
 ``run_tasks(fn, tasks, n_jobs=1, scheduler=None)`` returns ``[fn(t) for t in tasks]`` in order.
+Local parallel tasks go to :func:`helper_pool` (processes forked from this one on Linux, so
+that a helper starts with this process's imports instead of paying its own; fresh interpreters
+elsewhere); :func:`share_tasks` also computes in this process.
 ``scheduler`` is a Dask scheduler address (``"tcp://host:8786"``) or a ``distributed.Client``;
 with it the tasks go to that cluster (``pip install viscoarm[dask]``). ``fn`` and the tasks must be
 picklable (module-level functions, dataclasses, numpy arrays, fitted scikit-learn estimators).
@@ -9,54 +12,22 @@ from __future__ import annotations
 
 import importlib
 import os
-import threading
 from typing import Callable, Iterable
 
 from ..errors import ViscoarmError
 
-#: Background threads starting joblib's worker processes (:func:`warm_workers`), and what
-#: was started already in this process.
-_WARMING: list = []
+#: What :func:`start_helpers` started already in this process.
 _WARMED: set = set()
+#: Helper process pools (:func:`helper_pool`), one per size, kept for the process's life.
+_POOLS: dict = {}
 
 
 def _warm_task(target: str, args: tuple) -> None:
-    """Worker: import ``"module:function"`` and call it with ``args`` (start-up work)."""
+    """Helper: import ``"module:function"`` and call it with ``args`` (start-up work)."""
     module, _, name = target.partition(":")
     fn = getattr(importlib.import_module(module), name) if name else None
     if fn is not None:
         fn(*args)
-
-
-def warm_workers(n_jobs: int, target: str, *args) -> None:
-    """Start ``n_jobs`` local worker processes now, in the background, each running
-    ``target`` once (``"module:function"`` called with ``args``, or just ``"module"`` to
-    import): the imports and the loading of compiled code a fresh worker pays then overlap
-    with what this process does before it hands them work. The next :func:`run_tasks` (or
-    :func:`wait_for_workers`) waits for the start-up to finish and reuses the processes
-    (joblib's reusable pool). With ``n_jobs`` 1 nothing happens; a failure of the start-up
-    task is left to the real tasks to report. The same call twice in a process starts once.
-    """
-    key = repr((n_jobs, target, args))
-    if n_jobs == 1 or key in _WARMED:
-        return
-    _WARMED.add(key)
-    count = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
-
-    def start():
-        from joblib import Parallel, delayed
-        try:
-            Parallel(n_jobs=n_jobs)(delayed(_warm_task)(target, args) for _ in range(count))
-        except Exception:          # noqa: BLE001  (the real tasks will say what is wrong)
-            pass
-
-    th = threading.Thread(target=start, name="viscoarm-warm-workers", daemon=True)
-    th.start()
-    _WARMING.append(th)
-
-
-#: Helper process pools of :func:`share_tasks`, one per size, kept for the process's life.
-_POOLS: dict = {}
 
 
 def helper_start_method() -> str:
@@ -79,6 +50,19 @@ def helper_pool(n: int):
         ctx = multiprocessing.get_context(helper_start_method())
         _POOLS[n] = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
     return _POOLS[n]
+
+
+def _noop() -> None:
+    """A task that does nothing (starts a pool's processes)."""
+
+
+def fork_helpers(n: int) -> None:
+    """Create the ``n`` helpers of :func:`helper_pool` now, as copies of this process, if they
+    are forked (Linux; elsewhere nothing happens): call it while this process runs one thread
+    (before a writer or progress thread starts), so that no helper inherits a lock another
+    thread held at the fork."""
+    if n >= 1 and helper_start_method() == "fork":
+        helper_pool(n).submit(_noop).result()
 
 
 def start_helpers(n: int, target: str, *args) -> None:
@@ -141,12 +125,6 @@ def share_tasks(fn: Callable, tasks, n_helpers: int, *, on_result=None) -> list:
     return out
 
 
-def wait_for_workers() -> None:
-    """Wait for the start-up of :func:`warm_workers` (no overlapping pools)."""
-    while _WARMING:
-        _WARMING.pop().join()
-
-
 def run_tasks(fn: Callable, tasks: Iterable, *, n_jobs: int = 1, scheduler=None,
               progress: Callable[[int], None] | None = None) -> list:
     """Apply ``fn`` to every task; results in task order.
@@ -157,12 +135,12 @@ def run_tasks(fn: Callable, tasks: Iterable, *, n_jobs: int = 1, scheduler=None,
         Module-level function of one argument.
     tasks : iterable
     n_jobs : int
-        Local worker processes (1 = serial in this process; -1 = all cores).
+        Local helper processes (:func:`helper_pool`; 1 = serial in this process; -1 = all
+        cores).
     scheduler : str or distributed.Client, optional
         Dask scheduler address or client; overrides ``n_jobs``.
     progress : callable, optional
-        Called with the number of finished tasks after each one (serial and Dask paths) or once
-        at the end (joblib path).
+        Called with the number of finished tasks after each one.
     """
     tasks = list(tasks)
     if scheduler is not None:
@@ -195,9 +173,10 @@ def run_tasks(fn: Callable, tasks: Iterable, *, n_jobs: int = 1, scheduler=None,
             if progress:
                 progress(i + 1)
         return out
-    from joblib import Parallel, delayed
-    wait_for_workers()
-    out = Parallel(n_jobs=n_jobs)(delayed(fn)(t) for t in tasks)
-    if progress:
-        progress(len(tasks))
-    return out
+    from concurrent.futures import as_completed
+    pool = helper_pool((os.cpu_count() or 1) if n_jobs == -1 else n_jobs)
+    futures = [pool.submit(fn, t) for t in tasks]
+    for done, _ in enumerate(as_completed(futures), 1):
+        if progress:
+            progress(done)
+    return [f.result() for f in futures]

@@ -107,10 +107,10 @@ def execute(spec: RunSpec, *, fast: bool = True):
 
 
 def warm_worker(params: Params) -> None:
-    """Start-up work of a fresh worker process of a study
-    (:func:`~viscoarm.studies.parallel.warm_workers`): the study modules imported, the
-    compiled loop loaded by a 0.4 s run of ``params``'s arm with the mechanical feedforward
-    and one with a small learned one."""
+    """Start-up work of a fresh helper process of a study (a spawned one,
+    :func:`~viscoarm.studies.parallel.start_helpers`): the study modules imported, the compiled
+    loop loaded by a 0.4 s run of ``params``'s arm with the mechanical feedforward and one
+    with a small learned one."""
     import numpy as np
 
     from . import autotune, generalisation, operator, paper_tables, refinement  # noqa: F401
