@@ -39,16 +39,29 @@ def helper_start_method() -> str:
     return "fork" if sys.platform.startswith("linux") else "spawn"
 
 
+def _limit_native_threads(n_threads: int) -> None:
+    """Helper initializer: at most ``n_threads`` BLAS / OpenMP threads in this process (as
+    joblib does for its workers), so that helpers do not oversubscribe the cores."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:        # pragma: no cover - a dependency of scikit-learn
+        return
+    threadpool_limits(n_threads)
+
+
 def helper_pool(n: int):
     """The pool of ``n`` helper processes of :func:`share_tasks` (a ``concurrent.futures``
-    process pool started by :func:`helper_start_method`), created once per size and kept;
-    shut down at exit. Processes start at the first task submitted to the pool."""
+    process pool started by :func:`helper_start_method`, native thread pools limited to the
+    cores per helper), created once per size and kept; shut down at exit. Processes start at
+    the first task submitted to the pool."""
     n = int(n)
     if n not in _POOLS:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
         ctx = multiprocessing.get_context(helper_start_method())
-        _POOLS[n] = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+        _POOLS[n] = ProcessPoolExecutor(
+            max_workers=n, mp_context=ctx, initializer=_limit_native_threads,
+            initargs=(max(1, (os.cpu_count() or 1) // n),))
     return _POOLS[n]
 
 
