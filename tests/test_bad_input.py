@@ -106,6 +106,8 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.analysis.summary", "analyze"),
              ("viscoarm.loop.animation", "animate_runs"),
              ("viscoarm.identification.identify", "fit_voltage_model"),
+             ("viscoarm.studies.parallel", "start_helpers"),
+             ("viscoarm.studies.parallel", "helper_pool"),
              ("joblib", "Parallel")]          # worker processes: never spawned for bad input
 
 

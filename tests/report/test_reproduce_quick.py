@@ -196,7 +196,7 @@ def test_interrupted_stage_leaves_no_entry_and_is_redone(study_copy, monkeypatch
 
     stages = tuple(dataclasses.replace(s, compute=killed) if s.id == "refinement" else s
                    for s in S.STAGES)
-    monkeypatch.setattr(sys.modules["viscoarm.report.reproduce"], "STAGES", stages)
+    monkeypatch.setattr(S, "STAGES", stages)
     (out / "results.json").unlink()
     (out / "report.html").unlink()
     with pytest.raises(KeyboardInterrupt):
@@ -221,7 +221,7 @@ def test_failing_stage_is_reported_and_dependants_skipped(study_copy, monkeypatc
 
     stages = tuple(dataclasses.replace(s, compute=broken) if s.id == "c_sweep" else s
                    for s in S.STAGES)
-    monkeypatch.setattr(sys.modules["viscoarm.report.reproduce"], "STAGES", stages)
+    monkeypatch.setattr(S, "STAGES", stages)
     code = main(["reproduce", "--quick", "--out", str(out)])
     assert code == 1
     res = json.loads((out / "results.json").read_text())
@@ -285,3 +285,24 @@ def test_best_tracking_command_runs_as_printed_from_another_folder(quick_study, 
     assert done.returncode == 0, done.stderr
     np.testing.assert_allclose(json.loads(done.stdout)["rmse"], b["rmse"], rtol=1e-9)
     assert b["rmse_test"][0] == b["rmse"]
+def test_a_failed_file_write_fails_its_stage_and_skips_the_dependants(study_copy, monkeypatch):
+    """Runs and figures are written on the writer thread; a write that fails there fails the
+    stage (no entry committed), exactly as an error in its computation would."""
+    from viscoarm.loop.run import Run
+    out, _ = study_copy
+    for p in (out / "cache").glob("c_sweep-*/entry.json"):
+        p.unlink()
+    real = Run.save
+
+    def broken(self, path):
+        if "svr_C" in str(path):
+            raise OSError(28, "No space left on device")
+        return real(self, path)
+    monkeypatch.setattr(Run, "save", broken)
+    res = reproduce(out, quick=True)
+    st = {s["id"]: s for s in res["stages"]}
+    assert st["c_sweep"]["status"] == "failed" and "No space left" in st["c_sweep"]["error"]
+    assert not list((out / "cache").glob("c_sweep-*/entry.json"))
+    for dep in ("feedforward", "hand_path", "autotune", "refinement"):
+        assert st[dep]["status"] == "skipped"
+    assert res["complete"] is False and validate(res) == []

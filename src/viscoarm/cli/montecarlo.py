@@ -28,7 +28,7 @@ from .main import cli
 @click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
               help="Study seed (run i draws from SeedSequence(seed, spawn_key=(i,))).")
 @click.option("--workers", type=click.IntRange(1, None), default=1, show_default=True,
-              help="Local worker processes (joblib).")
+              help="Processes running the study: this one and WORKERS - 1 more (local).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Dask scheduler address (tcp://host:8786): run the chunks on that cluster.")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
@@ -45,7 +45,7 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ..errors import ParameterError
-    from ..studies.montecarlo import load_config, parse_controller, run_study
+    from ..studies.montecarlo.config import load_config, parse_controller
 
     if out_path is not None and not out_path.endswith((".json", ".csv")):
         raise ParameterError(f"--out: expected a .json or .csv file name, got {out_path!r}")
@@ -60,12 +60,23 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
         raise ParameterError(f"--model: expected an SVR model file for controller {controller!r}, "
                              "got none")
     config = load_config(config_path)
+    if scheduler is None and workers > 1 and spec["feedforward"] != "svr":
+        # every input checked (the simulated arm of the configuration too): start the helper
+        # processes now, so that their imports overlap with this process's
+        from ..dynamics.validation import check_arm
+        from ..params import load_params
+        from ..studies.parallel import start_helpers
+        p = load_params(config.preset)
+        check_arm(p if config.n_modes is None else p.replace(**{"arm.n_modes": config.n_modes}))
+        start_helpers(workers - 1, "viscoarm.studies.montecarlo.study")
+    from ..studies.montecarlo.study import run_study
+
     err = Console(stderr=True)
     with Progress(TextColumn("montecarlo"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=err, transient=True,
                   disable=not err.is_terminal) as bar:
         task = bar.add_task("runs", total=n)
-        result = run_study(n, controller, config=config, seed=seed, workers=workers,
+        result = run_study(n, controller, config=config_path, seed=seed, workers=workers,
                            scheduler=scheduler, model=model_path, chunk_size=chunk_size,
                            progress=lambda done, total: bar.update(task, completed=done))
     summary = result.summary()

@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import freqz, lfilter
 
 from ..dynamics.nominal import nominal_model
 from ..dynamics.rigid import forward_dynamics
@@ -90,6 +89,7 @@ def simulate_rigid_zoh(params: Params, tau, q0, *, mismatch: float = 1.0, n_sub:
 
 def _apply_batch(op, x) -> np.ndarray:
     """Apply an LTIOperator along axis -2 of x (..., n, 2)."""
+    from scipy.signal import lfilter
     return np.stack([lfilter(op.b[j], op.a[j], x[..., j], axis=-1) for j in range(2)], -1)
 
 
@@ -110,6 +110,7 @@ def linear_hinf(params: Params, k: float, *, mismatch: float = 1.3, fc_diff=FC_D
     # k S N_true - k F Delta, the shared integrator cancelled exactly, then M^-1
     Q = (_cancel_integrator(cf, Ntrue) + cf.SP.scaled(-k)) @ cf.M.inverse()
     w = np.linspace(1e-4, np.pi, n_freq)
+    from scipy.signal import freqz
     g = [np.abs(freqz(Q.b[j], Q.a[j], worN=w)[1]).max() for j in range(2)]
     return float(max(g))
 
@@ -133,7 +134,7 @@ def _cancel_integrator(cf: CoprimeFactorisation, Ntrue):
 def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant: str = "rigid",
                        fc_diff=FC_DIFF, order: int = 2, horizon: float = 2.0,
                        amplitude=None, n_random: int = 8, n_freq: int = 12, q0=None,
-                       n_sub: int = 4, seed: int = 0) -> dict:
+                       n_sub: int = 4, seed: int = 0, compiled: bool = True) -> dict:
     """Estimate ``||[A(N + dN) - A N] M^-1||_Lip`` for one k (see the module docstring).
 
     Parameters
@@ -164,6 +165,10 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
         RK4 steps per sample for the rigid plant.
     seed : int
         Seed of the random signals.
+    compiled : bool
+        Integrate the rigid plant with the compiled kernel
+        (:func:`~.zoh_kernel.simulate_rigid_zoh_compiled`, equal to the numpy reference
+        :func:`simulate_rigid_zoh` to 1e-12, tested) or with the reference itself.
 
     Returns
     -------
@@ -188,12 +193,17 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
 
     def smooth_noise(count, fmax):
         x = rng.standard_normal((count, n, 2))
+        from scipy.signal import lfilter
         b, a = _butter_lp(fmax, dt)
         x = lfilter(b, a, x, axis=1)
         return x / np.maximum(np.abs(x).max(1, keepdims=True), 1e-300)
 
     Minv = cf.M.inverse()
     Ntrue = nominal_plant_operator(nm.scaled(mismatch), dt)
+    if compiled and plant == "rigid":
+        from .zoh_kernel import simulate_rigid_zoh_compiled as rigid_zoh
+    else:
+        rigid_zoh = simulate_rigid_zoh
 
     def ratios_of(deltas):
         deltas = np.asarray(deltas)
@@ -203,7 +213,7 @@ def lipschitz_estimate(params: Params, k: float, *, mismatch: float = 1.3, plant
         with np.errstate(all="ignore"):
             om = _apply_batch(Minv, np.concatenate([w1, w2]))
             if plant == "rigid":
-                y = simulate_rigid_zoh(params, om, q0, mismatch=mismatch, n_sub=n_sub) - q0
+                y = rigid_zoh(params, om, q0, mismatch=mismatch, n_sub=n_sub) - q0
             else:
                 y = _apply_batch(Ntrue, om)
             out = _apply_batch(cf.A, y) - _apply_batch(cf.A, _apply_batch(cf.N_hat, om))

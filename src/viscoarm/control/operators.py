@@ -90,11 +90,11 @@ elbow (m22_hat = 5.4e-4 kg m^2, 1.5e-3 rad per count, 2.34e-3 N m/V) is the nois
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter
 
 from ..dynamics.nominal import NominalModel, nominal_model, zoh_phi
 from ..errors import ParameterError, expect
@@ -257,6 +257,7 @@ def diff_filter(dt: float, fc: float | None, order: int = 2) -> LTIOperator:
     fny = 0.5 / dt
     expect(0 < fc < fny, "fc_diff", f"a cut-off in (0, {fny}) Hz or None", fc, ParameterError)
     expect(int(order) == order and order >= 1, "order", "an integer >= 1", order, ParameterError)
+    from scipy.signal import butter
     b, a = butter(int(order), fc, fs=1.0 / dt)
     return LTIOperator([b, b], [a, a], "F")
 
@@ -332,25 +333,17 @@ class CoprimeFactorisation:
     @staticmethod
     def critical_k(nominal: NominalModel, dt: float, fc_diff=FC_DIFF, order: int = 2,
                    tol: float = 1e-6) -> float:
-        """Largest k in [0, 1) with M unimodular (bisection on the root radius; ~50 ms, kept
-        by value of its arguments: every run's description asks for it)."""
-        key = (tuple(np.asarray(nominal.m_hat, float).tolist()),
-               tuple(np.asarray(nominal.B, float).tolist()), float(dt),
-               None if fc_diff is None else float(fc_diff), int(order), float(tol))
-        hit = _CRITICAL_K.get(key)
-        if hit is None:
-            if len(_CRITICAL_K) >= 64:
-                _CRITICAL_K.clear()
-            hit = _CRITICAL_K[key] = _critical_k(nominal, *key[2:])
-        return hit
+        """Largest k in [0, 1) with M unimodular (bisection on the root radius); a pure
+        function of its arguments' values, so remembered per process (a bisection builds
+        about twenty factorisations)."""
+        return _critical_k(tuple(float(x) for x in nominal.m_hat),
+                           tuple(float(x) for x in nominal.B), float(dt),
+                           None if fc_diff is None else float(fc_diff), int(order), float(tol))
 
 
-#: :meth:`CoprimeFactorisation.critical_k` by the values of its arguments
-_CRITICAL_K: dict = {}
-
-
-def _critical_k(nominal, dt, fc_diff, order, tol) -> float:
-    """The bisection of :meth:`CoprimeFactorisation.critical_k`."""
+@functools.lru_cache(maxsize=64)
+def _critical_k(m_hat: tuple, B: tuple, dt: float, fc_diff, order: int, tol: float) -> float:
+    nominal = NominalModel(m_hat=np.array(m_hat), B=np.array(B))
 
     def ok(k):
         return CoprimeFactorisation(nominal, dt, k, fc_diff, order).unimodular()

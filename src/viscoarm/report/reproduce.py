@@ -11,7 +11,8 @@ stored. Then publishes the outputs::
     DIR/runs/<stage>/*.csv    one CSV (+ JSON metadata) per closed-loop run
     DIR/datasets/*.csv        training datasets (+ JSON sidecars)
     DIR/models/*.npz          SVR model files (viscoarm.learning.save_model format)
-    DIR/cache/                the stage cache (safe to delete: everything is recomputed)
+    DIR/cache/                the stage cache (safe to delete: everything is recomputed) and
+                              the study memo of the warm path (:mod:`viscoarm.report.warm`)
     DIR/.viscoarm-manifest.json  every file the study published, with its SHA-256
     DIR/.viscoarm.lock        held while a study writes the folder
 
@@ -40,17 +41,18 @@ warning naming the entry and the reason.
 from __future__ import annotations
 
 import json
+import os
 import time
 import traceback
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ..errors import OutputError, ParameterError, ViscoarmError
 from ..fileio import atomic_write_text, folder_lock
 from .cache import StageCache, safe_artefact_path
-from .config import StudyConfig, make_config, stage_key
+from .config import StudyConfig, check_options, make_config, stage_key
 from .publication import REPORT, RESULTS, SCHEMA_FILE, publish_study
-from .stages import STAGES, StageContext
 
 
 
@@ -141,6 +143,8 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
     only : sequence of str, optional
         Run these stages and the stages they need, no others.
     """
+    from .stages import STAGES, StageContext
+
     reporter = reporter or NullReporter()
     cache = StageCache(out / "cache")
     traj = cfg.target_trajectory()
@@ -158,61 +162,112 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
                 wanted.add(sid)
                 todo += list(by_id[sid].needs)
     entries, records, keys = {}, {}, {}
-    for stage in STAGES:
-        if wanted is not None and stage.id not in wanted:
-            continue
-        t0 = time.perf_counter()
-        rec = {"id": stage.id, "number": stage.number, "title": stage.title, "status": None,
-               "wall_s": 0.0, "compute_s": None, "key": "", "error": None}
-        missing = _needs_failed(stage, records)
-        if missing is not None:
-            rec.update(status="skipped", error=f"needs stage {missing!r}, which did not finish")
-            records[stage.id] = rec
-            reporter.stage_start(stage, 1)
-            reporter.stage_end(stage, rec)
-            continue
-        upstream = {n: keys[n] for n in stage.needs}
-        key = stage_key(stage.id, stage.settings(cfg), upstream)
-        keys[stage.id] = key
-        rec["key"] = key
-        entry, why = cache.load(stage.id, key)
-        if entry is not None:
-            problem = entry_problem(cfg, traj, entry)
-            if problem is not None:
-                entry, why = None, problem
-        if entry is None and why != "not cached":
-            _warn(reporter, f"cache entry {cache.folder(stage.id, key).name}: {why}; computing "
-                            f"the stage again")
-        if entry is not None:
-            reporter.stage_start(stage, 1)
-            reporter.stage_progress(stage, 1)
-            rec.update(status="cached", compute_s=entry.compute_s)
-        else:
-            total = stage.units(cfg)
-            reporter.stage_start(stage, total)
-            folder = cache.begin(stage.id, key)
-            ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
-                               inputs={n: entries[n] for n in stage.needs},
-                               progress=lambda done, _s=stage: reporter.stage_progress(_s, done))
-            try:
-                data = stage.compute(ctx)
-                data = {**data, "runs": ctx.runs, "figures": ctx.figures,
-                        "datasets": ctx.datasets, "models": ctx.models}
-                entry = cache.commit(stage.id, key, _finite(data), time.perf_counter() - t0)
-                rec.update(status="computed", compute_s=entry.compute_s)
-            except (KeyboardInterrupt, OutputError):    # an output cannot be written: stop
-                raise
-            except Exception as exc:      # recorded, reported, the study goes on
-                msg = " ".join(str(exc).split()) or exc.__class__.__name__
-                rec.update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
-                rec["traceback"] = traceback.format_exc(limit=6)
-                entry = None
-        if entry is not None:
-            entries[stage.id] = entry
-        rec["wall_s"] = time.perf_counter() - t0
-        records[stage.id] = rec
-        reporter.stage_end(stage, rec)
+    if cfg.n_jobs != 1 and cfg.scheduler is None:
+        # forked helpers are made now, before the writer thread exists (spawned ones start
+        # at the first stage that computes, see _run_stage)
+        from ..studies.parallel import fork_helpers
+        fork_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1))
+    # files (runs, figures) are written on one thread of their own, in order, then the stage's
+    # entry is committed there: the next stage starts meanwhile; a stage that needs another
+    # waits for that one's commit
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer")
+    pending = {}
+
+    def settle(sid):
+        fut = pending.pop(sid, None)
+        if fut is None:
+            return
+        try:
+            entries[sid] = fut.result()
+        except OutputError:               # an output cannot be written: the study stops
+            raise
+        except Exception as exc:          # a write or the commit failed: the stage did
+            msg = " ".join(str(exc).split()) or exc.__class__.__name__
+            records[sid].update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
+            records[sid]["traceback"] = "".join(traceback.format_exception(exc, limit=6))
+
+    try:
+        for stage in STAGES:
+            if wanted is not None and stage.id not in wanted:
+                continue
+            for n in stage.needs:
+                settle(n)
+            _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer,
+                       pending, StageContext)
+        for sid in list(pending):
+            settle(sid)
+    finally:
+        writer.shutdown(wait=True, cancel_futures=True)
+    entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
     return entries, list(records.values())
+
+
+def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer, pending,
+               StageContext) -> None:
+    """Load one stage from the cache, or compute it and hand its commit to ``writer``."""
+    t0 = time.perf_counter()
+    rec = {"id": stage.id, "number": stage.number, "title": stage.title, "status": None,
+           "wall_s": 0.0, "compute_s": None, "key": "", "error": None}
+    missing = _needs_failed(stage, records)
+    if missing is not None:
+        rec.update(status="skipped", error=f"needs stage {missing!r}, which did not finish")
+        records[stage.id] = rec
+        reporter.stage_start(stage, 1)
+        reporter.stage_end(stage, rec)
+        return
+    upstream = {n: keys[n] for n in stage.needs}
+    key = stage_key(stage.id, stage.settings(cfg), upstream)
+    keys[stage.id] = key
+    rec["key"] = key
+    entry, why = cache.load(stage.id, key)
+    if entry is not None:
+        problem = entry_problem(cfg, traj, entry)
+        if problem is not None:
+            entry, why = None, problem
+    if entry is None and why != "not cached":
+        _warn(reporter, f"cache entry {cache.folder(stage.id, key).name}: {why}; computing "
+                        f"the stage again")
+    if entry is None and cfg.n_jobs != 1 and cfg.scheduler is None:
+        # the first stage to compute: where helpers are fresh interpreters, start them now,
+        # so that their start-up overlaps with this process's work (forked helpers need none)
+        from ..studies.parallel import start_helpers
+        start_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1),
+                      "viscoarm.studies.spec:warm_worker", cfg.params)
+    if entry is not None:
+        reporter.stage_start(stage, 1)
+        reporter.stage_progress(stage, 1)
+        rec.update(status="cached", compute_s=entry.compute_s)
+        entries[stage.id] = entry
+    else:
+        total = stage.units(cfg)
+        reporter.stage_start(stage, total)
+        folder = cache.begin(stage.id, key)
+        ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
+                           inputs={n: entries[n] for n in stage.needs},
+                           progress=lambda done, _s=stage: reporter.stage_progress(_s, done),
+                           writer=writer)
+        try:
+            data = stage.compute(ctx)
+            data = _finite({**data, "runs": ctx.runs, "figures": ctx.figures,
+                            "datasets": ctx.datasets, "models": ctx.models})
+            compute_s = time.perf_counter() - t0
+            writes = list(ctx.pending)
+
+            def commit(sid=stage.id, data=data, compute_s=compute_s):
+                for f in writes:           # done already (one thread, in order); a failed
+                    f.result()             # write fails the stage here
+                return cache.commit(sid, key, data, compute_s)
+            pending[stage.id] = writer.submit(commit)
+            rec.update(status="computed", compute_s=compute_s)
+        except (KeyboardInterrupt, OutputError):    # an output cannot be written: stop
+            raise
+        except Exception as exc:      # recorded, reported, the study goes on
+            msg = " ".join(str(exc).split()) or exc.__class__.__name__
+            rec.update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
+            rec["traceback"] = traceback.format_exc(limit=6)
+    rec["wall_s"] = time.perf_counter() - t0
+    records[stage.id] = rec
+    reporter.stage_end(stage, rec)
 
 
 def _finite(obj):
@@ -316,41 +371,70 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     >>> [r["C"] for r in res["table3"]]                      # the quick C-sweep
     [100.0, 1.0, 0.1, 0.01]
     """
-    from .html import render
-    from .results import build_results
-    from .schema import SCHEMA, validate
+    from . import warm
 
     t_start = time.perf_counter()
     out = check_out_dir(out)
+    inputs = {"preset": preset, "seed": seed, "quick": quick,
+              "viscoelasticity": viscoelasticity, "trajectory": trajectory,
+              "integrator": integrator}
+    reporter = reporter or NullReporter()
+    if only is None and scheduler is None:      # every stage cached: the warm path
+        jobs = check_options(seed=seed, quick=quick, n_jobs=n_jobs, scheduler=None,
+                             integrator=integrator)
+        memo_key = warm.memo_key(**inputs)
+        memo = warm.read_memo(out / "cache", memo_key)
+        if memo:
+            with folder_lock(out, "--out"):  # a second study into this folder stops here
+                found = warm.warm_stages(StageCache(out / "cache"), memo, reporter)
+                if found:
+                    entries, records = found
+                    results = warm.warm_results(memo, records, n_jobs=jobs, scheduler=None)
+                    _publish_outputs(out, entries, results, records, t_start, reporter)
+                    return results
     cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler,
                       viscoelasticity=viscoelasticity, trajectory=trajectory,
                       integrator=integrator)
     if cfg.scheduler is not None:
         check_scheduler(cfg.scheduler)
-    reporter = reporter or NullReporter()
     with folder_lock(out, "--out"):          # a second study into this folder stops here
         entries, records = run_stages(cfg, out, reporter=reporter, only=only)
+        from .results import build_results
         traj = cfg.target_trajectory()
         public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
         results = build_results(cfg, traj, entries, public_records,
                                 time.perf_counter() - t_start, out=out)
-        errors = validate(results, SCHEMA)
-        if errors:      # our own bug: never write a results.json that breaks its schema
-            raise ViscoarmError("results.json: expected a document valid against its schema, "
-                                f"got {len(errors)} error(s), first: {errors[0]}")
-        for r in records:                        # tracebacks of failed stages, for debugging
-            if "traceback" in r:
-                atomic_write_text(out / "cache" / "errors" / f"{r['id']}.txt", r["traceback"],
-                                  what="--out")
-
-        def documents() -> dict:
-            results["wall_time_s"] = results["timings"]["total_wall_s"] = \
-                time.perf_counter() - t_start
-            return {SCHEMA_FILE: _json_bytes(SCHEMA), REPORT: render(results, out).encode(),
-                    RESULTS: _json_bytes(results)}
-
-        publish_study(out, entries, documents, lambda msg: _warn(reporter, msg))
+        _publish_outputs(out, entries, results, records, t_start, reporter)
+        if only is None and results["complete"]:
+            warm.write_memo(out / "cache", warm.memo_key(**inputs), public_records, results)
     return results
+
+
+def _publish_outputs(out: Path, entries: dict, results: dict, records: list, t_start: float,
+                     reporter) -> None:
+    """Validate ``results`` (our own bug if it breaks its schema: nothing is published), write
+    the failed stages' tracebacks, then publish the artefacts, ``report.html`` and, last,
+    ``results.json`` (:func:`viscoarm.report.publication.publish_study`); fills in the total
+    wall time."""
+    from .html import render
+    from .schema import SCHEMA, validate
+
+    errors = validate(results, SCHEMA)
+    if errors:      # our own bug: never write a results.json that breaks its schema
+        raise ViscoarmError("results.json: expected a document valid against its schema, "
+                            f"got {len(errors)} error(s), first: {errors[0]}")
+    for r in records:                        # tracebacks of failed stages, for debugging
+        if "traceback" in r:
+            atomic_write_text(out / "cache" / "errors" / f"{r['id']}.txt", r["traceback"],
+                              what="--out")
+
+    def documents() -> dict:
+        results["wall_time_s"] = results["timings"]["total_wall_s"] = \
+            time.perf_counter() - t_start
+        return {SCHEMA_FILE: _json_bytes(SCHEMA), REPORT: render(results, out).encode(),
+                RESULTS: _json_bytes(results)}
+
+    publish_study(out, entries, documents, lambda msg: _warn(reporter, msg))
 
 
 def _json_bytes(obj) -> bytes:

@@ -44,7 +44,18 @@ import numpy as np
 from ..loop.run import Run
 from .cache import CacheEntry
 from .config import StudyConfig
-from . import figures as F
+
+
+class _Figures:
+    """:mod:`viscoarm.report.figures`, imported (with matplotlib) on first use: the stage table
+    is read on every call, also when every stage comes from the cache and nothing is drawn."""
+
+    def __getattr__(self, name):
+        from . import figures
+        return getattr(figures, name)
+
+
+F = _Figures()
 
 
 # ------------------------------------------------------------------------------ context
@@ -69,6 +80,16 @@ class StageContext:
     figures: list = field(default_factory=list)
     datasets: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)
+    #: ``submit(fn) -> Future`` running file writes (runs, figures) off this thread, in order,
+    #: or None (written at once); :attr:`pending` holds the futures of this stage.
+    writer: object = None
+    pending: list = field(default_factory=list)
+
+    def _write(self, fn) -> None:
+        if self.writer is None:
+            fn()
+        else:
+            self.pending.append(self.writer.submit(fn))
 
     @property
     def params(self):
@@ -87,7 +108,8 @@ class StageContext:
         stem = slug(name)
         if stem in self.runs:
             raise RuntimeError(f"duplicate run name {stem!r} in one stage")
-        run.save(self.folder / "runs" / stem)
+        path = self.folder / "runs" / stem
+        self._write(lambda: run.save(path))
         r = run.rmse()
         self.runs[stem] = {"file": f"runs/{stem}", "label": str(run.meta.get("label", name)),
                            "rmse": [float(x) if np.isfinite(x) else None for x in r],
@@ -110,10 +132,18 @@ class StageContext:
         return stem
 
     def save_figure(self, fig_id: str, fig, *, paper_figure, title: str, caption: str) -> dict:
-        """Write ``figures/<fig_id>.png`` and record it (``paper_figure`` None if ours)."""
+        """Write ``figures/<fig_id>.png`` and record it (``paper_figure`` None if ours).
+
+        ``fig`` is a matplotlib Figure or a function of no argument that draws one; with a
+        :attr:`writer`, the function runs on the writer's thread (the only thread that then
+        touches matplotlib), after the writes submitted before it."""
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.png"}
-        F.save_png(fig, self.folder / rec["file"])
+        path = self.folder / rec["file"]
+        if callable(fig):
+            self._write(lambda: F.save_png(fig(), path))
+        else:
+            F.save_png(fig, path)
         self.figures.append(rec)
         return rec
 
@@ -126,8 +156,9 @@ class StageContext:
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.gif"}
         (self.folder / "figures").mkdir(parents=True, exist_ok=True)
-        animate_runs(runs, self.folder / rec["file"], params=self.params, title=heading,
-                     **options)
+        path = self.folder / rec["file"]
+        self._write(lambda: animate_runs(runs, path, params=self.params, title=heading,
+                                         **options))     # matplotlib: on the writer's thread
         self.figures.append(rec)
         return rec
 
@@ -198,13 +229,14 @@ def _viscoelasticity(ctx: StageContext) -> dict:
            "our stand-in for the paper's Figure 6, whose numbers are not in the text")
     ell = ellipses_along_path(ctx.traj.t, ctx.traj.q, ctx.traj.hand, sc.R, sc.D, ctx.params)
     ctx.progress(1)
-    ctx.save_figure("fig06_viscoelasticity", F.fig6_viscoelasticity(human, sc), paper_figure=6,
+    ctx.save_figure("fig06_viscoelasticity", lambda: F.fig6_viscoelasticity(human, sc),
+                    paper_figure=6,
                     title="Multi-joint arm stiffness and viscosity",
                     caption=f"Figure 6: joint stiffness R [N m/rad] and viscosity D [N m s/rad] "
                             f"of the human arm ({human.name}, {human.citation}) and the values "
                             f"scaled to the robot at the start posture, used by the feedback "
                             f"controller (log scale); {why}.")
-    ctx.save_figure("fig07_ellipses", F.fig7_ellipses(ctx.traj.q, sc.R, ctx.params),
+    ctx.save_figure("fig07_ellipses", lambda: F.fig7_ellipses(ctx.traj.q, sc.R, ctx.params),
                     paper_figure=7,
                     title="Multi-joint viscoelasticity along the path",
                     caption="Figure 7: hand stiffness ellipses K = J^-T R J^-1 [N/m] of the "
@@ -222,14 +254,14 @@ def _viscoelasticity(ctx: StageContext) -> dict:
 
 # 2 -------------------------------------------------------------------------------------
 def _training(ctx: StageContext) -> dict:
-    from ..studies.training import collect_training_data
+    from ..studies.training import collect_per_seed
     from ..learning.dataset import DEFAULT_FC
 
     rows = []
     first = None
-    for i, s in enumerate(ctx.cfg.noise_seeds):
-        ds, runs = collect_training_data(ctx.params, ctx.traj, seed=s, return_runs=True,
-                                         **_gains(ctx))
+    collected = collect_per_seed(ctx.params, ctx.traj, ctx.cfg.noise_seeds, n_jobs=ctx.n_jobs,
+                                 scheduler=ctx.scheduler, **_gains(ctx))
+    for i, (s, (ds, runs)) in enumerate(zip(ctx.cfg.noise_seeds, collected)):
         name = ctx.save_dataset(f"training_seed{s}", ds, seed=s)
         ctx.save_run(f"pd_training_seed{s}", runs[0], seed=s)
         first = ds if first is None else first
@@ -239,7 +271,7 @@ def _training(ctx: StageContext) -> dict:
                      "pd_rmse": _flist(runs[0].rmse())})
         ctx.progress(i + 1)
     s0 = ctx.cfg.noise_seeds[0]
-    ctx.save_figure("fig08_training", F.fig8_training(first, s0), paper_figure=8,
+    ctx.save_figure("fig08_training", lambda: F.fig8_training(first, s0), paper_figure=8,
                     title="Training data of link 1 and link 2",
                     caption=f"Figure 8: training data logged under PD control on the target "
                             f"trajectory (noise seed {s0}): voltage applied to each motor "
@@ -269,12 +301,13 @@ def _c_sweep(ctx: StageContext) -> dict:
     rows = [{"C": float(r["C"]), "rmse": _flist(r["rmse"]), "rmse_std": _flist(r["rmse_std"]),
              "rmse_seeds": [_flist(x) for x in r["rmse_seeds"]]} for r in res["rows"]]
     chosen = [float(c) for c in res["chosen_C"]]
-    ctx.save_figure("fig10_c_sweep", F.fig10_c_sweep(res["runs"]), paper_figure=10,
+    ctx.save_figure("fig10_c_sweep", lambda: F.fig10_c_sweep(res["runs"]), paper_figure=10,
                     title="The experimental results (C-sweep)",
                     caption="Figure 10: proposed control system with the SVR feedforward "
                             "trained at each C: angle of link 1 and link 2 [rad] against the "
                             "target, and tracking error [mrad] (first noise seed).")
-    ctx.save_figure("fig10b_table3", F.fig_table3(rows, paper.TABLE3, paper.TABLE3_READ, chosen),
+    ctx.save_figure("fig10b_table3",
+                    lambda: F.fig_table3(rows, paper.TABLE3, paper.TABLE3_READ, chosen),
                     paper_figure=None, title="Table 3 as a plot",
                     caption="Table 3 as a plot: RMSE [mrad] against C, ours (mean and std over "
                             "the noise seeds) and the paper's; the dotted line is our choice of "
@@ -312,18 +345,19 @@ def _feedforward(ctx: StageContext) -> dict:
             for r in res["rows"]]
     runs = res["runs"]
     ctx.save_figure("fig11_none_vs_mechanical",
-                    F.fig11_13(runs, ("none", "mechanical"), 11,
+                    lambda: F.fig11_13(runs, ("none", "mechanical"), 11,
                                "no feedforward vs mechanical-model feedforward"),
                     paper_figure=11, title="FF none vs mechanical model",
                     caption="Figure 11: comparison of no feedforward and the feedforward of the "
                             "mechanical (dynamic) model; angles [rad] and tracking errors [mrad].")
     ctx.save_figure("fig12_none_vs_svr",
-                    F.fig11_13(runs, ("none", "svr"), 12, "no feedforward vs SVR feedforward"),
+                    lambda: F.fig11_13(runs, ("none", "svr"), 12,
+                                       "no feedforward vs SVR feedforward"),
                     paper_figure=12, title="FF none vs SVR",
                     caption=f"Figure 12: comparison of no feedforward and the SVR feedforward "
                             f"(C = {C[0]:g} / {C[1]:g} for link 1 / link 2); angles [rad] and "
                             f"tracking errors [mrad].")
-    ctx.save_figure("fig13_all", F.fig11_13(runs, ("none", "mechanical", "svr"), 13,
+    ctx.save_figure("fig13_all", lambda: F.fig11_13(runs, ("none", "mechanical", "svr"), 13,
                                             "comparison of all control results"),
                     paper_figure=13, title="All control results",
                     caption="Figure 13: no feedforward, mechanical-model feedforward and SVR "
@@ -339,7 +373,7 @@ def _hand_path(ctx: StageContext) -> dict:
     rows = [{"feedforward": kind, **{k: _f(v) for k, v in hand_errors(r).items()}}
             for kind, r in runs.items()]
     ctx.progress(1)
-    ctx.save_figure("fig14_hand_path", F.fig14_hand(runs), paper_figure=14,
+    ctx.save_figure("fig14_hand_path", lambda: F.fig14_hand(runs), paper_figure=14,
                     title="Multi-joint arm movement trajectory",
                     caption="Figure 14: hand position [m], target and measured (encoder angles "
                             "through the forward kinematics) with the proposed control system "
@@ -357,12 +391,15 @@ def _operator_settings(cfg):
 
 
 def _operator_units(cfg):
+    from ..control.system import DEFAULT_K
     nk, nm = len(cfg.ks), len(cfg.mismatches)
-    return nk * nm + sum(1 for k in cfg.ks if k > 0) * nm + 4 * nm
+    # the ablation's mechanical-feedforward runs the k sweep made already are not repeated
+    reused = sum(1 for k in (0.0, DEFAULT_K) if k in cfg.ks) * nm
+    return nk * nm + sum(1 for k in cfg.ks if k > 0) * nm + 4 * nm - reused
 
 
 def _operator(ctx: StageContext) -> dict:
-    from ..studies.operator import UNSTABLE_RMSE, ablation, k_sweep
+    from ..studies.operator import UNSTABLE_RMSE, ablation, k_sweep, known_from_sweep
     from ..control.system import DEFAULT_K
 
     cfg, s0 = ctx.cfg, ctx.cfg.noise_seeds[0]
@@ -379,12 +416,13 @@ def _operator(ctx: StageContext) -> dict:
         ctx.save_run(f"k{k:g}_x{m:g}", run, k=float(k), mismatch=float(m))
     ab = ablation(ctx.params, ctx.traj, k=DEFAULT_K, mismatches=cfg.mismatches,
                   feedforwards=("none", "mechanical"), seeds=(s0,), n_jobs=ctx.n_jobs,
-                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done), **_gains(ctx))
+                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done),
+                  known_rmse=known_from_sweep(ks, "mechanical", s0), **_gains(ctx))
     ab_rows = [{"feedforward": r["feedforward"], "mismatch": float(r["mismatch"]),
                 "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
                 "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}
                for r in ab["rows"]]
-    ctx.save_figure("fig_operator_k_sweep", F.fig_k_sweep(rows, k_crit), paper_figure=None,
+    ctx.save_figure("fig_operator_k_sweep", lambda: F.fig_k_sweep(rows, k_crit), paper_figure=None,
                     title="Operator design: k sweep",
                     caption=f"Operator design (paper section 4.3, eq. 58-59), mechanical-model "
                             f"feedforward: tracking RMSE [mrad] against the design parameter k "
@@ -393,7 +431,7 @@ def _operator(ctx: StageContext) -> dict:
                             f"limit). Right: the numerical Lipschitz estimate of "
                             f"||[A(N + dN) - A N] M^-1|| (robust stability if < 1) and the "
                             f"critical k of the discrete Bezout loop.")
-    ctx.save_figure("fig_operator_ablation", F.fig_ablation(ab_rows), paper_figure=None,
+    ctx.save_figure("fig_operator_ablation", lambda: F.fig_ablation(ab_rows), paper_figure=None,
                     title="Operator design: ablation",
                     caption=f"The same controller with and without the operator loop "
                             f"(k = {DEFAULT_K:g}), nominal arm and with inertia mismatch: RMSE "
@@ -450,7 +488,8 @@ def _generalisation(ctx: StageContext) -> dict:
                 "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
                for s in summarise_generalisation(res)]
     tests = [str(t) for t in res.get("test_trajectories", [])]
-    ctx.save_figure("fig_generalisation", F.fig_generalisation(rows, tests), paper_figure=None,
+    ctx.save_figure("fig_generalisation", lambda: F.fig_generalisation(rows, tests),
+                    paper_figure=None,
                     title="Generalisation to unseen trajectories",
                     caption="Beyond the paper: RMSE [mrad] of each feedforward (rows) on each "
                             "test trajectory (columns); * marks the one trajectory a learner was "
@@ -492,7 +531,7 @@ def _heldout(ctx: StageContext, h: dict, members: dict) -> dict:
     names = list(members)
     summary = summarise_heldout(h, names)
     summary_raw = summarise_heldout(h, names, variant="raw")
-    ctx.save_figure("fig_heldout", FT.fig_heldout(summary, summary_raw), paper_figure=None,
+    ctx.save_figure("fig_heldout", lambda: FT.fig_heldout(summary, summary_raw), paper_figure=None,
                     title="Held-out benchmark",
                     caption=f"Beyond the paper: each learner on the {len(h['cases'])} held-out "
                             f"reaches and paths (viscoarm.studies.heldout; never used for "
@@ -511,7 +550,7 @@ def _heldout(ctx: StageContext, h: dict, members: dict) -> dict:
             ctx.save_run(f"heldout_gate_{key}", run, role=key, learner=ex["learner"],
                          trajectory=ex["trajectory"])
         base = "the mechanical model" if ex["base"] == "mechanical" else "no feedforward"
-        ctx.save_figure("fig_gate_example", FT.fig_gate_example(runs, gate, ex),
+        ctx.save_figure("fig_gate_example", lambda: FT.fig_gate_example(runs, gate, ex),
                         paper_figure=None, title="The out-of-distribution gate at work",
                         caption=f"Beyond the paper: {ex['learner']} on the held-out case "
                                 f"{ex['trajectory']} (noise seed {h['seeds'][0]}): without its "
@@ -551,7 +590,7 @@ def _autotune(ctx: StageContext) -> dict:
              "gamma": [str(g) for g in np.atleast_1d(r.get("gamma", ["paper", "paper"]))],
              "rmse_test": _flist(r["rmse_test"]), "cost_s": float(r["cost_s"])}
             for r in res["rows"]]
-    ctx.save_figure("fig_autotune", F.fig_autotune(rows), paper_figure=None,
+    ctx.save_figure("fig_autotune", lambda: F.fig_autotune(rows), paper_figure=None,
                     title="Automatic hyperparameter choice",
                     caption="Beyond the paper: test RMSE [mrad] (fresh noise seeds) of the SVR "
                             "feedforward with hyperparameters chosen by the C-sweep (the "
@@ -568,22 +607,27 @@ def _refinement_settings(cfg):
 
 def _refinement(ctx: StageContext) -> dict:
     from ..control.system import DEFAULT_K
-    from ..studies.refinement import refinement
+    from ..studies.refinement import refinement_arms
     p = _beyond_params(ctx.cfg)
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
-    res = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                     seed=ctx.cfg.beyond_seeds[0], C=C, progress=ctx.progress, **_gains(ctx))
+    dataset = None
+    if ctx.cfg.beyond_n_modes == ctx.cfg.n_modes:     # the training stage logged it already
+        dataset = load_datasets(ctx.inputs["training"])[0]
+    # the second arm, the same retraining without the operator loop: the loop's 1/(1 - k)
+    # gain acts on the learned part of the logged voltage, and this arm shows the learning
+    # without it
+    res, plain = refinement_arms(p, ctx.traj, [{}, {"k": None}], n_jobs=ctx.n_jobs,
+                                 scheduler=ctx.scheduler,
+                                 iterations=ctx.cfg.refinement_iterations,
+                                 seed=ctx.cfg.beyond_seeds[0], C=C, dataset=dataset,
+                                 **_gains(ctx))
     rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
     for it, run in res.get("runs", {}).items():
         ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
-    # the same retraining without the operator loop: the loop's 1/(1 - k) gain acts on the
-    # learned part of the logged voltage, and this arm shows the learning without it
-    plain = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                       seed=ctx.cfg.beyond_seeds[0], C=C, k=None,
-                       progress=ctx.sub_progress(len(rows)), **_gains(ctx))
+    ctx.progress(2 * len(rows))
     rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
                   for r in plain["rows"]]
-    ctx.save_figure("fig_refinement", F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
+    ctx.save_figure("fig_refinement", lambda: F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
                     paper_figure=None, title="Iterative refinement",
                     caption="Beyond the paper: RMSE [mrad] per iteration; iteration 0 is trained "
                             "on PD data (the paper), iteration i on the data logged in the "
@@ -635,8 +679,8 @@ def _best_tracking(ctx: StageContext) -> dict:
     run = _best_run(p, ctx, res, ffs)
     ctx.save_run("best_tracking", run, **{k: v for k, v in best.items() if k != "feedforward"},
                  feedforward=best["feedforward"])
-    ctx.save_figure("fig_best_tracking", FT.fig_best_tracking(run, res["floor"],
-                                                              res["search"]["step1"]),
+    ctx.save_figure("fig_best_tracking",
+                    lambda: FT.fig_best_tracking(run, res["floor"], res["search"]["step1"]),
                     paper_figure=None, title="Best tracking against the encoder floor",
                     caption=f"Beyond the paper: the best combination of the building blocks "
                             f"found by the search (viscoarm.studies.best_tracking) on the "
@@ -733,7 +777,7 @@ def _linear_analysis(ctx: StageContext) -> dict:
                      "critical_k_on_arm": res["critical_k"]["proposed_loop_on_arm"]})
         ctx.progress(i + 1)
     ve = analyses["viscoelastic"]
-    ctx.save_figure("fig_linear_bode", bode_figure(loops), paper_figure=None,
+    ctx.save_figure("fig_linear_bode", lambda: bode_figure(loops), paper_figure=None,
                     title="Linear analysis: Bode diagram",
                     caption=f"Beyond the paper: loop transfer of each joint (broken at its "
                             f"input, the other joint's loop closed) of the viscoelastic "
@@ -742,7 +786,7 @@ def _linear_analysis(ctx: StageContext) -> dict:
                             f"the sampling (zero-order hold, dt = {p.sample_time:g} s); "
                             f"magnitude [dB] and phase [deg] against frequency [Hz] up to the "
                             f"Nyquist frequency.")
-    ctx.save_figure("fig_linear_nyquist", nyquist_figure(loops), paper_figure=None,
+    ctx.save_figure("fig_linear_nyquist", lambda: nyquist_figure(loops), paper_figure=None,
                     title="Linear analysis: Nyquist curves",
                     caption="Beyond the paper: Nyquist curves of the same loop transfers "
                             "(solid: positive frequencies, dashed: their mirror) around the "
@@ -791,7 +835,7 @@ STAGES = (
     Stage("autotune", "7b", "Beyond the paper: automatic hyperparameter choice",
           ("training", "c_sweep"), _autotune_settings, _autotune,
           lambda c: 3 * len(c.beyond_seeds)),
-    Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("c_sweep",),
+    Stage("refinement", "7c", "Beyond the paper: iterative refinement", ("training", "c_sweep"),
           _refinement_settings, _refinement, lambda c: 2 * (c.refinement_iterations + 1)),
     Stage("best_tracking", "7d", "Beyond the paper: best tracking against the encoder floor",
           ("generalisation",), _best_tracking_settings, _best_tracking, _best_tracking_units),

@@ -67,14 +67,17 @@ DEFAULT_LEARNER = "residual/mechanical/excitation"
 
 
 def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes=None, R=None,
-                   D=None, learners=LEARNERS, gate: str = DEFAULT_GATE) -> tuple[dict, dict]:
+                   D=None, learners=LEARNERS, gate: str = DEFAULT_GATE, n_jobs: int = 1,
+                   scheduler=None) -> tuple[dict, dict]:
     """Log the PD training runs and fit every learner of ``learners`` once.
 
     Training data (``seed`` and ``seed + 100`` for the sensor noise): the target (the default
     reach) and the excitation set (its runs through the fused loop with
     :func:`~viscoarm.studies.excitation.excitation_integrator`), each processed causally
     (voltage learners) and with zero-phase derivatives (residual learners; the excitation set
-    thinned to every :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row).
+    thinned to every :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row). The PD runs of
+    a set and the fits go out as parallel tasks (``n_jobs``, ``scheduler``:
+    :func:`~.parallel.run_tasks`; the result does not depend on them).
 
     Returns
     -------
@@ -94,7 +97,8 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
             fast = training == "excitation"        # many short runs: the fused loop
             runs[training] = collect_training_data(
                 params, trajs, seed=s, return_runs=True, engine="auto" if fast else "reference",
-                integrator=excitation_integrator(params, n_modes) if fast else None, **kw)[1]
+                integrator=excitation_integrator(params, n_modes) if fast else None,
+                n_jobs=n_jobs, scheduler=scheduler, **kw)[1]
         key = (training, residual)
         if key not in data:
             keep = KEEP_EVERY if training == "excitation" else 1
@@ -105,13 +109,20 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
             data[key] = parts[0] if len(parts) == 1 else concat(parts)
         return data[key]
 
-    members, info = {}, {}
+    fits, info = [], {}
     for name, feats, training, gamma, resid in learners:     # fit once, test everywhere
-        members[name] = train_feedforward(dataset(training, resid), C=C, features=feats,
-                                          gamma=gamma, epsilon=DEFAULT_EPSILON, gate=gate,
-                                          residual_params=params if resid else None)
+        fits.append((dataset(training, resid),
+                     {"C": C, "features": feats, "gamma": gamma, "epsilon": DEFAULT_EPSILON,
+                      "gate": gate, "residual_params": params if resid else None}))
         info[name] = (feats, training, gamma, resid)
-    return members, info
+    learned = run_tasks(_fit_task, fits, n_jobs=n_jobs, scheduler=scheduler)
+    return dict(zip([lrn[0] for lrn in learners], learned)), info
+
+
+def _fit_task(task):
+    """Worker: :func:`~viscoarm.learning.train.train_feedforward` on one dataset."""
+    ds, hp = task
+    return train_feedforward(ds, **hp)
 
 
 def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = False,
@@ -131,7 +142,7 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
     target = default_trajectory(params)
     tests = test_trajectories(params, quick=quick)
     learned, info = train_learners(params, seed=seed, C=C, quick=quick, n_modes=n_modes, R=R,
-                                   D=D)
+                                   D=D, n_jobs=n_jobs, scheduler=scheduler)
     members = {"none": "none", "mechanical": "mechanical", **learned}
     info = {"none": ("-", "-", "-", False), "mechanical": ("-", "-", "-", False), **info}
     specs, keys = [], []

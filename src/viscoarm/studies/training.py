@@ -48,11 +48,27 @@ def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | N
                    volts=ds.volts[sel], meta=meta)
 
 
+def _pd_run_task(task):
+    """Worker: one logged PD run and its dataset (picklable, module level)."""
+    (params, traj, seed, fc_link2, feedforward, n_modes, R, D, engine, integrator,
+     derivatives, keep_every) = task
+    from ..control.system import make_controller
+
+    ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
+                           R=R, D=D)
+    run = simulate(params, ctrl, traj, engine=engine, seed=seed, n_modes=n_modes,
+                   integrator=integrator, label="PD (training)")
+    return dataset_from_run(run, fc_link2=fc_link2,
+                            meta={"params": params.name, "controller": "pd"},
+                            derivatives=derivatives, keep_every=keep_every), run
+
+
 def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | None = DEFAULT_FC,
                           feedforward="none", n_modes: int | None = None,
                           return_runs: bool = False, R=None, D=None,
                           derivatives: str = "causal", keep_every: int = 1,
-                          engine: str = "reference", integrator: str | None = None):
+                          n_jobs: int = 1, scheduler=None, engine: str = "auto",
+                          integrator: str | None = None):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -76,27 +92,61 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         State estimation of each run (:func:`dataset_from_run`).
     keep_every : int
         Row decimation of the zero-phase datasets.
-    engine : {"reference", "fused", "auto"}
-        :func:`viscoarm.simulate` engine of the runs (the same numbers to 1e-9; "reference"
-        keeps the paper study's datasets as they were computed, the fused loop is about 3x
-        cheaper for the many short runs of an excitation set).
+    n_jobs, scheduler
+        Where the runs go, one task per trajectory (:func:`~.parallel.run_tasks`; each run
+        has its own seed, so the dataset does not depend on it).
+    engine : {"auto", "fused", "reference"}
+        :func:`viscoarm.loop.engine.simulate`'s engine: ``"auto"`` runs the fused compiled
+        loop (it supports the PD baseline and the learned feedforwards), equal to the
+        reference engine to 1e-9 rad (tested); the dataset, built from the encoder-quantised
+        angles and the commanded voltages, is then the same to the bit in practice (tested on
+        the study's reach).
     integrator : {"rk4", "ros2"}, optional
         The simulated arm's integrator (default ``params.equipment.integrator``).
     """
-    from ..control.system import make_controller
-
-    if not isinstance(trajs, (list, tuple)):
-        trajs = [trajs]
-    datasets, runs = [], []
-    for i, traj in enumerate(trajs):
-        ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
-                               R=R, D=D)
-        run = simulate(params, ctrl, traj, engine=engine, seed=seed + i, n_modes=n_modes,
-                       integrator=integrator, label="PD (training)")
-        runs.append(run)
-        datasets.append(dataset_from_run(run, fc_link2=fc_link2,
-                                         meta={"params": params.name, "controller": "pd"},
-                                         derivatives=derivatives, keep_every=keep_every))
-    ds = datasets[0] if len(datasets) == 1 else concat(datasets)
+    ((ds, runs),) = collect_groups(params, [(trajs, seed)], fc_link2=fc_link2,
+                                   feedforward=feedforward, n_modes=n_modes, R=R, D=D,
+                                   derivatives=derivatives, keep_every=keep_every,
+                                   n_jobs=n_jobs, scheduler=scheduler, engine=engine,
+                                   integrator=integrator)
     return (ds, runs) if return_runs else ds
 
+
+def collect_groups(params, groups, *, fc_link2: float | None = DEFAULT_FC, feedforward="none",
+                   n_modes: int | None = None, R=None, D=None, derivatives: str = "causal",
+                   keep_every: int = 1, n_jobs: int = 1, scheduler=None, engine: str = "auto",
+                   integrator: str | None = None) -> list:
+    """Several :func:`collect_training_data` calls whose runs go out as one set of tasks.
+
+    ``groups`` is a list of ``(trajs, seed)``; returns ``[(Dataset, [Run]), ...]``, group by
+    group, each what ``collect_training_data(params, trajs, seed=seed, return_runs=True, ...)``
+    returns (the runs are independent: each has its own seed).
+    """
+    from .parallel import run_tasks
+
+    if derivatives not in DERIVATIVES:
+        raise ParameterError(f"derivatives: expected one of {', '.join(DERIVATIVES)}, got "
+                             f"{derivatives!r}")
+    if not (isinstance(keep_every, int) and not isinstance(keep_every, bool) and keep_every >= 1):
+        raise ParameterError(f"keep_every: expected an integer >= 1, got {keep_every!r}")
+    tasks, sizes = [], []
+    for trajs, seed in groups:
+        trajs = list(trajs) if isinstance(trajs, (list, tuple)) else [trajs]
+        tasks += [(params, traj, seed + i, fc_link2, feedforward, n_modes, R, D, engine,
+                   integrator, derivatives, keep_every) for i, traj in enumerate(trajs)]
+        sizes.append(len(trajs))
+    done = iter(run_tasks(_pd_run_task, tasks, n_jobs=n_jobs, scheduler=scheduler))
+    out = []
+    for n in sizes:
+        part = [next(done) for _ in range(n)]
+        datasets, runs = [d for d, _ in part], [r for _, r in part]
+        out.append((datasets[0] if n == 1 else concat(datasets), runs))
+    return out
+
+
+def collect_per_seed(params, traj, seeds, *, R=None, D=None, n_jobs: int = 1,
+                     scheduler=None) -> list:
+    """``[collect_training_data(params, traj, seed=s, return_runs=True, R=R, D=D) for s in
+    seeds]`` as one set of tasks: ``[(Dataset, [Run]), ...]``."""
+    return collect_groups(params, [(traj, s) for s in seeds], R=R, D=D, n_jobs=n_jobs,
+                          scheduler=scheduler)

@@ -13,38 +13,10 @@ from ...fileio import atomic_write_json, atomic_write_text, check_output_path
 from ...loop.fused import OUTCOMES, ControllerPack, fast_run_many, pack_controller
 from ...dynamics.validation import check_arm
 from ...params import Params, load_params
-from .config import FEEDBACKS, FEEDFORWARDS, PERCENTILES, MonteCarloConfig, load_config
+from .config import PERCENTILES, MonteCarloConfig, load_config, parse_controller  # noqa: F401
 from .sampling import sample_plant
 
 # ------------------------------------------------------------------------------- controllers
-def parse_controller(name: str) -> dict:
-    """``"viscoelastic+svr+operator"`` -> ``{"feedback", "feedforward", "operator"}``.
-
-    Syntax: ``FEEDBACK[+FEEDFORWARD][+operator]`` with FEEDBACK in ``pd``, ``viscoelastic``,
-    ``lqr`` (designed on the linear model, :func:`viscoarm.analysis.lqr_feedback`) and
-    FEEDFORWARD in ``mechanical``, ``svr``; ``full`` is ``viscoelastic+svr+operator``.
-    """
-    if not isinstance(name, str) or not name:
-        raise ParameterError(f"--controller: expected e.g. 'pd' or 'viscoelastic+mechanical', "
-                             f"got {name!r}")
-    if name == "full":
-        name = "viscoelastic+svr+operator"
-    tokens = name.split("+")
-    if tokens[0] not in FEEDBACKS:
-        raise ParameterError(f"--controller: expected it to start with {' or '.join(FEEDBACKS)}, "
-                             f"got {name!r}")
-    spec = {"feedback": tokens[0], "feedforward": "none", "operator": False}
-    for t in tokens[1:]:
-        if t in FEEDFORWARDS and spec["feedforward"] == "none":
-            spec["feedforward"] = t
-        elif t == "operator" and not spec["operator"]:
-            spec["operator"] = True
-        else:
-            raise ParameterError(f"--controller: expected FEEDBACK[+mechanical|+svr][+operator], "
-                                 f"got {name!r} (token {t!r})")
-    return spec
-
-
 def build_controller(name: str, params: Params, traj, config: MonteCarloConfig | None = None,
                      model=None):
     """The :class:`~viscoarm.control.system.ControlSystem` named ``name`` on the nominal
@@ -188,6 +160,12 @@ class MonteCarloResult:
         return path
 
 
+def _nominal(nominal, pack, traj, config):
+    """The run on the nominal plant (seed 0), the study's reference point."""
+    return fast_run_many([nominal], pack, traj, [0], n_modes=config.n_modes,
+                         integrator=config.integrator, divergence=config.divergence)
+
+
 @dataclass(frozen=True)
 class _Chunk:
     nominal: Params
@@ -212,9 +190,18 @@ def _run_chunk(chunk: _Chunk):
     return chunk.start, values, np.asarray(seeds, np.int64), res
 
 
+def start_study_helpers(workers: int) -> None:
+    """Start the ``workers - 1`` helper processes of a local study of ``workers`` now (the
+    command line, before its own imports): each imports this module (the compiled loop's
+    modules with it) while this process prepares; the compiled code itself loads with the
+    first chunk, in parallel with this process's own. The same call again is a no-op."""
+    from ..parallel import start_helpers
+    start_helpers(int(workers) - 1, __name__)
+
+
 def _chunks(n: int, workers: int, chunk_size: int | None) -> list[tuple[int, int]]:
     if chunk_size is None:
-        chunk_size = max(1, min(250, math.ceil(n / max(1, 4 * workers))))
+        chunk_size = max(1, min(250, math.ceil(n / max(1, 8 * workers))))
     return [(s, min(n, s + chunk_size)) for s in range(0, n, chunk_size)]
 
 
@@ -235,13 +222,15 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     seed : int
         Study seed (>= 0).
     workers : int
-        Local worker processes (joblib) when no scheduler is given; 1 = in this process.
+        Processes running the chunks when no scheduler is given: this one and
+        ``workers - 1`` helper processes (:func:`viscoarm.studies.parallel.share_tasks`);
+        1 = this process alone.
     scheduler : str or distributed.Client, optional
         Dask scheduler address (``tcp://host:8786``) or client: chunks go to that cluster.
     model : path or SVRFeedforward, optional
         SVR model for ``+svr`` controllers.
     chunk_size : int, optional
-        Runs per task (default: about four tasks per worker, at most 250).
+        Runs per task (default: about eight tasks per worker, at most 250).
     progress : callable, optional
         ``progress(done_runs, n)`` after each finished chunk.
     traj : Trajectory, optional
@@ -257,7 +246,22 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
         raise ParameterError(f"chunk_size: expected an integer >= 1, got {chunk_size!r}")
     if not isinstance(config, MonteCarloConfig):
         config = load_config(config)
-    nominal = check_arm(load_params(config.preset))
+    spec = parse_controller(controller)
+    nominal = load_params(config.preset)
+    # the models of the arm that is simulated (no modes: no modal analysis to check)
+    check_arm(nominal if config.n_modes is None
+              else nominal.replace(**{"arm.n_modes": config.n_modes}))
+    if spec["feedforward"] == "svr":                  # checked before any worker starts
+        if model is None:
+            raise ParameterError(f"--model: expected an SVR model file for controller "
+                                 f"{controller!r}, got none")
+        if isinstance(model, (str, Path)):
+            from ...learning.modelfile import load_model
+            model = load_model(model)
+    if scheduler is None and workers > 1:
+        # helper processes import and load the compiled loop while this process builds the
+        # controller (a no-op if the command line started them already)
+        start_study_helpers(int(workers))
     if traj is None:
         from ...trajectories import default_trajectory
         traj = default_trajectory(nominal)
@@ -288,20 +292,18 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
             tick(t.stop - t.start)
         backend = "serial"
     else:
-        from joblib import Parallel, delayed
-        results = []
-        for r in Parallel(n_jobs=int(workers), return_as="generator")(
-                delayed(_run_chunk)(t) for t in tasks):
-            results.append(r)
-            tick(len(r[2]))
-        backend = f"joblib ({workers} workers)"
+        from ..parallel import share_tasks
+        nom = _nominal(nominal, pack, traj, config)   # loads the compiled loop here first
+        results = share_tasks(_run_chunk, tasks, int(workers) - 1,
+                              on_result=lambda r: tick(len(r[2])))
+        backend = f"local ({workers} processes: this one and {int(workers) - 1} more)"
     results.sort(key=lambda r: r[0])
     wall = time.perf_counter() - t0
     values = np.concatenate([r[1] for r in results])
     seeds = np.concatenate([r[2] for r in results])
     cat = lambda name: np.concatenate([getattr(r[3], name) for r in results])  # noqa: E731
-    nom = fast_run_many([nominal], pack, traj, [0], n_modes=config.n_modes,
-                        integrator=config.integrator, divergence=config.divergence)
+    if scheduler is not None or workers == 1:
+        nom = _nominal(nominal, pack, traj, config)
     return MonteCarloResult(n=int(n), controller=controller, seed=int(seed), config=config,
                             columns=config.columns(), values=values, noise_seeds=seeds,
                             rmse=cat("rmse"), outcome=cat("outcome"), max_error=cat("max_error"),
