@@ -18,12 +18,15 @@ def _static(res: dict) -> dict:
     """results.json without what changes from call to call."""
     out = {k: v for k, v in res.items() if k not in VOLATILE}
     out["study"] = dict(res["study"])
+    bt = (res.get("beyond") or {}).get("best_tracking")
+    if bt:       # its command names the model files by this folder's absolute path
+        out["beyond"] = {**res["beyond"], "best_tracking": {**bt, "command": None}}
     return out
 
 
 def _key(**kw):
     base = dict(preset="paper", seed=0, quick=True, viscoelasticity=None, trajectory=None,
-                integrator=None)
+                integrator=None, out=None)
     return memo_key(**{**base, **kw})
 
 
@@ -31,8 +34,10 @@ def test_warm_path_writes_what_the_full_path_writes(study_copy):
     """Two calls on the cached folder: one through the memo, one with the memo deleted (the
     full path: configuration, stage keys, build_results); the same document and page."""
     out, cold = study_copy
-    memo = memo_path(out / "cache", _key())
-    assert memo.is_file()                           # the cold study wrote it
+    assert not memo_path(out / "cache", _key(out=out)).is_file()   # a copy: not this folder's
+    reproduce(out, quick=True)                      # the full path writes this folder's memo
+    memo = memo_path(out / "cache", _key(out=out))
+    assert memo.is_file()
     warm = reproduce(out, quick=True)
     assert all(s["status"] == "cached" for s in warm["stages"])
     warm_page = (out / "report.html").read_text()
@@ -41,6 +46,9 @@ def test_warm_path_writes_what_the_full_path_writes(study_copy):
     assert memo.is_file()                           # written again by the full path
     assert all(s["status"] == "cached" for s in full["stages"])
     assert _static(warm) == _static(full) == _static(cold)
+    bt = warm["beyond"]["best_tracking"]
+    assert bt["command"] == full["beyond"]["best_tracking"]["command"]
+    assert str(out.resolve()) in bt["command"]        # this folder's models, not the original's
     assert [s["key"] for s in warm["stages"]] == [s["key"] for s in full["stages"]]
     assert list(warm) == list(full)                 # the same key order in results.json
     assert json.loads((out / "results.json").read_text()) == full
@@ -59,6 +67,7 @@ def _page(page) -> str:
 
 def test_warm_path_imports_no_model_learner_or_plotting(study_copy):
     out, _ = study_copy
+    reproduce(out, quick=True)              # a copied folder: its own memo first (full path)
     code = ("import sys, json\n"
             "from viscoarm.cli.main import main\n"
             f"rc = main(['reproduce', '--quick', '--out', {str(out)!r}])\n"
@@ -89,7 +98,7 @@ def test_memo_key_follows_every_input(tmp_path):
     k = _key()
     assert k == _key() and len(k) == 64
     others = [_key(seed=1), _key(quick=False), _key(integrator="ros2"), _key(preset="flexible"),
-              _key(viscoelasticity="typical_posture")]
+              _key(viscoelasticity="typical_posture"), _key(out=tmp_path)]
     assert len({k, *others}) == 1 + len(others)
     traj = tmp_path / "reach.csv"
     traj.write_text("t,theta1,theta2\n0,0.5,1.5\n")

@@ -33,6 +33,14 @@ SAMPLE_TIME_RANGE = (1e-5, 1.0)
 #: Largest DA resolution accepted [bit]: real DA boards have at most 24 bits, and 2^bits must stay
 #: a float (assumed limit).
 MAX_DA_BITS = 32
+#: Largest magnitude of any numeric parameter [its unit]: no physical value of a two-link arm in
+#: SI units comes near it (the largest shipped is a density, 8030 kg/m^3); beyond it the
+#: model's products (an inertia is mu L^3) overflow a float, so it is a typo, refused.
+MAX_MAGNITUDE = 1e12
+#: Smallest magnitude of a non-zero numeric parameter [its unit], for the same reason (the
+#: smallest shipped non-zero value is 8.7e-9, an inertia; a link of 1e-300 m overflows its
+#: modal analysis).
+MIN_MAGNITUDE = 1e-12
 _SECTIONS = {"arm": ArmParams, "equipment": EquipmentParams}
 
 
@@ -74,6 +82,10 @@ def _check_value(where: str, f: dataclasses.Field, value):
                                  f"{len(str(abs(v)))} digits") from None
         if not math.isfinite(v):
             raise ParameterError(f"{where}: expected a finite number, got {v!r}")
+        if abs(v) > MAX_MAGNITUDE or 0 < abs(v) < MIN_MAGNITUDE:
+            raise ParameterError(f"{where}: expected 0 or a number of magnitude in "
+                                 f"[{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}] [{md.get('unit', '')}], "
+                                 f"got {v!r}")
         if check == "positive" and not v > 0:
             raise ParameterError(f"{where}: expected a positive number [{md['unit']}], got {v!r}")
         if check == "nonnegative" and v < 0:

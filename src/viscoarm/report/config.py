@@ -49,7 +49,6 @@ from pathlib import Path
 from .. import __version__
 from ..errors import ParameterError, expect
 from ..fileio import MAX_TOML_BYTES, is_existing_file, jsonable, read_input_bytes
-from ..dynamics.validation import check_arm
 from ..params import INTEGRATORS, Params, load_params
 
 #: Bumped when the stage code changes what it stores (invalidates every cache entry).

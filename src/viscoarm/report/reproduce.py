@@ -377,7 +377,7 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     out = check_out_dir(out)
     inputs = {"preset": preset, "seed": seed, "quick": quick,
               "viscoelasticity": viscoelasticity, "trajectory": trajectory,
-              "integrator": integrator}
+              "integrator": integrator, "out": out}
     reporter = reporter or NullReporter()
     if only is None and scheduler is None:      # every stage cached: the warm path
         jobs = check_options(seed=seed, quick=quick, n_jobs=n_jobs, scheduler=None,

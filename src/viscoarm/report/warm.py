@@ -9,8 +9,9 @@ After a complete study, :func:`~viscoarm.report.reproduce.reproduce` writes a *s
      "results": {...results.json without what changes from call to call...}}
 
 Its key (:func:`memo_key`) hashes what the user gave - the preset, seed, ``--quick``,
-viscoelasticity entry, trajectory file and integrator as given, the SHA-256 of every named file
-that exists (shipped presets and entries are package files) - with the package version and the
+viscoelasticity entry, trajectory file and integrator as given, the output folder's absolute
+path (results.json names the model files the study wrote there: a copied or moved folder takes
+the full path), the SHA-256 of every named file that exists (shipped presets and entries are package files) - with the package version and the
 digest of *every* source file of the package (:func:`~viscoarm.report.config.code_digest` with
 nothing excluded: the memo holds the report's own tables). The same inputs with the same code
 give the same configuration, the same stage keys and the same results.json, so a later call
@@ -45,14 +46,15 @@ def _file_digest(given) -> str | None:
     return hashlib.sha256(Path(given).read_bytes()).hexdigest()
 
 
-def memo_key(*, preset, seed, quick, viscoelasticity, trajectory, integrator) -> str:
-    """Key of the study memo (module docstring): 64 hex digits."""
+def memo_key(*, preset, seed, quick, viscoelasticity, trajectory, integrator, out=None) -> str:
+    """Key of the study memo (module docstring): 64 hex digits; ``out``: the output folder."""
     from .config import REPORT_FORMAT_VERSION, canonical_json, code_digest
     inputs = {name: (None if v is None else str(v), _file_digest(v))
               for name, v in (("preset", preset), ("viscoelasticity", viscoelasticity),
                               ("trajectory", trajectory))}
     body = canonical_json({"memo": MEMO_FORMAT, "inputs": inputs, "seed": seed,
                            "quick": bool(quick), "integrator": integrator,
+                           "out": None if out is None else str(Path(out).resolve()),
                            "version": __version__, "format": REPORT_FORMAT_VERSION,
                            "code": code_digest(())})
     return hashlib.sha256(body.encode()).hexdigest()
