@@ -591,20 +591,24 @@ def test_with_a_shared_key_no_other_host_can_command_the_arm(tmp_path):
         pk.load_key(tmp_path / "short.key")
 
 
-def test_old_protocol_version_is_refused_with_a_clear_error(lockstep_device):
+@pytest.mark.parametrize("version", [1, 2])
+def test_old_protocol_version_is_refused_with_a_clear_error(lockstep_device, version):
     srv = lockstep_device
-    body = struct.pack("<4sBBHIIdd", b"VARM", 1, pk.REQ_HELLO, 0, 5, 0, 0.0, 0.0)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.settimeout(1.0)
-        s.sendto(body + struct.pack("<I", zlib.crc32(body)), ("127.0.0.1", srv.port))
-        data = s.recv(512)
-    assert len(data) == 36 and data[4] == 1 and data[5] == pk.REP_ERROR      # version 1 layout
-    assert struct.unpack_from("<II", data, 8) == (5, pk.ERR_VERSION)
+    for typ in (pk.REQ_HELLO, pk.REQ_RESET):      # a version 2 host's RESET changes nothing
+        body = struct.pack("<4sBBHIIdd", b"VARM", version, typ, 0, 5, 0, 0.0, 0.0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.settimeout(1.0)
+            s.sendto(body + struct.pack("<I", zlib.crc32(body)), ("127.0.0.1", srv.port))
+            data = s.recv(512)
+        assert len(data) == 36 and data[4] == version and data[5] == pk.REP_ERROR   # its layout
+        assert struct.unpack_from("<II", data, 8) == (5, pk.ERR_VERSION)
+    assert srv._owner is None
 
 
-def test_a_version_1_device_is_named_by_the_host():
-    """A device speaking version 1 drops version 2 packets; the host's version 1 probe gets its
-    answer and the error says so."""
+@pytest.mark.parametrize("version", [1, 2])
+def test_an_old_device_is_named_by_the_host(version):
+    """A device speaking an older version drops version 3 packets; the host's probe in that
+    version gets its answer and the error says so."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as old:
         old.bind(("127.0.0.1", 0))
         old.settimeout(0.05)
@@ -617,14 +621,14 @@ def test_a_version_1_device_is_named_by_the_host():
                     data, addr = old.recvfrom(512)
                 except (socket.timeout, OSError):
                     continue
-                if len(data) == 36 and data[4] == 1:                 # answers version 1 only
-                    body = struct.pack("<4sBBHIIdii", b"VARM", 1, 0x81, 0,
+                if len(data) == 36 and data[4] == version:           # answers its version only
+                    body = struct.pack("<4sBBHIIdii", b"VARM", version, 0x81, 0,
                                        struct.unpack_from("<I", data, 8)[0], 0, 0.05, 16384, 4096)
                     old.sendto(body + struct.pack("<I", zlib.crc32(body)), addr)
         th = threading.Thread(target=serve, daemon=True)
         th.start()
         try:
-            with pytest.raises(ParameterError, match="version 1 device"):
+            with pytest.raises(ParameterError, match=f"version {version} device"):
                 UdpEquipment(f"udp://127.0.0.1:{old.getsockname()[1]}", slow_timeout=0.3,
                              retries=0)
         finally:

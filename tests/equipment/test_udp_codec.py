@@ -16,19 +16,19 @@ from viscoarm.errors import ParameterError, ViscoarmError
 
 
 def test_golden_bytes_match_protocol_doc():
-    # the worked example of docs/PROTOCOL.md (version 2), byte for byte
+    # the worked example of docs/PROTOCOL.md (version 3), byte for byte
     w = encode_request(Request(REQ_WRITE, 7, 0, 0x2A, 1.5, -0.25))
-    assert w.hex(" ") == ("56 41 52 4d 02 04 00 00 07 00 00 00 2a 00 00 00 00 00 00 00 00 00 f8 3f "
-                          "00 00 00 00 00 00 d0 bf 46 f5 40 f3")
+    assert w.hex(" ") == ("56 41 52 4d 03 04 00 00 07 00 00 00 2a 00 00 00 00 00 00 00 00 00 f8 3f "
+                          "00 00 00 00 00 00 d0 bf 5b 08 f5 f2")
     r = encode_reply(Reply(REP_STATE, 7, 0, 0x2A, 0.07, (1304, -978)))
-    assert r.hex(" ") == ("56 41 52 4d 02 82 00 00 07 00 00 00 2a 00 00 00 ec 51 b8 1e 85 eb b1 3f "
-                          "18 05 00 00 2e fc ff ff 85 55 84 8a")
+    assert r.hex(" ") == ("56 41 52 4d 03 82 00 00 07 00 00 00 2a 00 00 00 ec 51 b8 1e 85 eb b1 3f "
+                          "18 05 00 00 2e fc ff ff 98 a8 31 8b")
     h = encode_request(Request(REQ_HELLO, 1))
-    assert h[:12].hex(" ") == "56 41 52 4d 02 01 00 00 01 00 00 00"
-    assert h[12:32] == bytes(20) and h[32:].hex(" ") == "4b 8f ac 29"
+    assert h[:12].hex(" ") == "56 41 52 4d 03 01 00 00 01 00 00 00"
+    assert h[12:32] == bytes(20) and h[32:].hex(" ") == "56 72 19 28"
     key = bytes.fromhex("00112233445566778899aabbccddeeff")
     wa = encode_request(Request(REQ_WRITE, 7, 0, 0x2A, 1.5, -0.25), key)
-    assert wa[:36] == w and wa[36:].hex(" ") == ("b9 10 6a 60 f7 4c 85 55 95 12 81 83 95 ef 0d f4")
+    assert wa[:36] == w and wa[36:].hex(" ") == ("62 a9 c9 e6 52 d5 db 9e 92 8c c5 2a 5a cc 21 f7")
 
 
 def test_layout_by_hand():
@@ -38,7 +38,7 @@ def test_layout_by_hand():
     import hmac
     w = encode_request(Request(REQ_WRITE, 7, 3, 9, 1.5, -0.25))
     assert len(w) == PACKET_SIZE == 36
-    assert w[0:4] == b"VARM" and w[4] == 2 and w[5] == 0x04
+    assert w[0:4] == b"VARM" and w[4] == 3 and w[5] == 0x04
     assert struct.unpack_from("<H", w, 6)[0] == 3
     assert struct.unpack_from("<I", w, 8)[0] == 7
     assert struct.unpack_from("<I", w, 12)[0] == 9
@@ -62,13 +62,15 @@ def _reseal(body32: bytes) -> bytes:
     return body32 + struct.pack("<I", zlib.crc32(body32))
 
 
-def test_version_1_packets_are_refused_naming_both_versions():
-    v1 = _reseal(b"VARM" + b"\x01" + encode_request(Request(REQ_HELLO, 1))[5:32])
-    with pytest.raises(udp.VersionError, match="expected protocol version 2, got version 1") as e:
-        decode_request(v1)
-    assert e.value.version == 1
-    old = encode_reply(Reply(udp.REP_ERROR, 5, 0, udp.ERR_VERSION), version=1)
-    assert old[4] == 1 and struct.unpack_from("<I", old, 12)[0] == udp.ERR_VERSION
+@pytest.mark.parametrize("version", [1, 2])
+def test_old_version_packets_are_refused_naming_both_versions(version):
+    old_req = _reseal(b"VARM" + bytes([version]) + encode_request(Request(REQ_HELLO, 1))[5:32])
+    with pytest.raises(udp.VersionError,
+                       match=f"expected protocol version 3, got version {version}") as e:
+        decode_request(old_req)
+    assert e.value.version == version
+    old = encode_reply(Reply(udp.REP_ERROR, 5, 0, udp.ERR_VERSION), version=version)
+    assert old[4] == version and struct.unpack_from("<I", old, 12)[0] == udp.ERR_VERSION
 
 
 @given(typ=st.sampled_from(udp.REQUEST_TYPES), seq=st.integers(0, 2**32 - 1),
@@ -113,7 +115,7 @@ def test_any_single_byte_corruption_is_rejected(pos, xor):
     (lambda b: b[:35], "36 bytes"),
     (lambda b: b + b"\0", "36 bytes"),
     (lambda b: b"XARM" + b[4:], "magic"),
-    (lambda b: _reseal(b[:4] + b"\x03" + b[5:32]), "version"),
+    (lambda b: _reseal(b[:4] + b"\x04" + b[5:32]), "version"),
     (lambda b: b[:32] + b"\0\0\0\0", "CRC"),
 ])
 def test_malformed_messages_name_the_problem(mutate, words):

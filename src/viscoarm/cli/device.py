@@ -31,6 +31,11 @@ from .main import cli
               show_default=True,
               help="wall: device time is wall time, like hardware; lockstep: time advances only "
                    "on ADVANCE requests (simulated time).")
+@click.option("--reset", "reset_mode", type=click.Choice(["teleport", "hold"]), default="teleport",
+              show_default=True,
+              help="teleport: RESET places the simulated arm at rest at q0; hold: like hardware, "
+                   "RESET zeroes the outputs and clears faults but leaves the arm where it is "
+                   "(the first RESET homes the counters at its q0).")
 @click.option("--watchdog", "watchdog_ms", type=float, default=50.0, show_default=True,
               help="Device watchdog [ms]: outputs zeroed after this long without a command "
                    "(0 disables).")
@@ -40,8 +45,8 @@ from .main import cli
               help="Serve under SCHED_FIFO at this priority, 1-99 (Linux, root or CAP_SYS_NICE).")
 @click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
               help="Shared key file: every packet must carry its MAC (docs/PROTOCOL.md).")
-def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, rt_priority,
-               key_path) -> int:
+def device_sim(port, host, preset, seed, faults, clock, reset_mode, watchdog_ms, duration,
+               rt_priority, key_path) -> int:
     """Serve the simulated arm as a device on udp://HOST:PORT (docs/PROTOCOL.md)."""
     import math
 
@@ -65,7 +70,7 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
     params = load_preset(preset)
     arm = SimulatedArm(params, seed=seed)      # DeviceServer warms its integrator up
     server = DeviceServer(arm, host=host, port=port, clock=clock, watchdog=watchdog_ms * 1e-3,
-                          faults=specs, seed=seed, key=key)
+                          faults=specs, seed=seed, key=key, reset=reset_mode)
     try:
         set_rt_priority(rt_priority)
     except ParameterError:
@@ -80,7 +85,8 @@ def device_sim(port, host, preset, seed, faults, clock, watchdog_ms, duration, r
         fault_txt = f", faults {', '.join(faults)}" if faults else ""
         auth = ", authenticated" if key is not None else ""
         click.echo(f"viscoarm device-sim: serving SimulatedArm (preset {params.name}, clock "
-                   f"{clock}, watchdog {watchdog_ms:g} ms{fault_txt}{auth}) on {server.url}")
+                   f"{clock}, reset {reset_mode}, watchdog {watchdog_ms:g} ms{fault_txt}{auth}) on "
+                   f"{server.url}")
         sys.stdout.flush()
         server.serve(duration)
     finally:

@@ -42,9 +42,16 @@ from .main import cli
                    "over the stiff flexible mode (each flexible run ~30x cheaper; the full "
                    "paper study, mostly SVR fitting, 37 s -> 31 s). Flexible arms only: with "
                    "--quick (rigid arm) RK4 is faster and more accurate.")
+@click.option("--device", default=None, metavar="URL",
+              help="udp://HOST:PORT: measure every run of the study on that device (--preset "
+                   "is the controllers' model); one run at a time, each started by a supervised "
+                   "move to its start posture; a study killed and run again keeps its runs.")
+@click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
+              help="Shared key file of a device that authenticates (with --device).")
 def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
-              trajectory, integrator) -> int:
-    """Run the paper's study (section 5) on the simulated arm and write the report."""
+              trajectory, integrator, device, key_path) -> int:
+    """Run the paper's study (section 5) on the simulated arm, or measured on a device, and
+    write the report."""
     import time
 
     from rich.console import Console
@@ -52,12 +59,19 @@ def reproduce(out_dir, preset, seed, quick, n_jobs, scheduler, viscoelasticity,
     from ..report.reproduce import reproduce as run
     from ..report.terminal import RichReporter, print_summary
 
+    from ..errors import ParameterError
+    if key_path is not None and device is None:
+        raise ParameterError("--key: expected only with --device, got it without")
+    key = None
+    if key_path is not None:
+        from ..equipment.packets import load_key
+        key = load_key(key_path)
     t0 = time.perf_counter()
     err = Console(stderr=True)
     with RichReporter(err) as rep:
         res = run(out_dir, preset=preset, seed=seed, quick=quick, n_jobs=n_jobs,
                   scheduler=scheduler, reporter=rep, viscoelasticity=viscoelasticity,
-                  trajectory=trajectory, integrator=integrator)
+                  trajectory=trajectory, integrator=integrator, device=device, key=key)
     print_summary(res, Console(), out_dir)
     click.echo(f"total {time.perf_counter() - t0:.1f} s")
     return 0 if res["complete"] else 1

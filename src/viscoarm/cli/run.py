@@ -132,16 +132,21 @@ def _log_path(log_path, out_path, say) -> Path:
                    "goes through viscoarm.simulate (the fused compiled loop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
-@click.option("--realtime", is_flag=True, help="Pace by wall clock and drive --device.")
-@click.option("--device", default=None, help="udp://127.0.0.1:PORT (with --realtime).")
+@click.option("--realtime", is_flag=True,
+              help="Pace by the wall clock (needs --device; a free-running device is always "
+                   "paced so).")
+@click.option("--device", default=None, metavar="URL",
+              help="udp://HOST:PORT: run on that device (the plant; --preset is the "
+                   "controller's model): a free-running one paced by the wall clock, a "
+                   "lockstep one in its simulated time, both supervised.")
 @click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
-              help="Shared key file of a device that authenticates (with --realtime).")
+              help="Shared key file of a device that authenticates (with --device).")
 @click.option("--rt-priority", type=click.IntRange(1, 99), default=None,
-              help="With --realtime: run the pre-flight and the loop under SCHED_FIFO at this "
+              help="With --device: run the pre-flight and the loop under SCHED_FIFO at this "
                    "priority (Linux, root or CAP_SYS_NICE).")
 @click.option("--log", "log_path", default=None,
-              help="Crash-safe tick log for --realtime, a new file (default OUT.ticks.jsonl or "
-                   "run.ticks.jsonl, numbered run-2.ticks.jsonl, ... when taken).")
+              help="Crash-safe tick log of a --device run, a new file (default OUT.ticks.jsonl "
+                   "or run.ticks.jsonl, numbered run-2.ticks.jsonl, ... when taken).")
 @click.option("--animate", "animate_path", default=None, metavar="FILE",
               help="Also write an animation of the arm (link 2's deflection scaled) and the "
                    "target: FILE.gif, or FILE.mp4 where ffmpeg is installed.")
@@ -187,12 +192,13 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
                              f"designed for, got a numerical failure ({exc.__class__.__name__}: "
                              f"{exc})") from None
     if realtime or device:
-        if not (realtime and device):
-            raise ParameterError("--device: expected --realtime --device udp://HOST:PORT together, "
-                                 f"got realtime={realtime} device={device!r}")
-        if integrator is not None:
-            raise ParameterError("--integrator: expected none with --realtime (the device "
-                                 f"integrates itself), got {integrator!r}")
+        if not device:
+            raise ParameterError("--realtime: expected --device udp://HOST:PORT with it (the "
+                                 "arm it paces), got no --device")
+        for name, value in (("--integrator", integrator), ("--modes", modes)):
+            if value is not None:
+                raise ParameterError(f"{name}: expected none with --device (the device is the "
+                                     f"plant), got {value!r}")
         from ..equipment.packets import load_key
         key = load_key(key_path) if key_path is not None else None
         from ..loop.realtime import run_on_device
@@ -200,12 +206,12 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
         lp = _log_path(log_path, out_path, say)
         run = run_on_device(device, ctrl, traj, log_path=lp, params=params, seed=seed,
                             report=say, key=key, rt_priority=rt_priority)
+        integrator = None
     else:
         given = [n for n, v in (("--key", key_path), ("--log", log_path),
                                 ("--rt-priority", rt_priority)) if v is not None]
         if given:
-            raise ParameterError(f"{given[0]}: expected only with --realtime --device, got it "
-                                 f"without")
+            raise ParameterError(f"{given[0]}: expected only with --device, got it without")
         from ..loop.engine import SimulationBlowUp, simulate
         integrator = integrator or params.equipment.integrator
         try:
@@ -225,7 +231,10 @@ def run_cmd(feedforward, model, feedback, trajectory, preset, k_text, structure,
               "integrator": integrator,
               "trajectory": getattr(traj, "name", "trajectory"), "faults": run.faults}
     if "preflight" in run.meta:
-        result.update(preflight=run.meta["preflight"], log=run.meta.get("log"))
+        result.update(preflight=run.meta["preflight"], log=run.meta.get("log"),
+                      device={"url": device, "lockstep": run.meta.get("device_lockstep"),
+                              "hold": run.meta.get("device_hold"),
+                              "move": run.meta.get("move")})
     if as_json:
         echo_json(result)
     else:

@@ -10,6 +10,25 @@ from .common import check_out_file, echo_json, load_preset, load_trajectory, par
 from .main import cli
 
 
+def _device_runner(url, key_path, params, quiet: bool):
+    """The runner of ``--device URL`` (connected: a device that does not answer, or reports
+    other counts per revolution than the preset, is a one-line error before any voltage), or
+    None."""
+    if url is None:
+        if key_path is not None:
+            raise ParameterError("--key: expected only with --device, got it without")
+        return None
+    from ..equipment.packets import load_key
+    from ..equipment.udp import parse_device_url
+    from ..loop.device import DeviceRunner
+    parse_device_url(url)
+    key = load_key(key_path) if key_path is not None else None
+    say = None if quiet else (lambda line: click.echo(f"viscoarm train: {line}"))
+    runner = DeviceRunner(url, params, key=key, report=say)
+    runner.link()
+    return runner
+
+
 def _make_folder(path, what: str) -> None:
     """Create the folder of an output file (the writers need it to exist)."""
     try:
@@ -49,10 +68,17 @@ def _make_folder(path, what: str) -> None:
               show_default=True, help="RC cut-off of link 2's velocity [Hz] (assumed).")
 @click.option("--dataset-out", default=None, help="Also save the training dataset (CSV + JSON).")
 @click.option("--out", required=True, help="Model file to write (.npz).")
+@click.option("--device", default=None, metavar="URL",
+              help="udp://HOST:PORT: log the PD runs on that device (the plant; --preset is the "
+                   "controller's model), each started by a supervised move to its start "
+                   "posture on an arm that stays where it is.")
+@click.option("--key", "key_path", type=click.Path(dir_okay=False), default=None,
+              help="Shared key file of a device that authenticates (with --device).")
 @click.option("--json", "as_json", is_flag=True)
 def train_cmd(features, target, data, C_text, eps_text, gamma, gate, trajectory, preset, seed,
-              fc, dataset_out, out, as_json):
-    """Log PD runs on the simulated arm, fit the SVR feedforward, write a model file."""
+              fc, dataset_out, out, device, key_path, as_json):
+    """Log PD runs on the simulated arm (or a device), fit the SVR feedforward, write a model
+    file."""
     from ..learning.dataset import concat
     from ..learning.features import mechanical_coefficients
     from ..learning.modelfile import gate_summary, save_model
@@ -88,15 +114,23 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, gate, trajectory,
                              "mechanical")
     traj = load_trajectory(trajectory, params)
     resid = target == "residual"
-    parts = []                              # the target as the paper logs it, the excitation
-    if data in ("excitation", "both"):      # set through the fused loop (many short runs)
-        parts.append(collect_training_data(
-            params, excitation_trajectories(params), seed=seed, fc_link2=fc, engine="auto",
-            integrator=excitation_integrator(params),
-            derivatives="zero-phase" if resid else "causal", keep_every=KEEP_EVERY))
-    if data in ("target", "both"):
-        parts.append(collect_training_data(params, [traj], seed=seed + 1000, fc_link2=fc,
-                                           derivatives="zero-phase" if resid else "causal"))
+    runner = _device_runner(device, key_path, params, as_json)
+    try:
+        parts = []                              # the target as the paper logs it, the excitation
+        if data in ("excitation", "both"):      # set through the fused loop (many short runs)
+            parts.append(collect_training_data(
+                params, excitation_trajectories(params), seed=seed, fc_link2=fc, engine="auto",
+                integrator=excitation_integrator(params),
+                derivatives="zero-phase" if resid else "causal", keep_every=KEEP_EVERY,
+                runner=runner))
+        if data in ("target", "both"):
+            parts.append(collect_training_data(params, [traj], seed=seed + 1000, fc_link2=fc,
+                                               derivatives="zero-phase" if resid else "causal",
+                                               runner=runner))
+        device_info = runner.describe() if runner is not None else None
+    finally:
+        if runner is not None:
+            runner.close()
     trajs = ((excitation_trajectories(params) if data != "target" else [])
              + ([traj] if data != "excitation" else []))
     ds = parts[0] if len(parts) == 1 else concat(parts)
@@ -117,6 +151,9 @@ def train_cmd(features, target, data, C_text, eps_text, gamma, gate, trajectory,
             "derivatives": "zero-phase" if resid else "causal", "gate": gate_summary(model)}
     if data != "target":
         meta["excitation"] = excitation_design()
+    if runner is not None:
+        meta["device"] = {k: device_info[k] for k in ("url", "lockstep", "hold",
+                                                      "counts_per_rev", "measured")}
     _make_folder(out_path, "--out")
     path = save_model(model, out_path, meta=meta)
     summary = {"model": str(path), **meta, "features": features, "C": list(C),

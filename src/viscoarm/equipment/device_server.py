@@ -15,6 +15,16 @@ must run faster than real time (the paper preset: about 4 % of a core).
 ``clock="lockstep"`` (simulated time): device time moves only on ADVANCE(t); a run through the
 bridge is then bit-identical to the same run in process, and as fast as the simulation.
 
+Reset
+-----
+``reset="teleport"`` (the simulation's convenience): every RESET places the arm at rest at q0 and
+homes the counters there. ``reset="hold"`` (like hardware; HELLO reports ``CAP_HOLD``): RESET
+zeroes the outputs, clears the faults and starts a session but leaves the arm where it is, moving
+or not; the first RESET after start homes the counters to the q0 given (the simulated arm starts
+there, like an arm placed by hand and homed at power-up), every later one keeps them (its q0 is
+checked but not used), across sessions and RELEASE. The served equipment must then have a
+``rearm(seed=None)`` method (zero outputs, time 0, the state kept): ``SimulatedArm`` has one.
+
 Watchdog
 --------
 If no WRITE arrives for ``watchdog`` seconds of device time after the first one, the device
@@ -52,7 +62,7 @@ import numpy as np
 
 from ..errors import ParameterError, ViscoarmError
 from .faults import FaultyEquipment, TransportFaults, split_faults
-from .packets import (CAP_AUTH, CAP_LOCKSTEP, ERR_AUTH, ERR_BAD_VALUE, ERR_DEVICE,
+from .packets import (CAP_AUTH, CAP_HOLD, CAP_LOCKSTEP, ERR_AUTH, OLD_VERSIONS, ERR_BAD_VALUE, ERR_DEVICE,
                       ERR_NOT_OWNER, ERR_NOT_RESET, ERR_REPLAY, ERR_SESSION, ERR_UNSUPPORTED,
                       ERR_VERSION, FLAG_Q0, FLAG_SEED, I32_MAX, I32_MIN, KNOWN_FLAGS, REP_ACK,
                       REP_ERROR, REP_HELLO, REP_STATE, REQ_ADVANCE, REQ_HELLO, REQ_READ,
@@ -62,6 +72,7 @@ from .protocol import STATUS_DA_SATURATED, STATUS_NOT_HOMED, STATUS_WATCHDOG
 from .udp import is_loopback
 
 CLOCKS = ("wall", "lockstep")
+RESET_MODES = ("teleport", "hold")
 
 
 class DeviceServer:
@@ -102,6 +113,8 @@ class DeviceServer:
     da_range : float, optional
         DA range [V]: a WRITE beyond it is acknowledged with ``DA_SATURATED`` (default: the
         equipment parameters' ``da_range``, if any).
+    reset : {"teleport", "hold"}
+        What RESET does to the arm (module docstring, "Reset").
 
     Attributes
     ----------
@@ -118,7 +131,13 @@ class DeviceServer:
     def __init__(self, equipment, *, host: str = "127.0.0.1", port: int = 0, clock: str = "wall",
                  watchdog: float = 0.05, faults=(), seed: int = 0, idle_step: float = 0.001,
                  max_advance: float = 10.0, allow_remote: bool = False, key: bytes | None = None,
-                 q_limits=None, da_range: float | None = None):
+                 q_limits=None, da_range: float | None = None, reset: str = "teleport"):
+        if reset not in RESET_MODES:
+            raise ParameterError(f"device reset: expected one of {', '.join(RESET_MODES)}, "
+                                 f"got {reset!r}")
+        if reset == "hold" and not callable(getattr(equipment, "rearm", None)):
+            raise ParameterError(f"device reset hold: expected equipment with a rearm() method "
+                                 f"(SimulatedArm), got {type(equipment).__name__}")
         if clock not in CLOCKS:
             raise ParameterError(f"device clock: expected one of {', '.join(CLOCKS)}, "
                                  f"got {clock!r}")
@@ -148,6 +167,7 @@ class DeviceServer:
         self.transport = TransportFaults(transport, seed=seed)
         self.clock, self.watchdog, self.idle_step, self.max_advance = clock, float(watchdog), \
             float(idle_step), float(max_advance)
+        self.reset_mode = reset
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
         self._sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
@@ -163,7 +183,8 @@ class DeviceServer:
         self.commands: deque = deque(maxlen=100000)
         self._stop = threading.Event()
         self._thread = None
-        self._homed = False
+        self._homed = False           # a session is open (RESET accepted, no RELEASE since)
+        self._counters_homed = False  # the counters are homed (hold: since the first RESET)
         self._owner = None            # address of the owner (None: free)
         self._session = 0             # id of the owner's session
         self._last_seq = 0            # highest seq of the session
@@ -214,7 +235,7 @@ class DeviceServer:
         s = self._status & 0xFFFF
         if self._tripped:
             s |= STATUS_WATCHDOG
-        if not self._homed:
+        if not self._counters_homed:
             s |= STATUS_NOT_HOMED
         return s
 
@@ -251,9 +272,10 @@ class DeviceServer:
         except VersionError as exc:
             self.stats["old_version"] += 1
             seq = peek_seq(data)
-            if seq is None or exc.version != 1:
+            if seq is None or exc.version not in OLD_VERSIONS:
                 return None
-            return encode_reply(Reply(REP_ERROR, seq, 0, ERR_VERSION, self._t), version=1)
+            return encode_reply(Reply(REP_ERROR, seq, 0, ERR_VERSION, self._t),
+                                version=exc.version)
         except AuthError:
             self.stats["unauthenticated"] += 1
             seq = peek_seq(data)
@@ -265,7 +287,8 @@ class DeviceServer:
         self.stats["requests"] += 1
         if req.type == REQ_HELLO:
             cpr = tuple(int(c) for c in self.equipment.counts_per_rev)
-            caps = (CAP_LOCKSTEP if self.clock == "lockstep" else 0) | (CAP_AUTH if self.key else 0)
+            caps = (CAP_LOCKSTEP if self.clock == "lockstep" else 0) | (CAP_AUTH if self.key else 0) \
+                | (CAP_HOLD if self.reset_mode == "hold" else 0)
             return Reply(REP_HELLO, req.seq, self._status_bits(), caps, self.watchdog, cpr)
         if req.flags & ~KNOWN_FLAGS:
             return self._error(req.seq, ERR_BAD_VALUE)      # a flag this device does not know
@@ -310,6 +333,8 @@ class DeviceServer:
             self._apply(np.zeros(2))
             rep = self._reply(REP_ACK, req.seq)
             self._homed, self._owner, self._session, self._last_write = False, None, 0, None
+            if self.reset_mode == "teleport":
+                self._counters_homed = False    # as after power-up: the next RESET homes
             return rep
         return self._error(req.seq, ERR_UNSUPPORTED)   # unreachable: decode checks the type
 
@@ -343,11 +368,17 @@ class DeviceServer:
                 return self._error(req.seq, ERR_BAD_VALUE)   # outside the joint limits
         seed = req.arg if req.flags & FLAG_SEED else None
         try:
-            reading = self.equipment.reset(q0=q0, seed=seed)
+            if self.reset_mode == "hold" and self._counters_homed:
+                reading = self.equipment.rearm(seed=seed)    # the arm stays where it is
+            else:
+                reading = self.equipment.reset(q0=q0, seed=seed)
         except ViscoarmError:
             self._homed = False
+            if self.reset_mode == "teleport":
+                self._counters_homed = False
             return self._error(req.seq, ERR_BAD_VALUE)
         self._homed, self._owner, self._tripped, self._last_write = True, addr, False, None
+        self._counters_homed = True
         self._session = secrets.randbits(32) or 1
         self._last_seq, self._owner_seen = req.seq, time.monotonic()
         self._t, self._volts, self._status = 0.0, np.zeros(2), 0

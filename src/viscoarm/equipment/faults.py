@@ -283,6 +283,14 @@ class FaultyEquipment:
         self.applied = np.zeros(2)
         return self._filter(self.inner.reset(q0=q0, seed=seed))
 
+    def rearm(self, *, seed=None) -> Reading:
+        """The inner device's :meth:`~viscoarm.equipment.simulated.SimulatedArm.rearm` (a reset
+        that leaves the arm where it is), the injected faults starting over like ``reset``."""
+        self._frozen.clear()
+        self._clipping = False
+        self.applied = np.zeros(2)
+        return self._filter(self.inner.rearm(seed=seed))
+
     def read(self) -> Reading:
         return self._filter(self.inner.read())
 

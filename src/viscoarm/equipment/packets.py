@@ -1,6 +1,6 @@
 """The packets of the hardware bridge: wire format, encoder and decoder (no sockets here).
 
-The wire format is specified in ``docs/PROTOCOL.md`` (version 2); this module is the reference
+The wire format is specified in ``docs/PROTOCOL.md`` (version 3); this module is the reference
 implementation of its codec (the transport is :mod:`.udp`). Every packet, in both directions, is
 36 bytes, little-endian, with a CRC-32 at the end; a device configured with a shared key
 (authentication) takes and sends 52-byte packets, the same 36 bytes followed by a 16-byte
@@ -8,7 +8,7 @@ HMAC-SHA256 tag::
 
     offset size  request (host -> device)        reply (device -> host)
      0     4     magic b"VARM"                    magic b"VARM"
-     4     1     version = 2                      version = 2
+     4     1     version = 3                      version = 3
      5     1     type (REQ_*, < 0x80)             type (REP_*, >= 0x80)
      6     2     flags u16                        status u16 (STATUS_* bits)
      8     4     seq u32                          seq u32 (echo of the request's)
@@ -25,9 +25,16 @@ converts once per packet.
 
 Sessions: a RESET that the device accepts starts a session, whose id (a random nonzero u32) the
 STATE reply carries in ``arg``; every later request of the session carries it in ``arg`` and a
-sequence number above the previous request's. Version 1 packets are refused: a device answers
-them with a version 1 ERROR reply of code :data:`ERR_VERSION` (so an old host can say why), a
-host refuses a version 1 reply with a message naming both versions.
+sequence number above the previous request's. Packets of an older version (1, 2) are refused: a
+device answers them with an ERROR reply of code :data:`ERR_VERSION` in the request's version (so
+an old host can say why), a host refuses an old reply with a message naming both versions.
+
+Reset semantics (version 3): a device that declares :data:`CAP_HOLD` in its HELLO reply (every
+real arm; ``viscoarm device-sim --reset hold``) never moves the arm on RESET: its first RESET
+after power-up homes the counters at q0, later ones keep them (q0 is then not used) and leave
+the arm where it is; the host brings the arm to a run's start posture itself
+(:mod:`viscoarm.loop.positioning`). Without it (``device-sim --reset teleport``, a simulation)
+every RESET places the arm at rest at q0 and homes the counters there.
 
 Semantics of the clock (see ``docs/PROTOCOL.md`` "Clocks"): a device either runs its own clock
 (hardware; ``viscoarm device-sim --clock wall``) or advances only on ``ADVANCE`` requests
@@ -47,7 +54,10 @@ from ..errors import ParameterError, ViscoarmError
 from .protocol import STATUS_NOT_HOMED, STATUS_WATCHDOG  # noqa: F401 (part of the wire format)
 
 MAGIC = b"VARM"
-VERSION = 2
+VERSION = 3
+#: Older versions a device recognises to refuse them in their own layout (the layout is the
+#: same; byte 4 differs).
+OLD_VERSIONS = (1, 2)
 PACKET_SIZE = 36
 MAC_SIZE = 16
 AUTH_PACKET_SIZE = PACKET_SIZE + MAC_SIZE
@@ -82,6 +92,7 @@ KNOWN_FLAGS = FLAG_Q0 | FLAG_SEED
 # capability bits (HELLO reply arg)
 CAP_LOCKSTEP = 1 << 0   # device time advances only on ADVANCE (simulated time)
 CAP_AUTH = 1 << 1       # every packet carries a MAC (the device has a shared key)
+CAP_HOLD = 1 << 2       # RESET never moves the arm; the counters are homed once after power-up
 
 # error codes (ERROR reply arg)
 ERR_UNKNOWN_TYPE = 1
@@ -90,7 +101,7 @@ ERR_BAD_VALUE = 3       # non-finite or out-of-range value, unknown flag
 ERR_NOT_OWNER = 4       # another host owns the device
 ERR_UNSUPPORTED = 5     # e.g. ADVANCE to a free-running device
 ERR_DEVICE = 6          # the device failed to carry out the request
-ERR_VERSION = 7         # protocol version not supported (sent in a version 1 reply)
+ERR_VERSION = 7         # protocol version not supported (sent in the request's version)
 ERR_REPLAY = 8          # seq not above the session's last (a replay or a stale retransmission)
 ERR_SESSION = 9         # arg is not the id of the current session
 ERR_AUTH = 10           # authentication required, missing or wrong (sent unauthenticated)
@@ -238,8 +249,8 @@ def encode_request(req: Request, key: bytes | None = None) -> bytes:
 def encode_reply(rep: Reply, key: bytes | None = None, *, version: int = VERSION) -> bytes:
     """Pack a :class:`Reply` into its 36-byte wire form (52 with ``key``).
 
-    ``version=1`` gives the layout an old host decodes (used only for the ERROR that refuses a
-    version 1 request).
+    ``version`` < :data:`VERSION` gives the packet an old host decodes (used only for the ERROR
+    that refuses an old request).
 
     Raises
     ------

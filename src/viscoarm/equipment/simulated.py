@@ -128,6 +128,20 @@ class SimulatedArm:
         self.status = STATUS_OK
         return self.read()
 
+    def rearm(self, *, seed: int | None = None) -> Reading:
+        """Zero the outputs, clear the status, restart the time at t = 0 and reseed the noise,
+        leaving the arm where it is (posture, velocities and deflections kept): a hardware
+        RESET of an arm whose counters are already homed (``viscoarm device-sim --reset hold``).
+        """
+        self._seed = self._seed if seed is None else seed
+        self.rng = np.random.default_rng(self._seed)
+        self.t = 0.0
+        self.volts = np.zeros(2)
+        self.v_da = np.zeros(2)
+        self.tau_m = np.zeros(2)
+        self.status = STATUS_OK
+        return self.read()
+
     def write(self, volts) -> None:
         """Command voltages [V] (2,), held until the next write.
 

@@ -22,12 +22,12 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from ..errors import ParameterError
-from .packets import (CAP_AUTH, CAP_LOCKSTEP, ERR_AUTH, ERROR_NAMES, FLAG_Q0, FLAG_SEED,
+from .packets import (CAP_AUTH, CAP_HOLD, CAP_LOCKSTEP, ERR_AUTH, OLD_VERSIONS, ERROR_NAMES, FLAG_Q0, FLAG_SEED,
                       PACKET_SIZE, REP_ACK, REP_ERROR, REP_HELLO, REP_STATE, REQ_ADVANCE, REQ_HELLO,
                       REQ_READ, REQ_RELEASE, REQ_RESET, REQ_WRITE, SESSION_TYPES, U32_MAX,
                       AuthError, PacketError, Reply, Request, VersionError, decode_reply,
                       encode_request, load_key, VERSION)
-from .protocol import Reading
+from .protocol import STATUS_NOT_HOMED, Reading
 
 
 
@@ -146,6 +146,12 @@ class UdpEquipment:
         From the device's HELLO reply [counts/rev].
     lockstep : bool
         The device advances only on ADVANCE (simulated time).
+    hold : bool
+        RESET leaves the arm where it is (``CAP_HOLD``: hardware, ``device-sim --reset hold``);
+        the host must bring the arm to a run's start posture itself.
+    homed : bool
+        The device's counters were homed when this client connected (HELLO status without
+        ``NOT_HOMED``): on a hold device the q0 of a RESET is then not used.
     watchdog : float
         Device watchdog timeout [s] reported by HELLO (0: none).
     link_events : list of tuple
@@ -192,7 +198,7 @@ class UdpEquipment:
                                      f"{ERROR_NAMES[ERR_AUTH]}") from None
             raise
         except LinkTimeout as exc:
-            old = [e for e in self.link_events if e[0] == "old_version"] or self._probe_v1()
+            old = [e for e in self.link_events if e[0] == "old_version"] or self._probe_old()
             self._sock.close()
             if old:
                 raise ParameterError(f"device {url}: expected a device speaking protocol "
@@ -209,6 +215,8 @@ class UdpEquipment:
         self.counts_per_rev = (int(rep.counts[0]), int(rep.counts[1]))
         self.lockstep = bool(rep.arg & CAP_LOCKSTEP)
         self.authenticated = bool(rep.arg & CAP_AUTH)
+        self.hold = bool(rep.arg & CAP_HOLD)
+        self.homed = not rep.status & STATUS_NOT_HOMED
         self.watchdog = float(rep.t)
         if counts_per_rev is not None \
                 and tuple(int(c) for c in counts_per_rev) != self.counts_per_rev:
@@ -219,11 +227,18 @@ class UdpEquipment:
         self.status = 0
 
     # ---- transport ----
-    def _probe_v1(self, timeout: float = 0.2) -> list:
-        """After an unanswered HELLO: ask in protocol version 1 (which a version 1 device answers
-        and a version 2 one refuses in version 1); ``[("old_version", None, detail)]`` if a
-        version 1 device answered, else []."""
-        body = struct.pack("<4sBBHIIdd", b"VARM", 1, REQ_HELLO, 0, U32_MAX, 0, 0.0, 0.0)
+    def _probe_old(self, timeout: float = 0.2) -> list:
+        """After an unanswered HELLO: ask in each older protocol version (which a device of that
+        version answers, and a current one refuses in that version); ``[("old_version", None,
+        detail)]`` if an old device answered, else []."""
+        for version in sorted(OLD_VERSIONS, reverse=True):
+            found = self._probe_version(version, timeout)
+            if found:
+                return found
+        return []
+
+    def _probe_version(self, version: int, timeout: float) -> list:
+        body = struct.pack("<4sBBHIIdd", b"VARM", version, REQ_HELLO, 0, U32_MAX, 0, 0.0, 0.0)
         try:
             self._sock.send(body + struct.pack("<I", zlib.crc32(body)))
         except OSError:
@@ -240,13 +255,13 @@ class UdpEquipment:
             try:
                 decode_reply(data, self.key)
             except VersionError as exc:
-                if exc.version == 1 and data[5] != REP_ERROR:
-                    return [("old_version", None, "a version 1 device (update its firmware to "
-                                                  "version 2: docs/PROTOCOL.md)")]
+                if exc.version == version and data[5] != REP_ERROR:
+                    return [("old_version", None, f"a version {version} device (update its "
+                                                  f"firmware to version {VERSION}: "
+                                                  f"docs/PROTOCOL.md)")]
             except PacketError:
                 pass
         return []
-
 
     def _next_seq(self) -> int:
         self._seq = (self._seq + 1) & U32_MAX

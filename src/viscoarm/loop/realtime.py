@@ -42,7 +42,6 @@ CAP_SYS_NICE) and goes back to its previous policy afterwards.
 """
 from __future__ import annotations
 
-import dataclasses
 import gc
 import math
 import time
@@ -51,9 +50,9 @@ import numpy as np
 
 from ..equipment.protocol import counts_to_angle
 from ..equipment.supervisor import SafetyLimits, SafetySupervisor
-from ..equipment.udp import LinkError, UdpEquipment, pace_until
+from ..equipment.udp import pace_until
 from ..errors import ParameterError, SafetyFault
-from .preflight import SimulatedClock, preflight
+from .preflight import SimulatedClock, preflight  # noqa: F401 (the loop's names, re-exported)
 from .recorder import Recorder, run_meta
 from .run import Run
 from .ticklog import TickLog
@@ -136,7 +135,8 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
                  miss_policy: str = "hold-then-fault", seed: int | None = 0,
                  limits: SafetyLimits | None = None, params=None, spin: float = 1e-3,
                  meta: dict | None = None, fsync="end", rt_priority: int | None = None,
-                 clock=time.perf_counter, sleep=time.sleep) -> Run:
+                 clock=time.perf_counter, sleep=time.sleep, label: str | None = None,
+                 describe: bool = True) -> Run:
     """Run ``controller`` on ``equipment`` along ``traj``, paced by the wall clock.
 
     Parameters
@@ -170,11 +170,15 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
         SCHED_FIFO priority of the loop thread (:func:`set_rt_priority`); default: unchanged.
     clock, sleep : callable
         Monotonic host clock [s] and sleep function (tests replace both by a virtual clock).
+    label : str, optional
+        The run's label (default ``controller.label``).
+    describe : bool
+        Record ``controller.describe()`` in the metadata.
 
     Returns
     -------
     Run
-        The lead's :class:`~viscoarm.loop.run.Run`, cut at the last tick executed if a
+        The :class:`~viscoarm.loop.run.Run`, cut at the last tick executed if a
         fault ended the run. ``meta["realtime"]`` holds :func:`timing_stats`, ``meta["timing"]``
         the per-tick ``lateness``, ``busy`` and ``miss`` lists, ``faults`` the fault record and
         ``meta["exit_code"]`` is 3 after a safety fault, else 0.
@@ -201,8 +205,8 @@ def run_realtime(equipment, controller, traj, *, period: float | None = None, lo
     n = len(traj.t)
     cpr = sup.counts_per_rev
     header = run_meta(traj, params=params, controller=controller, seed=seed, dt=dt,
-                      counts_per_rev=cpr, label=getattr(controller, "label", "realtime"),
-                      device=_describe(sup.inner))
+                      counts_per_rev=cpr, label=label or getattr(controller, "label", "realtime"),
+                      device=_describe(sup.inner), describe=describe)
     header.update(kind="realtime", period_s=dt, miss_policy=miss_policy,
                   limits={k: (list(v) if isinstance(v, tuple) else v)
                           for k, v in sup.limits.__dict__.items()})
@@ -383,91 +387,23 @@ def run_on_device(url: str, controller, traj, *, log_path, params=None,
                   timeout: float = 0.004, retries: int = 1, fsync="end",
                   rt_priority: int | None = None, meta: dict | None = None, key=None,
                   report=None) -> Run:
-    """Drive the device at ``url`` in real time with ``controller`` (``viscoarm run --realtime
-    --device URL``).
-
-    Connects :class:`~viscoarm.equipment.udp.UdpEquipment` (HELLO: counts per revolution checked
-    against ``params``), runs the pre-flight (:func:`preflight`: refuses a link that cannot hold
-    the period, sets the stale-reply limit from the measurement), wraps the device in a
-    :class:`SafetySupervisor`, runs :func:`run_realtime` with a crash-safe log at ``log_path``
-    (a lockstep device in its simulated time, :class:`SimulatedClock`), and always zeroes the
-    outputs, releases the device and closes the socket.
-
-    Parameters
-    ----------
-    url : str
-        ``udp://HOST:PORT``.
-    controller, traj, period, miss_policy, seed, fsync, rt_priority, meta
-        As :func:`run_realtime`.
-    log_path : str or Path
-        Tick log (JSON Lines; metadata first, one line per tick); a new file.
-    params : Params, optional
-        For limits, kinematics and the counts-per-revolution check (default
-        ``controller.params``).
-    limits : SafetyLimits, optional
-        Default ``SafetyLimits.from_params(params)`` with ``max_latency`` from the pre-flight;
-        given limits are used as they are (the pre-flight still refuses a link too slow).
-    timeout, retries : float [s], int
-        Reply timeout and retransmissions of the UDP client (a lockstep device: the slow
-        timeout).
-    key : str or Path, optional
-        Shared key file of an authenticating device (docs/PROTOCOL.md).
-    report : callable, optional
-        Called with the pre-flight's one-line summary before the run starts.
-
-    Returns
-    -------
-    Run
-        See :func:`run_realtime`; ``meta["preflight"]`` holds :meth:`LinkReport.to_dict`. Call
-        :func:`raise_if_faulted` to turn a safety fault into exit code 3 after saving it.
+    """Drive the device at ``url`` with ``controller`` (``viscoarm run --device URL``):
+    :func:`viscoarm.loop.device.run_on_device` (connect with the counts per revolution checked
+    against ``params``, pre-flight, the move to the start posture on a device that holds the
+    arm, the supervised loop in real time or in a lockstep device's simulated time, then zero,
+    release and close). Call :func:`raise_if_faulted` to turn a safety fault into exit code 3
+    after saving the run.
 
     Raises
     ------
     ParameterError
-        Bad URL, no device answering there, or a link that cannot hold the period (exit code 2;
-        nothing was written to the device).
+        Bad URL, no device answering there, other counts per revolution, or a link that cannot
+        hold the period (exit code 2; nothing was written to the device).
     SafetyFault
         A fault before the first tick completed (exit code 3).
     """
-    params = params if params is not None else getattr(controller, "params", None)
-    cpr = tuple(params.equipment.encoder_counts) if params is not None else None
-    dt = _tick_period(traj, period)
-    try:
-        dev = UdpEquipment(url, timeout=timeout, retries=retries, counts_per_rev=cpr, key=key)
-    except LinkError as exc:
-        detail = str(exc).split(": ", 1)[-1]          # drop the repeated "device URL: "
-        raise ParameterError(f"device {url}: expected a device answering HELLO, got: {detail}")
-    restore_priority = lambda: None      # noqa: E731
-    try:
-        if dev.lockstep:             # nothing runs on the device while the host waits
-            dev.timeout = max(dev.timeout, dev.slow_timeout)
-        restore_priority = set_rt_priority(rt_priority)    # the pre-flight measures it too
-        try:
-            link = preflight(dev, dt, q0=np.asarray(traj.q[0], float), seed=seed)
-        except LinkError as exc:
-            raise ParameterError(f"device {url}: expected answers to the pre-flight's READ "
-                                 f"requests, got: {str(exc).split(': ', 1)[-1]}") from None
-        if not link.ok:
-            raise ParameterError(link.refusal())
-        if report is not None:
-            report(link.line())
-        if limits is None:
-            lim = SafetyLimits.from_params(params) if params is not None else SafetyLimits()
-            lim = dataclasses.replace(lim, max_latency=link.stale_limit)
-            if link.stale_limit is not None:      # a reply within the limit is not resent
-                dev.timeout = max(dev.timeout, link.stale_limit)
-        else:
-            lim = limits
-        clock = SimulatedClock() if dev.lockstep else time.perf_counter
-        sleep = clock.sleep if dev.lockstep else time.sleep
-        sup = SafetySupervisor(dev, lim, clock=clock)
-        m = {"device_url": url, "device_lockstep": dev.lockstep, "device_watchdog_s": dev.watchdog,
-             "preflight": link.to_dict()}
-        m.update(meta or {})
-        return run_realtime(sup, controller, traj, period=period, log=log_path,
-                            miss_policy=miss_policy, seed=seed, params=params, meta=m, fsync=fsync,
-                            rt_priority=rt_priority, clock=clock, sleep=sleep,
-                            spin=0.0 if dev.lockstep else 1e-3)
-    finally:
-        restore_priority()
-        dev.close()
+    from .device import run_on_device as on_device
+    return on_device(url, controller, traj, log_path=log_path, params=params, limits=limits,
+                     period=period, miss_policy=miss_policy, seed=seed, timeout=timeout,
+                     retries=retries, fsync=fsync, rt_priority=rt_priority, meta=meta, key=key,
+                     report=report)

@@ -33,6 +33,13 @@ studies (7b, 7c); the generalisation study (7a) keeps its own training and test 
 go into :meth:`StudyConfig.design` with the SHA-256 of the file content, so they change the
 cache keys.
 
+On a device (``--device URL``, :class:`~viscoarm.loop.device.DeviceRunner`) every closed-loop
+run of every stage is measured there: the preset is the controllers' model and the device the
+plant (:mod:`viscoarm.loop.runner`); the runs are serial (one job, no scheduler), the URL is part
+of every stage's settings (a simulated study's cache is never taken for a device's), and the
+runs of a stage are kept one by one as they complete (:mod:`viscoarm.loop.journal`), so a study
+killed mid-stage resumes from the next run.
+
 Seeds: the study seed ``s`` gives the sensor-noise seeds ``100 s + i`` of the training runs;
 the studies of :mod:`viscoarm.studies.paper_tables` then test on seed ``1000 + 100 s + i`` so a
 test run never sees its training run's noise. Every random number of the study comes from these.
@@ -117,6 +124,8 @@ class StudyConfig:
         ``params.equipment.integrator``, which the stage keys carry).
     traj : Trajectory or None
         The loaded target trajectory (None: the default reach, built on demand).
+    device : str or None
+        URL of the device every run is measured on (None: the simulated arm).
     """
 
     preset: str
@@ -142,6 +151,7 @@ class StudyConfig:
     trajectory_sha256: str | None = None
     integrator_option: str | None = None
     traj: object = field(default=None, compare=False, repr=False)
+    device: str | None = None
 
     def gains(self):
         """``(R, D)`` for the experiments: 2x2 arrays [N m/rad], [N m s/rad] when the user chose
@@ -172,7 +182,10 @@ class StudyConfig:
         if self.trajectory_file is not None:
             tf = {"path": self.trajectory_file, "sha256": self.trajectory_sha256,
                   "name": getattr(self.traj, "name", None)}
-        return {"viscoelasticity": ve, "trajectory_file": tf}
+        out = {"viscoelasticity": ve, "trajectory_file": tf}
+        if self.device is not None:          # the plant: a device, not the simulated arm
+            out["device"] = {"url": self.device}
+        return out
 
     @property
     def n_modes(self) -> int:
@@ -279,7 +292,7 @@ def load_target(trajectory, params: Params):
 def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
                 n_jobs: int | None = None, scheduler: str | None = None,
                 viscoelasticity=None, trajectory=None,
-                integrator: str | None = None) -> StudyConfig:
+                integrator: str | None = None, device: str | None = None) -> StudyConfig:
     """Validate the user's choices and build the study configuration.
 
     Parameters
@@ -304,6 +317,9 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         the preset's, RK4 in the shipped ones). ``"ros2"`` makes each flexible-arm run about 30x
         cheaper at the accuracy documented in :mod:`viscoarm.loop.fused`; the full
         study on the paper preset, mostly SVR fitting, goes from 37 s to 31 s.
+    device : str, optional
+        ``udp://HOST:PORT`` of the device every run is measured on (module docstring); needs
+        one job and no scheduler, and no ``integrator`` (the device integrates itself).
 
     Raises
     ------
@@ -318,7 +334,7 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
     expect(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed",
            "an integer >= 0", seed, ParameterError)
     if n_jobs is None:
-        n_jobs = default_jobs(quick)
+        n_jobs = 1 if device is not None else default_jobs(quick)
     int_jobs = isinstance(n_jobs, int) and not isinstance(n_jobs, bool)
     max_jobs = 4 * max(1, os.cpu_count() or 1)     # beyond that: a typo, not a speed-up
     expect(int_jobs and (1 <= n_jobs <= max_jobs or n_jobs == -1), "jobs",
@@ -329,6 +345,15 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
            ParameterError)
     expect(integrator is None or integrator in INTEGRATORS, "integrator",
            f"one of {', '.join(INTEGRATORS)}", integrator, ParameterError)
+    if device is not None:
+        from ..equipment.udp import parse_device_url
+        parse_device_url(device)
+        expect(n_jobs == 1, "jobs", "1 with --device (one device runs one run at a time)",
+               n_jobs, ParameterError)
+        expect(scheduler is None, "scheduler", "none with --device (the runs are measured on "
+               "the device, one after another)", scheduler, ParameterError)
+        expect(integrator is None, "integrator", "none with --device (the device integrates "
+               "itself)", integrator, ParameterError)
     params = check_arm(load_params(preset))
     if integrator is not None:
         params = params.replace(**{"equipment.integrator": integrator})
@@ -351,7 +376,8 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         viscoelasticity=None if viscoelasticity is None else str(viscoelasticity),
         viscoelasticity_sha256=ve_digest, human=human, R=R, D=D,
         trajectory_file=None if trajectory is None else str(trajectory),
-        trajectory_sha256=traj_digest, traj=traj, integrator_option=integrator)
+        trajectory_sha256=traj_digest, traj=traj, integrator_option=integrator,
+        device=None if device is None else str(device))
 
 
 def canonical_json(obj) -> str:
@@ -363,7 +389,7 @@ def canonical_json(obj) -> str:
 #: hardware and Monte Carlo tools, the report's presentation, redone on every run): left out of
 #: :func:`code_digest` so that editing them keeps the cache.
 DIGEST_EXCLUDE = ("cli/", "bench/", "studies/montecarlo", "loop/realtime.py", "loop/preflight.py",
-                  "loop/ticklog.py", "equipment/udp.py", "equipment/device_server.py",
+                  "loop/ticklog.py", "loop/device.py", "loop/positioning.py", "loop/journal.py", "equipment/udp.py", "equipment/device_server.py",
                   "equipment/mujoco_backend.py", "report/html.py", "report/terminal.py",
                   "report/reproduce.py", "report/publication.py", "report/results.py",
                   "report/compare.py", "report/schema.py")

@@ -489,6 +489,24 @@ def _study_inputs(st: dict) -> str:
     return f"{v} &middot; {t}"
 
 
+def _device_line(res: dict) -> str:
+    """The header line naming the device a study was measured on ('' for the simulated arm)."""
+    d = res.get("device")
+    if not d:
+        return ""
+    kind = ("lockstep (simulated time)" if d.get("lockstep") else "free-running (wall clock)"
+            if "lockstep" in d else "")
+    reset = ("RESET holds the arm (moves to each start posture)" if d.get("hold")
+             else "RESET places the arm" if "hold" in d else "")
+    runs = sum((s or {}).get("measured", 0) + (s or {}).get("replayed", 0)
+               for s in (d.get("stages") or {}).values())
+    parts = [f"device {e(d['url'])}"] + [x for x in (kind, reset) if x]
+    if d.get("counts_per_rev"):
+        parts.append(f"{d['counts_per_rev'][0]} / {d['counts_per_rev'][1]} counts per rev")
+    parts.append(f"{runs} runs measured there")
+    return f'<p class="meta device">Measured on {" &middot; ".join(parts)}</p>'
+
+
 def render(res: dict, out_dir) -> str:
     """The report page for results ``res`` whose figures are under ``out_dir``."""
     out_dir = Path(out_dir)
@@ -501,13 +519,20 @@ def render(res: dict, out_dir) -> str:
             f'{st["n_modes"]} assumed mode(s) of link 2 &middot; integrator '
             f'{e(st.get("integrator", "rk4"))} &middot; {e(res["created"])} &middot; '
             f'wall time {res["wall_time_s"]:.1f} s</p>'
-            f'<p class="meta">{_study_inputs(st)}</p>')
+            f'<p class="meta">{_study_inputs(st)}</p>' + _device_line(res))
     failed = [s for s in res["stages"] if s["status"] in ("failed", "skipped")]
     summary = ['<div class="box">']
-    summary.append("<p>The paper's experiments (section 5) rerun on the simulated arm, our "
-                   "numbers beside the published ones. Simulation, not the authors' hardware: "
-                   "what the paper leaves open (dead zone, friction, amplifier, encoder noise, "
-                   "trajectory, the scaled viscoelasticity) is assumed and listed at the end.</p>")
+    if res.get("device"):
+        summary.append(f"<p>The paper's experiments (section 5) measured on the device "
+                       f"{e(res['device']['url'])}: every closed-loop run of every table and "
+                       f"figure ran there, the preset ({e(st['preset'])}) being the "
+                       f"controllers' model only; our numbers beside the published ones.</p>")
+    else:
+        summary.append("<p>The paper's experiments (section 5) rerun on the simulated arm, our "
+                       "numbers beside the published ones. Simulation, not the authors' "
+                       "hardware: what the paper leaves open (dead zone, friction, amplifier, "
+                       "encoder noise, trajectory, the scaled viscoelasticity) is assumed and "
+                       "listed at the end.</p>")
     if failed:
         summary.append('<p class="fail">Incomplete: ' + "; ".join(
             f"stage {e(s['number'])} {e(s['id'])} {e(s['status'])}" for s in failed) + "</p>")

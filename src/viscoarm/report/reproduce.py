@@ -33,6 +33,14 @@ stage that fails (an exception in its building blocks) is recorded with its erro
 that need it are skipped, the others still run, and ``results.json`` says
 ``"complete": false``.
 
+On a device (``device=URL``) every run is measured there (:mod:`viscoarm.loop.device`): the
+device is connected before the first stage (its counts per revolution checked against the
+preset), the runs of a stage are kept one by one in ``DIR/cache/journal/<stage>-<key>/`` as they
+complete (:mod:`viscoarm.loop.journal`; removed when the stage is committed), so a study killed
+mid-stage and run again keeps every completed run and continues from the next; a safety fault
+(the device gone, a move that does not settle) stops the study at once with exit code 3, the
+finished stages and the kept runs in place, ``results.json`` and ``report.html`` not touched.
+
 A cache entry that is tampered with, truncated or malformed (:mod:`.cache`; also one whose
 tables do not build a valid results document on their own) is computed again, with a one-line
 warning naming the entry and the reason.
@@ -45,7 +53,7 @@ import traceback
 import warnings
 from pathlib import Path
 
-from ..errors import OutputError, ParameterError, ViscoarmError
+from ..errors import OutputError, ParameterError, SafetyFault, ViscoarmError
 from ..fileio import atomic_write_text, folder_lock
 from .cache import StageCache, safe_artefact_path
 from .config import StudyConfig, make_config, stage_key
@@ -74,6 +82,13 @@ class NullReporter:
 
     def warning(self, message: str) -> None:
         warnings.warn(message, StudyWarning, stacklevel=3)
+
+
+def _note(reporter, message: str) -> None:
+    """A one-line note for the user (the reporter's ``note`` if it has one)."""
+    fn = getattr(reporter, "note", None)
+    if callable(fn):
+        fn(message)
 
 
 def _warn(reporter, message: str) -> None:
@@ -127,7 +142,8 @@ def _needs_failed(stage, records: dict) -> str | None:
     return None
 
 
-def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tuple[dict, list]:
+def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
+               runner=None) -> tuple[dict, list]:
     """Run (or load) every stage; returns ``(entries by id, stage records)``.
 
     Parameters
@@ -140,6 +156,9 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
         ``stage_end(stage, record)``.
     only : sequence of str, optional
         Run these stages and the stages they need, no others.
+    runner : DeviceRunner, optional
+        Where the stages' runs execute (None: the simulated arm); its journal is set per
+        computed stage (module docstring).
     """
     reporter = reporter or NullReporter()
     cache = StageCache(out / "cache")
@@ -193,14 +212,25 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None) -> tupl
             folder = cache.begin(stage.id, key)
             ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
                                inputs={n: entries[n] for n in stage.needs},
-                               progress=lambda done, _s=stage: reporter.stage_progress(_s, done))
+                               progress=lambda done, _s=stage: reporter.stage_progress(_s, done),
+                               runner=runner)
+            journal = None
+            if runner is not None:
+                from ..loop.journal import RunJournal
+                journal = runner.journal = RunJournal(out / "cache" / "journal" /
+                                                      f"{stage.id}-{key[:16]}")
             try:
                 data = stage.compute(ctx)
                 data = {**data, "runs": ctx.runs, "figures": ctx.figures,
                         "datasets": ctx.datasets, "models": ctx.models}
+                if journal is not None:      # what this stage measured on the device
+                    data["device_runs"] = {"url": runner.url, "measured": journal.measured,
+                                           "replayed": journal.replayed}
                 entry = cache.commit(stage.id, key, _finite(data), time.perf_counter() - t0)
                 rec.update(status="computed", compute_s=entry.compute_s)
-            except (KeyboardInterrupt, OutputError):    # an output cannot be written: stop
+                if journal is not None:
+                    journal.remove()
+            except (KeyboardInterrupt, OutputError, SafetyFault):  # no output, no device: stop
                 raise
             except Exception as exc:      # recorded, reported, the study goes on
                 msg = " ".join(str(exc).split()) or exc.__class__.__name__
@@ -269,7 +299,7 @@ def entry_problem(cfg: StudyConfig, traj, entry) -> str | None:
 def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
               quick: bool = False, n_jobs: int | None = None, scheduler: str | None = None,
               reporter=None, only=None, viscoelasticity=None, trajectory=None,
-              integrator: str | None = None) -> dict:
+              integrator: str | None = None, device: str | None = None, key=None) -> dict:
     """Run the study and write the output folder (module docstring); returns results.json's
     content.
 
@@ -299,12 +329,19 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
         Target trajectory CSV (``t, theta1, theta2`` in s, rad) replacing the default reach.
     integrator : {"rk4", "ros2"}, optional
         The simulated arm's integrator (default: the preset's; see :func:`make_config`).
+    device : str, optional
+        ``udp://HOST:PORT``: measure every run on that device (module docstring).
+    key : bytes, optional
+        Shared key of an authenticating device.
 
     Raises
     ------
     ParameterError, InputFileError
-        Bad preset, seed, job count, viscoelasticity, trajectory file, output folder or
-        unreachable scheduler (before any stage runs).
+        Bad preset, seed, job count, viscoelasticity, trajectory file, output folder,
+        unreachable scheduler, or a device that does not answer or reports other counts per
+        revolution than the preset (before any stage runs).
+    SafetyFault
+        A safety fault on the device (exit code 3): the study stops, what was measured is kept.
 
     Examples
     --------
@@ -324,16 +361,28 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
     out = check_out_dir(out)
     cfg = make_config(preset, seed=seed, quick=quick, n_jobs=n_jobs, scheduler=scheduler,
                       viscoelasticity=viscoelasticity, trajectory=trajectory,
-                      integrator=integrator)
+                      integrator=integrator, device=device)
     if cfg.scheduler is not None:
         check_scheduler(cfg.scheduler)
     reporter = reporter or NullReporter()
+    runner = None
     with folder_lock(out, "--out"):          # a second study into this folder stops here
-        entries, records = run_stages(cfg, out, reporter=reporter, only=only)
+        try:
+            if cfg.device is not None:       # connect now: a wrong device fails before stage 1
+                from ..loop.device import DeviceRunner
+                runner = DeviceRunner(cfg.device, cfg.params, key=key,
+                                      report=lambda line: _note(reporter, line))
+                runner.link()
+            entries, records = run_stages(cfg, out, reporter=reporter, only=only,
+                                          runner=runner)
+            device_info = None if runner is None else runner.describe()
+        finally:
+            if runner is not None:
+                runner.close()
         traj = cfg.target_trajectory()
         public_records = [{k: v for k, v in r.items() if k != "traceback"} for r in records]
         results = build_results(cfg, traj, entries, public_records,
-                                time.perf_counter() - t_start, out=out)
+                                time.perf_counter() - t_start, out=out, device=device_info)
         errors = validate(results, SCHEMA)
         if errors:      # our own bug: never write a results.json that breaks its schema
             raise ViscoarmError("results.json: expected a document valid against its schema, "

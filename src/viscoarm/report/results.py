@@ -69,7 +69,7 @@ def best_tracking_command(cfg, data: dict, out) -> str:
 
 
 def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: float,
-                  out=None) -> dict:
+                  out=None, device: dict | None = None) -> dict:
     """The results.json document.
 
     Parameters
@@ -85,11 +85,14 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
         Wall time of this invocation so far [s].
     out : str or Path, optional
         The output folder (for the absolute model paths of the best-tracking command).
+    device : dict, optional
+        :meth:`viscoarm.loop.device.DeviceRunner.describe` of a study measured on a device:
+        ``results["device"]``, with the runs each stage measured there (``stages``).
     """
     from ..control.system import DEFAULT_K
 
     out_dir = out
-    meta_keys = ("figures", "runs", "datasets", "models")
+    meta_keys = ("figures", "runs", "datasets", "models", "device_runs")
     d = {sid: {k: v for k, v in e.data.items() if k not in meta_keys}
          for sid, e in entries.items()}
     out = {
@@ -104,6 +107,9 @@ def build_results(cfg, traj, entries: dict, stage_records: list, total_wall_s: f
         "paper": paper.as_json(),
         "table3": [], "table4": [], "chosen_C": None,
     }
+    if device is not None or cfg.device is not None:
+        out["device"] = {**(device or {"url": cfg.device}),
+                         "stages": {sid: e.data.get("device_runs") for sid, e in entries.items()}}
     cmp: dict = {}
     if "viscoelasticity" in d:
         out["viscoelasticity"] = d["viscoelasticity"]

@@ -135,6 +135,11 @@ SCHEMA = _obj({
                      "total_wall_s": {"type": "number", "minimum": 0}}),
     "wall_time_s": {"type": "number", "minimum": 0},
 }, {
+    "device": _obj({"url": {"type": "string"}, "stages": {"type": "object"}},
+                   {"lockstep": {"type": "boolean"}, "hold": {"type": "boolean"},
+                    "counts_per_rev": {"type": "array", "items": {"type": "integer"}},
+                    "measured": {"type": "integer", "minimum": 0},
+                    "replayed": {"type": "integer", "minimum": 0}}),
     "viscoelasticity": {"type": "object"},
     "training": _obj({"rows": _rows(_obj({"seed": {"type": "integer"},
                                           "n_samples": {"type": "integer", "minimum": 2}}))}),

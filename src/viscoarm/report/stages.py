@@ -58,13 +58,15 @@ def slug(text) -> str:
 @dataclass
 class StageContext:
     """What a stage's ``compute`` gets: the configuration, the trajectory, the upstream cache
-    entries, its own (empty) cache folder and a progress callback."""
+    entries, its own (empty) cache folder, a progress callback and the study's runner (None:
+    the simulated arm; :mod:`viscoarm.loop.runner`)."""
 
     cfg: StudyConfig
     traj: object
     folder: Path
     inputs: dict
     progress: Callable[[int], None] = lambda done: None
+    runner: object = None
     runs: dict = field(default_factory=dict)
     figures: list = field(default_factory=list)
     datasets: dict = field(default_factory=dict)
@@ -186,6 +188,12 @@ def _gains(ctx: "StageContext") -> dict:
     return {"R": R, "D": D}
 
 
+def _run_kw(ctx: "StageContext") -> dict:
+    """The gains and the study's ``runner`` (None: the simulated arm; a device runner with
+    ``reproduce --device``) for the studies that run closed loops."""
+    return {**_gains(ctx), "runner": ctx.runner}
+
+
 # 1 -------------------------------------------------------------------------------------
 def _viscoelasticity(ctx: StageContext) -> dict:
     from ..human import (DEFAULT_ENTRY, ellipses_along_path, load_viscoelasticity,
@@ -229,7 +237,7 @@ def _training(ctx: StageContext) -> dict:
     first = None
     for i, s in enumerate(ctx.cfg.noise_seeds):
         ds, runs = collect_training_data(ctx.params, ctx.traj, seed=s, return_runs=True,
-                                         **_gains(ctx))
+                                         **_run_kw(ctx))
         name = ctx.save_dataset(f"training_seed{s}", ds, seed=s)
         ctx.save_run(f"pd_training_seed{s}", runs[0], seed=s)
         first = ds if first is None else first
@@ -263,7 +271,7 @@ def _c_sweep(ctx: StageContext) -> dict:
     datasets = load_datasets(ctx.inputs["training"])
     res = c_sweep(ctx.params, ctx.traj, datasets, Cs=ctx.cfg.Cs, seeds=ctx.cfg.noise_seeds,
                   n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress,
-                  **_gains(ctx))
+                  **_run_kw(ctx))
     for C, run in res["runs"].items():
         ctx.save_run(f"svr_C{C:g}", run, C=float(C))
     rows = [{"C": float(r["C"]), "rmse": _flist(r["rmse"]), "rmse_std": _flist(r["rmse_std"]),
@@ -300,7 +308,7 @@ def _feedforward(ctx: StageContext) -> dict:
     res = feedforward_comparison(ctx.params, ctx.traj, datasets, C=tuple(C),
                                  seeds=ctx.cfg.noise_seeds, n_jobs=ctx.n_jobs,
                                  scheduler=ctx.scheduler, progress=ctx.progress,
-                                 **_gains(ctx))
+                                 **_run_kw(ctx))
     for kind, run in res["runs"].items():
         ctx.save_run(f"ff_{kind}", run, feedforward=kind)
     ff = train_feedforward(datasets[0], C=tuple(C))
@@ -368,7 +376,7 @@ def _operator(ctx: StageContext) -> dict:
     cfg, s0 = ctx.cfg, ctx.cfg.noise_seeds[0]
     ks = k_sweep(ctx.params, ctx.traj, ks=cfg.ks, mismatches=cfg.mismatches,
                  feedforward="mechanical", seed=s0, n_jobs=ctx.n_jobs, scheduler=ctx.scheduler,
-                 progress=ctx.progress, **_gains(ctx))
+                 progress=ctx.progress, **_run_kw(ctx))
     done = len(ks["rows"]) + sum(1 for r in ks["rows"] if r["k"] > 0)
     k_crit = ks["k_crit"]
     rows = [{"k": float(r["k"]), "mismatch": float(r["mismatch"]), "rmse": _flist(r["rmse"]),
@@ -379,7 +387,7 @@ def _operator(ctx: StageContext) -> dict:
         ctx.save_run(f"k{k:g}_x{m:g}", run, k=float(k), mismatch=float(m))
     ab = ablation(ctx.params, ctx.traj, k=DEFAULT_K, mismatches=cfg.mismatches,
                   feedforwards=("none", "mechanical"), seeds=(s0,), n_jobs=ctx.n_jobs,
-                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done), **_gains(ctx))
+                  scheduler=ctx.scheduler, progress=ctx.sub_progress(done), **_run_kw(ctx))
     ab_rows = [{"feedforward": r["feedforward"], "mismatch": float(r["mismatch"]),
                 "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
                 "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}
@@ -438,7 +446,7 @@ def _generalisation(ctx: StageContext) -> dict:
     from ..studies.generalisation import generalisation, summarise_generalisation
     p = _beyond_params(ctx.cfg)
     res = generalisation(p, seed=ctx.cfg.beyond_seeds[0], quick=ctx.cfg.beyond_quick,
-                n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
+                n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress, **_run_kw(ctx))
     rows = [{"learner": str(r["learner"]), "features": str(r.get("features", "")),
              "training": str(r.get("training", "")), "gamma": str(r.get("gamma", "")),
              "trajectory": str(r["trajectory"]), "seen": bool(r["seen"]),
@@ -542,10 +550,10 @@ def _autotune(ctx: StageContext) -> dict:
         datasets = load_datasets(ctx.inputs["training"])[:len(seeds)]
     else:                                     # train on data of the arm it is tested on
         from ..studies.training import collect_training_data
-        datasets = [collect_training_data(p, ctx.traj, seed=s, **_gains(ctx)) for s in seeds]
+        datasets = [collect_training_data(p, ctx.traj, seed=s, **_run_kw(ctx)) for s in seeds]
     res = autotune(p, ctx.traj, datasets, sweep_C=tuple(ctx.inputs["c_sweep"].data["chosen_C"]),
                 seeds=seeds, quick=ctx.cfg.beyond_quick, n_jobs=ctx.n_jobs,
-                scheduler=ctx.scheduler, progress=ctx.progress, **_gains(ctx))
+                scheduler=ctx.scheduler, progress=ctx.progress, **_run_kw(ctx))
     rows = [{"method": str(r["method"]), "C": _flist(r["C"]),
              "epsilon": _flist(r.get("epsilon", [np.nan, np.nan])),
              "gamma": [str(g) for g in np.atleast_1d(r.get("gamma", ["paper", "paper"]))],
@@ -572,7 +580,7 @@ def _refinement(ctx: StageContext) -> dict:
     p = _beyond_params(ctx.cfg)
     C = tuple(ctx.inputs["c_sweep"].data["chosen_C"])
     res = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
-                     seed=ctx.cfg.beyond_seeds[0], C=C, progress=ctx.progress, **_gains(ctx))
+                     seed=ctx.cfg.beyond_seeds[0], C=C, progress=ctx.progress, **_run_kw(ctx))
     rows = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])} for r in res["rows"]]
     for it, run in res.get("runs", {}).items():
         ctx.save_run(f"refinement_iteration{it}", run, iteration=int(it))
@@ -580,7 +588,7 @@ def _refinement(ctx: StageContext) -> dict:
     # learned part of the logged voltage, and this arm shows the learning without it
     plain = refinement(p, ctx.traj, iterations=ctx.cfg.refinement_iterations,
                        seed=ctx.cfg.beyond_seeds[0], C=C, k=None,
-                       progress=ctx.sub_progress(len(rows)), **_gains(ctx))
+                       progress=ctx.sub_progress(len(rows)), **_run_kw(ctx))
     rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
                   for r in plain["rows"]]
     ctx.save_figure("fig_refinement", F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
@@ -630,7 +638,7 @@ def _best_tracking(ctx: StageContext) -> dict:
 
     res = best_tracking(p, ctx.traj, ffs, heldout_plans=held_plans, quick=ctx.cfg.beyond_quick,
                         n_jobs=ctx.n_jobs, scheduler=ctx.scheduler, progress=ctx.progress,
-                        **_gains(ctx))
+                        **_run_kw(ctx))
     best = res["best"]
     run = _best_run(p, ctx, res, ffs)
     ctx.save_run("best_tracking", run, **{k: v for k, v in best.items() if k != "feedforward"},
@@ -664,7 +672,7 @@ def _member(params, model):
 def _best_run(p, ctx, res, ffs):
     """The run of the best configuration with the command's seed (for the figure and files)."""
     from ..control.system import make_controller
-    from ..loop.engine import simulate
+    from ..loop.runner import closed_loop
     from ..studies.best_tracking import N_MODES
     best = res["best"]
     pr = p.replace(**{"arm.n_modes": N_MODES, "equipment.integrator": "rk4"})
@@ -676,8 +684,9 @@ def _best_run(p, ctx, res, ffs):
                            **_gains(ctx))
     meta = {"feedback": ctrl.feedback.describe(), "gains_source": ctrl.meta.get("gains_source"),
             "best": best}
-    return simulate(pr, ctrl, ctx.traj, engine="fused", seed=res["command_seed"],
-                    describe=False, label="best tracking", meta=meta)
+    return closed_loop(ctx.runner, pr, ctrl, ctx.traj, engine="fused",
+                       seed=res["command_seed"], describe=False, label="best tracking",
+                       meta=meta)
 
 
 # 8 -------------------------------------------------------------------------------------
@@ -703,7 +712,7 @@ def _linear_analysis(ctx: StageContext) -> dict:
     from ..analysis.plots import bode_figure, nyquist_figure
     from ..control.feedback import PDFeedback, ViscoelasticFeedback
     from ..control.system import DEFAULT_K, default_feedback_gains, make_controller
-    from ..loop.engine import simulate
+    from ..loop.runner import closed_loop
 
     p, traj = ctx.params, ctx.traj
     q0 = np.asarray(traj.q[0], float)
@@ -721,7 +730,8 @@ def _linear_analysis(ctx: StageContext) -> dict:
         loops = res.pop("_loops", loops)
         analyses[name] = res
         ctrl = make_controller(p, traj, feedforward="mechanical", feedback=fb, k=DEFAULT_K)
-        run = simulate(p, ctrl, traj, seed=s0, describe=False, on_blowup="record")
+        run = closed_loop(ctx.runner, p, ctrl, traj, seed=s0, describe=False,
+                          on_blowup="record")
         ctx.save_run(f"linear_{name}", run, feedback=name)
         sat = float(np.mean(run.status != 0))
         rows.append({"feedback": name, "rmse": _flist(run.rmse()), "saturated_fraction": sat,

@@ -36,6 +36,12 @@ class RichReporter:
         if t is not None:
             self.progress.update(t, completed=done)
 
+    def note(self, message: str) -> None:
+        """One line ``viscoarm reproduce: ...`` (above the progress bars), e.g. the device's
+        pre-flight."""
+        self.console.print(f"viscoarm reproduce: {' '.join(str(message).split())}",
+                           highlight=False, markup=False, soft_wrap=True)
+
     def warning(self, message: str) -> None:
         """One line ``viscoarm: warning: ...`` (above the progress bars)."""
         self.console.print(f"viscoarm: warning: {' '.join(str(message).split())}",

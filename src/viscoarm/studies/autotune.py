@@ -45,7 +45,7 @@ def _grid(quick: bool):
 
 def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAULT_K,
              quick: bool = False, n_modes=None, n_jobs=1, scheduler=None, progress=None,
-             R=None, D=None) -> dict:
+             R=None, D=None, runner=None) -> dict:
     """Choose (C, epsilon, gamma) per link three ways and test each choice on fresh noise.
 
     - ``sweep``: the C-sweep's choice (``sweep_C``), epsilon 0.01 V, gamma "paper".
@@ -56,6 +56,7 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
     Each choice is then run on test noise seeds (4000+, never used for choosing).
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run
     (``None``: :func:`viscoarm.human.default_gains`); ``datasets`` should be logged with them.
+    ``runner``: where the runs execute.
     """
     Cs, epss, gammas = _grid(quick)
     grid = [(C, e, g) for C in Cs for e in epss for g in gammas]
@@ -74,7 +75,7 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
                            [best[0][3], best[1][3]], time.perf_counter() - t0)
     t0 = time.perf_counter()
     tasks = [(RunSpec(params=params, traj=traj, k=k, seed=2000 + s, n_modes=n_modes, R=R, D=D,
-                      label="cv-tracking"), ds,
+                      label="cv-tracking", runner=runner), ds,
               {"C": C, "epsilon": e, "gamma": g, "features": "paper"})
              for (C, e, g) in grid for s, ds in zip(seeds, datasets)]
     runs = run_tasks(_svr_task, tasks, n_jobs=n_jobs, scheduler=scheduler)
@@ -93,7 +94,8 @@ def autotune(params, traj, datasets, *, sweep_C=(0.1, 0.1), seeds=(0,), k=DEFAUL
             if gam is None:   # per-link gamma rules differ: fit each link's rule separately
                 hp["gamma"] = g
             test_tasks.append((RunSpec(params=params, traj=traj, k=k, seed=4000 + s,
-                                       n_modes=n_modes, R=R, D=D, label=name), ds, hp))
+                                       n_modes=n_modes, R=R, D=D, label=name, runner=runner),
+                               ds, hp))
             names.append(name)
     test_runs = run_tasks(_autotune_test_task, test_tasks, n_jobs=n_jobs, scheduler=scheduler,
                           progress=progress)

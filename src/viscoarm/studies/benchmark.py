@@ -40,7 +40,7 @@ def _same(a, b) -> bool:
 
 def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False, n_jobs=1,
                       scheduler=None, progress=None, R=None, D=None,
-                      seeds=HELDOUT_SEEDS) -> dict:
+                      seeds=HELDOUT_SEEDS, runner=None) -> dict:
     """Run the benchmark (module docstring).
 
     Parameters
@@ -57,6 +57,8 @@ def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False
         Every third case only.
     R, D : array_like (2, 2), optional
         Feedback gains [N m/rad], [N m s/rad] (None: the default gains).
+    runner : DeviceRunner, optional
+        Where the runs execute (None: the simulated rigid arm).
 
     Returns
     -------
@@ -80,7 +82,7 @@ def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False
     tasks = []
     for t in trajs:
         plans = [((name, variant), ff) for name, variant, tt, ff, _ in entries if tt is t]
-        tasks.append((p, t, plans, k, tuple(seeds), R, D))
+        tasks.append((p, t, plans, k, tuple(seeds), R, D, runner))
     results = run_tasks(run_case, tasks, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     by = {}
     for t, res in zip(trajs, results):
@@ -99,17 +101,18 @@ def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False
     return {"rows": rows, "cases": [t.name for t in trajs],
             "families": {t.name: t.meta.get("family") for t in trajs}, "seeds": list(seeds),
             "n_modes": HELDOUT_N_MODES, "k": k, "trajs": trajs, "params": p,
-            "plans": {(name, variant, t.name): ff for name, variant, t, ff, _ in entries}}
+            "plans": {(name, variant, t.name): ff for name, variant, t, ff, _ in entries},
+            "runner": runner}
 
 
 def run_case(task) -> dict:
     """RMSEs [rad] of one reference under several feedforwards: ``task = (params, traj,
-    [(key, feedforward)], k, seeds, R, D)`` -> ``{key: [rmse (2,) per seed]}``. One controller
-    design for all of them (:meth:`ControlSystem.with_feedforward`), the fused loop, a blown-up
-    run recorded as NaN."""
+    [(key, feedforward)], k, seeds, R, D, runner)`` -> ``{key: [rmse (2,) per seed]}``. One
+    controller design for all of them (:meth:`ControlSystem.with_feedforward`), the fused loop
+    (``runner`` None) or the device, a blown-up run recorded as NaN."""
     from ..control.system import make_controller
-    from ..loop.engine import simulate
-    params, traj, plans, k, seeds, R, D = task
+    from ..loop.runner import closed_loop
+    params, traj, plans, k, seeds, R, D, runner = task
     base = make_controller(params, traj, feedforward="none", k=k, R=R, D=D)
     out = {}
     for key, ff in plans:
@@ -117,8 +120,8 @@ def run_case(task) -> dict:
                                      else NoFeedforward() if ff == "none" else ff)
         rm = []
         for s in seeds:
-            run = simulate(params, ctrl, traj, engine="fused", seed=s, describe=False,
-                           on_blowup="record")
+            run = closed_loop(runner, params, ctrl, traj, engine="fused", seed=s,
+                              describe=False, on_blowup="record")
             rm.append(run.rmse() if not run.faults else np.full(2, np.nan))
         out[key] = rm
     return out
@@ -127,7 +130,7 @@ def run_case(task) -> dict:
 def example_runs(result: dict, example: dict, *, R=None, D=None) -> dict:
     """The runs (first seed) of a :func:`gate_example`: ``{"base", "raw", "gated": Run}``."""
     from ..control.system import make_controller
-    from ..loop.engine import simulate
+    from ..loop.runner import closed_loop
     t = next(tr for tr in result["trajs"] if tr.name == example["trajectory"])
     p = result["params"]
     base = make_controller(p, t, feedforward="none", k=result["k"], R=R, D=D)
@@ -136,9 +139,9 @@ def example_runs(result: dict, example: dict, *, R=None, D=None) -> dict:
           "gated": result["plans"][(example["learner"], "gated", t.name)]}
     meta = {"feedback": base.feedback.describe(), "gains_source": base.meta.get("gains_source"),
             "k": result["k"], "heldout": True, "learner": example["learner"]}
-    return {key: simulate(p, base.with_feedforward(f), t, engine="fused",
-                          seed=result["seeds"][0], describe=False, label=key,
-                          meta={**meta, "variant": key})
+    return {key: closed_loop(result.get("runner"), p, base.with_feedforward(f), t,
+                             engine="fused", seed=result["seeds"][0], describe=False,
+                             label=key, meta={**meta, "variant": key})
             for key, f in ff.items()}
 
 

@@ -65,11 +65,11 @@ def _ff(ff, params):
 
 def run_design(task) -> list:
     """RMSEs of several feedforwards under one controller design: ``task = (params, traj,
-    design, [feedforward], seeds, R, D)`` -> per feedforward a list of RMSE (2,) [rad] per seed
-    (NaN for a run that blew up or faulted)."""
+    design, [feedforward], seeds, R, D, runner)`` -> per feedforward a list of RMSE (2,) [rad]
+    per seed (NaN for a run that blew up or faulted); ``runner`` None: the simulated arm."""
     from ..control.system import make_controller
-    from ..loop.engine import simulate
-    params, traj, design, ffs, seeds, R, D = task
+    from ..loop.runner import closed_loop
+    params, traj, design, ffs, seeds, R, D, runner = task
     k = None if design["structure"] == "none" else design["k"]
     base = make_controller(params, traj, feedforward="none", feedback=design["feedback"], k=k,
                            structure="coprime" if k is None else design["structure"],
@@ -80,8 +80,8 @@ def run_design(task) -> list:
         ctrl = base.with_feedforward(_ff(ff, params))
         rm = []
         for s in seeds:
-            run = simulate(params, ctrl, traj, engine="fused", seed=s, describe=False,
-                           on_blowup="record")
+            run = closed_loop(runner, params, ctrl, traj, engine="fused", seed=s,
+                              describe=False, on_blowup="record")
             rm.append(run.rmse() if not run.faults else np.full(2, np.nan))
         out.append(rm)
     return out
@@ -100,7 +100,8 @@ def _key(design: dict) -> tuple:
 
 
 def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick: bool = False,
-                  n_jobs=1, scheduler=None, progress=None, R=None, D=None) -> dict:
+                  n_jobs=1, scheduler=None, progress=None, R=None, D=None,
+                  runner=None) -> dict:
     """Search the best configuration (module docstring).
 
     Parameters
@@ -120,6 +121,8 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
         Reduced grids (:data:`QUICK`).
     R, D : array_like (2, 2), optional
         Feedback gains [N m/rad], [N m s/rad] (None: the default gains).
+    runner : DeviceRunner, optional
+        Where the runs execute (None: the simulated rigid arm).
 
     Returns
     -------
@@ -148,7 +151,8 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
     # step 1: every feedforward x feedback x structure at the defaults
     designs = [{"feedback": fb, "structure": st, **DEFAULTS} for fb in FEEDBACKS
                for st in STRUCTURES]
-    tasks = [(p, traj, d, [ffs[n] for n in names], SEARCH_SEEDS, R, D) for d in designs]
+    tasks = [(p, traj, d, [ffs[n] for n in names], SEARCH_SEEDS, R, D, runner)
+             for d in designs]
     res = run_tasks(run_design, tasks, n_jobs=n_jobs, scheduler=scheduler, progress=prog)
     n_runs += len(designs) * len(names) * len(SEARCH_SEEDS)
     step1, scores = [], {}
@@ -175,7 +179,7 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
                     continue
                 cands = [{**cfg, param: v} for v in grid if _key({**cfg, param: v}) not in scores]
                 if cands:
-                    tasks = [(p, traj, c, [ffs[c["feedforward"]]], SEARCH_SEEDS, R, D)
+                    tasks = [(p, traj, c, [ffs[c["feedforward"]]], SEARCH_SEEDS, R, D, runner)
                              for c in cands]
                     out = run_tasks(run_design, tasks, n_jobs=n_jobs, scheduler=scheduler,
                                     progress=prog)
@@ -198,7 +202,7 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
         if len(pool) == grids["CONFIRM"]:
             break
     cands = [cfg for _, cfg in pool.values()]
-    tasks = [(p, traj, c, [ffs[c["feedforward"]]], CONFIRM_SEEDS, R, D) for c in cands]
+    tasks = [(p, traj, c, [ffs[c["feedforward"]]], CONFIRM_SEEDS, R, D, runner) for c in cands]
     out = run_tasks(run_design, tasks, n_jobs=n_jobs, scheduler=scheduler, progress=prog)
     n_runs += len(cands) * len(CONFIRM_SEEDS)
     n_s, n_c = len(SEARCH_SEEDS), len(CONFIRM_SEEDS)
@@ -211,14 +215,15 @@ def best_tracking(params, traj, feedforwards: dict, *, heldout_plans=None, quick
                                          "fc_velocity", "fc_diff")}
     best_sc = confirmed[0]["score"]
     # the report: test seeds on the target, first test seed on the held-out cases
-    rm_test = run_design((p, traj, best, [ffs[best["feedforward"]]], TEST_SEEDS, R, D))[0]
+    rm_test = run_design((p, traj, best, [ffs[best["feedforward"]]], TEST_SEEDS, R, D,
+                          runner))[0]
     n_runs += len(TEST_SEEDS)
     held = None
     if heldout_plans is not None:
         plans = heldout_plans(best["feedforward"])
         rows = []
         for t, ff in plans:
-            rm = run_design((p, t, best, [ff], TEST_SEEDS[:1], R, D))[0][0]
+            rm = run_design((p, t, best, [ff], TEST_SEEDS[:1], R, D, runner))[0][0]
             rows.append({"trajectory": t.name, "rmse": np.asarray(rm).tolist(),
                          "ratio_to_floor": (np.asarray(rm) / floor).tolist()})
         n_runs += len(rows)

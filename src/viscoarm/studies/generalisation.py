@@ -67,14 +67,16 @@ DEFAULT_LEARNER = "residual/mechanical/excitation"
 
 
 def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes=None, R=None,
-                   D=None, learners=LEARNERS, gate: str = DEFAULT_GATE) -> tuple[dict, dict]:
+                   D=None, learners=LEARNERS, gate: str = DEFAULT_GATE,
+                   runner=None) -> tuple[dict, dict]:
     """Log the PD training runs and fit every learner of ``learners`` once.
 
     Training data (``seed`` and ``seed + 100`` for the sensor noise): the target (the default
     reach) and the excitation set (its runs through the fused loop with
     :func:`~viscoarm.studies.excitation.excitation_integrator`), each processed causally
     (voltage learners) and with zero-phase derivatives (residual learners; the excitation set
-    thinned to every :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row).
+    thinned to every :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row); ``runner``: where
+    the PD runs execute (None: the simulated arm).
 
     Returns
     -------
@@ -85,7 +87,7 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
     """
     target = default_trajectory(params)
     excite = excitation_trajectories(params, quick=quick)
-    kw = dict(n_modes=n_modes, R=R, D=D)
+    kw = dict(n_modes=n_modes, R=R, D=D, runner=runner)
     runs, data = {}, {}
 
     def dataset(training: str, residual: bool):
@@ -116,12 +118,13 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
 
 def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = False,
                    n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
-                   D=None, heldout: bool = True) -> dict:
+                   D=None, heldout: bool = True, runner=None) -> dict:
     """Train each learner of :data:`LEARNERS`, test all on :func:`test_trajectories` and (with
     ``heldout``) on the held-out benchmark.
 
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run and
-    (their diagonals) of the PD training runs (``None``: :func:`viscoarm.human.default_gains`).
+    (their diagonals) of the PD training runs (``None``: :func:`viscoarm.human.default_gains`);
+    ``runner``: where every run executes (None: the simulated arm).
 
     Returns ``{"rows": [{"learner", "features", "training", "gamma", "trajectory", "seen",
     "rmse"}], "train_trajectories", "test_trajectories", "runs": {(learner, traj): Run},
@@ -131,7 +134,7 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
     target = default_trajectory(params)
     tests = test_trajectories(params, quick=quick)
     learned, info = train_learners(params, seed=seed, C=C, quick=quick, n_modes=n_modes, R=R,
-                                   D=D)
+                                   D=D, runner=runner)
     members = {"none": "none", "mechanical": "mechanical", **learned}
     info = {"none": ("-", "-", "-", False), "mechanical": ("-", "-", "-", False), **info}
     specs, keys = [], []
@@ -141,7 +144,7 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
             seen = (name in ("none", "mechanical") or
                     (training == "target" and traj.name == target.name))
             specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=k, seed=3000 + seed,
-                                 n_modes=n_modes, R=R, D=D, label=name))
+                                 n_modes=n_modes, R=R, D=D, label=name, runner=runner))
             keys.append((name, feats, training, gamma, traj.name, seen))
     runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
     rows, out_runs = [], {}
@@ -155,6 +158,7 @@ def generalisation(params, *, seed: int = 0, C=0.1, k=DEFAULT_K, quick: bool = F
         done = len(specs)
         bench = heldout_benchmark(
             params, learned, k=k, quick=quick, n_jobs=n_jobs, scheduler=scheduler, R=R, D=D,
+            runner=runner,
             progress=None if progress is None else (lambda d: progress(done + d)))
     return {"rows": rows, "train_trajectories": [t.name for t in
                                                  excitation_trajectories(params, quick=quick)],

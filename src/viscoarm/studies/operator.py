@@ -15,7 +15,7 @@ import numpy as np
 from ..control.lipschitz import lipschitz_estimate
 from .parallel import run_tasks
 from ..control.system import DEFAULT_K
-from .spec import RunSpec, execute, scale_inertia
+from .spec import RunSpec, execute
 
 #: RMSE [rad] beyond which a run is called unstable (about 5x the PD-only RMSE).
 UNSTABLE_RMSE = 0.1
@@ -33,7 +33,7 @@ def run_verdict(run, da_range: float) -> dict:
 
 def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="mechanical",
             seed=0, n_modes=None, lipschitz=True, n_jobs=1, scheduler=None, progress=None,
-            R=None, D=None) -> dict:
+            R=None, D=None, runner=None) -> dict:
     """Tracking and robust-stability figures for every (k, mismatch).
 
     Returns ``{"rows": [{"k", "mismatch", "rmse", "saturated_fraction", "stable",
@@ -42,14 +42,15 @@ def k_sweep(params, traj, *, ks=K_VALUES, mismatches=MISMATCHES, feedforward="me
     viscoelastic feedback gains of every run (``None``: :func:`viscoarm.human.default_gains`);
     the Lipschitz estimate does not depend on them (it bounds the operator loop alone). The
     Lipschitz estimates run as tasks of their own after the runs (``progress`` counts both).
+    ``runner``: where the runs execute (on a device the mismatch scales the model:
+    :class:`~viscoarm.studies.spec.RunSpec`).
     """
     specs = []
     for m in mismatches:
-        plant = scale_inertia(params, m)
         for k in ks:
             specs.append(RunSpec(params=params, traj=traj, feedforward=feedforward,
                                  k=(None if k == 0 else float(k)), seed=1000 + seed,
-                                 plant_params=plant, n_modes=n_modes, R=R, D=D,
+                                 mismatch=float(m), runner=runner, n_modes=n_modes, R=R, D=D,
                                  label=f"k={k:g}, x{m:g}",
                                  tags={"stage": "k_sweep", "k": k, "mismatch": m}))
     runs = run_tasks(execute, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)
@@ -82,22 +83,22 @@ def _lipschitz_task(task):
 
 def ablation(params, traj, *, k=DEFAULT_K, mismatches=MISMATCHES, feedforwards=("none", "mechanical"),
              seeds=(0,), n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
-             D=None) -> dict:
+             D=None, runner=None) -> dict:
     """With and without the operator loop, nominal plant and with inertia mismatch.
 
     Returns ``{"rows": [{"feedforward", "mismatch", "rmse_without", "rmse_with",
     "improvement" (1 - with/without per link)}]}``; RMSE averaged over ``seeds``. ``R``, ``D``
     (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run (``None``:
-    :func:`viscoarm.human.default_gains`).
+    :func:`viscoarm.human.default_gains`); ``runner``: where the runs execute.
     """
     specs = []
     for ff in feedforwards:
         for m in mismatches:
-            plant = scale_inertia(params, m)
             for kk in (None, k):
                 for s in seeds:
                     specs.append(RunSpec(params=params, traj=traj, feedforward=ff, k=kk,
-                                         seed=1000 + s, plant_params=plant, n_modes=n_modes,
+                                         seed=1000 + s, mismatch=float(m), runner=runner,
+                                         n_modes=n_modes,
                                          R=R, D=D, label=f"{ff}, k={kk}, x{m:g}",
                                          tags={"ff": ff, "m": m, "k": kk}))
     rmses = run_tasks(_rmse_task, specs, n_jobs=n_jobs, scheduler=scheduler, progress=progress)

@@ -35,7 +35,7 @@ def _summary(rmses) -> dict:
 
 def c_sweep(params, traj, datasets, *, Cs=PAPER_CS, k=DEFAULT_K, seeds=(0,), features="paper",
             epsilon=DEFAULT_EPSILON, gamma="paper", n_modes=None, n_jobs=1, scheduler=None,
-            progress=None, R=None, D=None) -> dict:
+            progress=None, R=None, D=None, runner=None) -> dict:
     """Table 3: for each C, train on each dataset and run the proposed controller.
 
     Parameters
@@ -50,13 +50,14 @@ def c_sweep(params, traj, datasets, *, Cs=PAPER_CS, k=DEFAULT_K, seeds=(0,), fea
         the first seed}, "chosen_C": [C_link1, C_link2]}``.
 
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]) are the viscoelastic feedback gains of every run
-    (``None``: :func:`viscoarm.human.default_gains`).
+    (``None``: :func:`viscoarm.human.default_gains`); ``runner`` where the runs execute (None:
+    the simulated arm; :class:`~viscoarm.studies.spec.RunSpec`).
     """
     tasks = []
     for C in Cs:
         for s, ds in zip(seeds, datasets):
             spec = RunSpec(params=params, traj=traj, k=k, seed=1000 + s, n_modes=n_modes,
-                           R=R, D=D, label=f"SVR C={C:g}",
+                           R=R, D=D, label=f"SVR C={C:g}", runner=runner,
                            tags={"stage": "c_sweep", "C": C, "seed": s})
             tasks.append((spec, ds, {"C": C, "features": features, "epsilon": epsilon,
                                      "gamma": gamma}))
@@ -82,11 +83,11 @@ def choose_C(rows) -> list:
 def feedforward_comparison(params, traj, datasets, *, C=(0.1, 0.1), k=DEFAULT_K, seeds=(0,),
                            features="paper", epsilon=DEFAULT_EPSILON, gamma="paper",
                            n_modes=None, n_jobs=1, scheduler=None, progress=None, R=None,
-                           D=None) -> dict:
+                           D=None, runner=None) -> dict:
     """Table 4: none / mechanical model / SVR (at ``C`` per link), same controller otherwise.
 
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run
-    (``None``: :func:`viscoarm.human.default_gains`).
+    (``None``: :func:`viscoarm.human.default_gains`); ``runner``: where the runs execute.
 
     Returns ``{"rows": [{"feedforward", "rmse", "rmse_std", "rmse_seeds"}], "runs": {name: Run}}``.
     """
@@ -94,7 +95,7 @@ def feedforward_comparison(params, traj, datasets, *, C=(0.1, 0.1), k=DEFAULT_K,
     for kind in kinds:
         for s, ds in zip(seeds, datasets):
             spec = RunSpec(params=params, traj=traj, k=k, seed=1000 + s, n_modes=n_modes,
-                           R=R, D=D, feedforward=kind if kind != "svr" else "none",
+                           R=R, D=D, feedforward=kind if kind != "svr" else "none", runner=runner,
                            label={"none": "no FF", "mechanical": "mechanical-model FF",
                                   "svr": "SVR FF"}[kind],
                            tags={"stage": "table4", "feedforward": kind, "seed": s})

@@ -11,12 +11,14 @@ from .spec import RunSpec, execute
 from .training import collect_training_data, dataset_from_run
 
 def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1), k=DEFAULT_K,
-               features: str = "paper", n_modes=None, progress=None, R=None, D=None) -> dict:
+               features: str = "paper", n_modes=None, progress=None, R=None, D=None,
+               runner=None) -> dict:
     """Iteration 0 trains on PD data (the paper); iteration i retrains on the data logged in
     the closed-loop run of iteration i - 1 (learned feedforward on, the same controller), then
     runs again on fresh sensor noise. Returns ``{"rows": [{"iteration", "rmse"}], "runs"}``.
     ``R``, ``D`` (2x2, [N m/rad], [N m s/rad]): the viscoelastic feedback gains of every run and
-    (their diagonals) of the PD training run (``None``: :func:`viscoarm.human.default_gains`).
+    (their diagonals) of the PD training run (``None``: :func:`viscoarm.human.default_gains`);
+    ``runner``: where the runs execute.
 
     With the operator loop (``k`` not None) the logged voltage contains the loop's correction
     and the retrained feedforward passes through the loop again, scaled by 1 / (1 - k): a
@@ -26,12 +28,13 @@ def refinement(params, traj, *, iterations: int = 3, seed: int = 0, C=(0.1, 0.1)
     1, mean RMSE of the two links at the last iteration over iteration 0): k = 0.1 0.54 / 0.33,
     k = 0.3 1.43 / 1.29 (best at iterations 1-2), k = 0.5 1.80 / 1.82; ``k=None`` improves
     (the report runs both arms, stage 7c)."""
-    ds = collect_training_data(params, traj, seed=seed, n_modes=n_modes, R=R, D=D)
+    ds = collect_training_data(params, traj, seed=seed, n_modes=n_modes, R=R, D=D,
+                               runner=runner)
     rows, runs = [], {}
     for it in range(iterations + 1):
         ff = train_feedforward(ds, C=tuple(C), features=features)
         spec = RunSpec(params=params, traj=traj, feedforward=ff, k=k, seed=5000 + seed + it,
-                       n_modes=n_modes, R=R, D=D, label=f"iteration {it}")
+                       n_modes=n_modes, R=R, D=D, label=f"iteration {it}", runner=runner)
         run = execute(spec)
         rows.append({"iteration": it, "rmse": run.rmse().tolist()})
         runs[it] = run

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from ..errors import ParameterError
 from ..learning.dataset import DEFAULT_FC, Dataset, concat, dataset_from_arrays
-from ..loop.engine import simulate
+from ..loop.runner import closed_loop
 
 
 #: How the states of a training run are estimated: ``"causal"`` (the paper's RC-filtered
@@ -52,7 +52,8 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
                           feedforward="none", n_modes: int | None = None,
                           return_runs: bool = False, R=None, D=None,
                           derivatives: str = "causal", keep_every: int = 1,
-                          engine: str = "reference", integrator: str | None = None):
+                          engine: str = "reference", integrator: str | None = None,
+                          runner=None):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -82,6 +83,9 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         cheaper for the many short runs of an excitation set).
     integrator : {"rk4", "ros2"}, optional
         The simulated arm's integrator (default ``params.equipment.integrator``).
+    runner : DeviceRunner, optional
+        Log the PD runs on that device instead of the simulated arm of ``params`` (which is
+        then the controller's model only; :func:`viscoarm.loop.runner.closed_loop`).
     """
     from ..control.system import make_controller
 
@@ -91,8 +95,8 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
     for i, traj in enumerate(trajs):
         ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
                                R=R, D=D)
-        run = simulate(params, ctrl, traj, engine=engine, seed=seed + i, n_modes=n_modes,
-                       integrator=integrator, label="PD (training)")
+        run = closed_loop(runner, params, ctrl, traj, engine=engine, seed=seed + i,
+                          n_modes=n_modes, integrator=integrator, label="PD (training)")
         runs.append(run)
         datasets.append(dataset_from_run(run, fc_link2=fc_link2,
                                          meta={"params": params.name, "controller": "pd"},
