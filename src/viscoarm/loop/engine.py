@@ -17,6 +17,9 @@ the ticks after it carry no meaning).
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
+
 import numpy as np
 
 from ..equipment.ros2 import BLOWUP
@@ -26,6 +29,21 @@ from .run import Run
 
 ENGINES = ("auto", "fused", "reference")
 BLOWUP_POLICIES = ("raise", "record")
+#: Why simulated runs are forbidden in this context (None: they are allowed); set by
+#: :func:`no_simulation` around a study measured on a device.
+_FORBIDDEN = contextvars.ContextVar("viscoarm_simulation_forbidden", default=None)
+
+
+@contextlib.contextmanager
+def no_simulation(reason: str):
+    """Within the block, :func:`simulate` raises instead of running: a study measured on a
+    device (``reproduce --device``) must take every run from its runner, and a code path that
+    would fall back to the simulated arm fails loudly instead of mixing simulated rows in."""
+    token = _FORBIDDEN.set(reason)
+    try:
+        yield
+    finally:
+        _FORBIDDEN.reset(token)
 
 
 class SimulationBlowUp(ParameterError):
@@ -112,6 +130,11 @@ def simulate(params, controller, trajectory, *, engine: str = "auto",
     if on_blowup not in BLOWUP_POLICIES:
         raise ParameterError(f"on_blowup: expected one of {', '.join(BLOWUP_POLICIES)}, "
                              f"got {on_blowup!r}")
+    forbidden = _FORBIDDEN.get()
+    if forbidden is not None:
+        raise RuntimeError(f"simulate: expected no simulated run here ({forbidden}), got one "
+                           f"for {getattr(controller, 'label', 'a controller')} on "
+                           f"{getattr(trajectory, 'name', 'a trajectory')}")
     which = choose_engine(controller, engine)
     if integrator is not None:                # the simulated arm and its record use it
         params = params.replace(**{"equipment.integrator": integrator})

@@ -99,12 +99,14 @@ class MoveSettings:
             raise ParameterError(f"move settle_ticks: expected an integer >= 4, got "
                                  f"{self.settle_ticks!r}")
 
-    def limits(self, params) -> SafetyLimits:
-        """The supervisor's limits during a move: the preset's, with the move's speed and
-        voltage bounds."""
+    def limits(self, params, base: SafetyLimits | None = None) -> SafetyLimits:
+        """The supervisor's limits during a move: the preset's (or ``base``, e.g. the run's
+        with the pre-flight's stale-reply limit), with the move's speed and voltage bounds.
+        Without ``base`` there is no round-trip limit (a lockstep device)."""
         qd = np.minimum(np.asarray(params.arm.qd_max, float), self.qd_max)
-        return SafetyLimits.from_params(params, qd_max=tuple(qd.tolist()),
-                                        v_max=(self.volts * 1.001, self.volts * 1.001))
+        base = base or SafetyLimits.from_params(params, max_latency=None)
+        return SafetyLimits(**{**base.__dict__, "qd_max": tuple(qd.tolist()),
+                               "v_max": (self.volts * 1.001, self.volts * 1.001)})
 
 
 def minimum_jerk_move(q_from, q_to, dt: float, settings: MoveSettings):
@@ -255,8 +257,9 @@ class PositionedDevice:
         The preset: the move's model, gains and limits.
     settings : MoveSettings
     limits : SafetyLimits, optional
-        Base limits of the move's supervisor (default :meth:`MoveSettings.limits`); their
-        ``max_latency`` is kept (the pre-flight's for a free-running device).
+        The runs' limits (the pre-flight's stale-reply limit for a free-running device): the
+        move's supervisor uses them with the move's speed and voltage bounds
+        (:meth:`MoveSettings.limits`; default the preset's without a round-trip limit).
     clock : callable, optional
         Host clock of the move's supervisor (a lockstep device: a simulated clock).
 
@@ -277,10 +280,7 @@ class PositionedDevice:
         self.hold = bool(getattr(device, "hold", False))
         self._homed = bool(getattr(device, "homed", False))
         self.homed_here = False
-        base = settings.limits(params)
-        if limits is not None:
-            base = SafetyLimits(**{**base.__dict__, "max_latency": limits.max_latency})
-        self._limits = base
+        self._limits = settings.limits(params, limits)
         self._clock = clock
 
     # attributes of the raw device the runners read

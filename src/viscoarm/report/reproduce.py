@@ -47,6 +47,7 @@ warning naming the entry and the reason.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 import traceback
@@ -373,8 +374,13 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
                 runner = DeviceRunner(cfg.device, cfg.params, key=key,
                                       report=lambda line: _note(reporter, line))
                 runner.link()
-            entries, records = run_stages(cfg, out, reporter=reporter, only=only,
-                                          runner=runner)
+            guard = contextlib.nullcontext()
+            if runner is not None:
+                from ..loop.engine import no_simulation
+                guard = no_simulation(f"every run of this study is measured on {cfg.device}")
+            with guard:
+                entries, records = run_stages(cfg, out, reporter=reporter, only=only,
+                                              runner=runner)
             device_info = None if runner is None else runner.describe()
         finally:
             if runner is not None:
