@@ -92,6 +92,10 @@ EXPENSIVE = [("viscoarm.loop.engine", "simulate"),
              ("viscoarm.studies.training", "collect_training_data"),
              ("viscoarm.loop.realtime", "run_realtime"),
              ("viscoarm.loop.realtime", "preflight"),          # the first exchange with a device
+             ("viscoarm.loop.device", "preflight"),
+             ("viscoarm.loop.device", "DeviceLink.run"),
+             ("viscoarm.loop.device", "DeviceRunner.link"),     # connecting to a device
+             ("viscoarm.loop.positioning", "move_to"),
              ("viscoarm.human", "simulate_perturbation"),
              ("viscoarm.human.perturbation", "simulate_perturbation"),
              ("viscoarm.studies.montecarlo.study", "_run_chunk"),
@@ -571,7 +575,10 @@ CASES = [
     ("run", ["--feedforward", "svr", "--model", "{model_wrong_format}"], ["format"]),
     ("run", ["--out", "{dir}"], ["--out", "folder"]),
     ("run", ["--out", "{a_file}/sub/run"], ["--out", "is a file"]),
-    ("run", ["--device", "udp://127.0.0.1:9"], ["--device", "--realtime"]),
+    ("run", ["--device", "udp://127.0.0.1:9", "--integrator", "rk4"], ["--integrator",
+                                                                        "--device"]),
+    ("run", ["--device", "udp://127.0.0.1:9", "--modes", "0"], ["--modes", "--device"]),
+    ("run", ["--device", "garbage"], ["device url", "garbage"]),
     ("run", ["--realtime"], ["--device"]),
     ("run", ["--realtime", "--device", "garbage"], ["device url", "garbage"]),
     ("run", ["--realtime", "--device", "udp://127.0.0.1:0"], ["device url"]),
@@ -589,8 +596,8 @@ CASES = [
     ("run", ["--fc-diff", "60"], ["--fc-diff", "(0, 50)"]),
     ("run", ["--structure", "observer", "--k", "none"], ["--structure", "--k"]),
     ("run", ["--fc-diff", "5", "--k", "none"], ["--fc-diff", "--k"]),
-    ("run", ["--key", "{model_ok}"], ["--key", "--realtime"]),
-    ("run", ["--log", "{dir}/x.jsonl"], ["--log", "--realtime"]),
+    ("run", ["--key", "{model_ok}"], ["--key", "--device"]),
+    ("run", ["--log", "{dir}/x.jsonl"], ["--log", "--device"]),
     ("run", ["--realtime", "--device", "udp://127.0.0.1:9", "--key", "{missing}"],
      ["key file", "missing.csv"]),
     ("run", ["--realtime", "--device", "udp://127.0.0.1:9", "--key", "{empty_csv}"],
@@ -630,6 +637,12 @@ CASES = [
     ("train", ["--out", "{a_file}/m.npz"], ["--out", "is a file"]),
     ("train", ["--dataset-out", "{dir}"], ["--dataset-out", "folder"]),
     ("train", ["--dataset-out", "{a_file}/x/ds.csv"], ["--dataset-out", "is a file"]),
+    ("train", ["--device", "garbage"], ["device url", "garbage"]),
+    ("train", ["--device", "udp://127.0.0.1:0"], ["device url"]),
+    ("train", ["--key", "{model_ok}"], ["--key", "--device"]),
+    ("train", ["--device", "udp://127.0.0.1:9", "--key", "{missing}"], ["key file"]),
+    ("train", ["--device", "udp://127.0.0.1:9", "--key", "{empty_csv}"],
+     ["key file", "at least 16 bytes"]),
     # --- simulate
     ("simulate", [], ["exactly one of"]),
     ("simulate", ["--pd", "--voltages", "{volt_nan}"], ["exactly one of"]),
@@ -736,6 +749,8 @@ CASES = [
     ("device-sim", ["--port", "0", "--fault", "loss:abc"], ["fault", "abc"]),
     ("device-sim", ["--port", "0", "--fault", "loss:2"], ["fault"]),
     ("device-sim", ["--port", "0", "--fault", ""], ["fault"]),
+    ("device-sim", ["--port", "0", "--reset", "bogus"], ["--reset", "bogus"]),
+    ("device-sim", ["--port", "0", "--reset", ""], ["--reset"]),
     ("device-sim", ["--port", "0", "--watchdog", "nan"], ["--watchdog"]),
     ("device-sim", ["--port", "0", "--watchdog", "-1"], ["--watchdog"]),
     ("device-sim", ["--port", "0", "--duration", "-1"], ["--duration"]),
@@ -802,6 +817,15 @@ CASES = [
     ("reproduce", ["--viscoelasticity", "{ve_not_pd}"], ["positive definite"]),
     ("reproduce", ["--viscoelasticity", "{garbage_toml}"], ["utf-8"]),
     ("reproduce", ["--trajectory", "{missing}"], ["trajectory"]),
+    ("reproduce", ["--device", "garbage"], ["device url", "garbage"]),
+    ("reproduce", ["--device", "udp://127.0.0.1:70000"], ["device url"]),
+    ("reproduce", ["--device", "udp://127.0.0.1:9", "--jobs", "2"], ["jobs", "--device"]),
+    ("reproduce", ["--device", "udp://127.0.0.1:9", "--scheduler", "tcp://x:1"],
+     ["scheduler", "--device"]),
+    ("reproduce", ["--device", "udp://127.0.0.1:9", "--integrator", "ros2"],
+     ["integrator", "--device"]),
+    ("reproduce", ["--key", "{model_ok}"], ["--key", "--device"]),
+    ("reproduce", ["--device", "udp://127.0.0.1:9", "--key", "{missing}"], ["key file"]),
     ("reproduce", ["--trajectory", "{garbage_csv}"], ["trajectory"]),
     ("run", ["--animate", "{dir}"], ["--animate", "folder"]),
     ("run", ["--animate", "{dir}/arm.png"], ["--animate", ".gif or .mp4"]),
@@ -1428,16 +1452,24 @@ def test_garbage_datagrams_do_not_stop_a_serving_device():
 
 # ================================================================================ 6. real time
 def test_realtime_run_without_a_device_is_a_one_line_error(capfd, tmp_path):
-    """``run --realtime --device`` to a port where nothing listens: a one-line error, no traceback,
-    and no output or log file claiming a run."""
+    """``run --realtime --device`` (and ``run``, ``train``, ``reproduce --device``) to a port where
+    nothing listens: a one-line error, no traceback, and no output or log file claiming a
+    run."""
     need(("run",))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:   # a port that is surely free
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "rt"
-    code, o, err = call(capfd, ["run", "--realtime", "--device", f"udp://127.0.0.1:{port}",
-                                 "--out", out, "--log", tmp_path / "rt.ticks.jsonl"])
-    assert isinstance(code, int) and code != 0
-    assert_error(code, o, err, f"127.0.0.1:{port}", exit_code=code)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [], "files left by a run that never ran"
+    url = f"udp://127.0.0.1:{port}"
+    for argv in (["run", "--realtime", "--device", url, "--out", out, "--log",
+                  tmp_path / "rt.ticks.jsonl"],
+                 ["run", "--device", url, "--out", out],
+                 ["train", "--device", url, "--out", tmp_path / "m.npz"],
+                 ["reproduce", "--device", url, "--quick", "--out", tmp_path / "study"]):
+        code, o, err = call(capfd, argv)
+        assert isinstance(code, int) and code == 2
+        assert_error(code, o, err, f"127.0.0.1:{port}", exit_code=code)
+        left = [p for p in tmp_path.rglob("*") if p.is_file()]
+        assert [p.name for p in left if p.name != ".viscoarm.lock"] == [], \
+            f"files left by a run that never ran: {argv[0]}"
 
