@@ -1,4 +1,4 @@
-"""The benchmark suite (``viscoarm bench``): all six measured in one run.
+"""The benchmark suite (``viscoarm bench``): all of them measured in one run.
 
 Each benchmark times its methods side by side (interleaved repetitions, medians) on this
 machine and reports ratios; :func:`aims` compares the numbers with the performance aims. Numbers are
@@ -12,7 +12,8 @@ import numpy as np
 
 from .timing import machine
 
-BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "environments", "realtime")
+BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "environments", "realtime",
+              "device")
 
 #: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
@@ -90,6 +91,9 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
         elif name == "realtime":
             from .realtime import bench_realtime
             r = bench_realtime(0.5 if quick else 2.0)
+        elif name == "device":
+            from .device import bench_device
+            r = bench_device(max(1, rep if not quick else 1), runs=2 if quick else 4)
         else:
             from .reproduce import bench_reproduce
             r = bench_reproduce(quick=reproduce_quick)
@@ -255,6 +259,10 @@ def format_report(res: dict) -> str:
         from .realtime import format_bench as format_realtime
         L.append("")
         L.append("7. " + format_realtime(r["realtime"]).replace("\n", "\n   "))
+    if "device" in r:
+        from .device import format_bench as format_device
+        L.append("")
+        L.append("8. " + format_device(r["device"]))
     L.append("")
     L.append("aims:")
     for name, v in res["aims"].items():

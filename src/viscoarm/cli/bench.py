@@ -5,7 +5,8 @@ with the error of both against a tight reference); 3 SVR fast path vs ``SVR.pred
 Carlo runs/s and the speed-up of two workers; 5 ``viscoarm reproduce --quick`` end to end;
 6 the Gymnasium environments against ``Reacher-v5`` (single and vector steps/s); 7 the
 real-time loop against ``viscoarm device-sim`` on the wall clock (pre-flight, lateness,
-misses, round trips).
+misses, round trips); 8 runs per second through a lockstep device over UDP against the same runs
+in process.
 Prints ratios (medians over interleaved repetitions) and the performance aims, met or not.
 """
 from __future__ import annotations
@@ -26,11 +27,12 @@ from .main import cli
               help="Repetitions per benchmark (default 5, quick 2).")
 @click.option("--only", default=None, metavar="LIST",
               help="Comma-separated subset of: full, mujoco, svr, montecarlo, reproduce, "
-                   "environments, realtime.")
+                   "environments, realtime, device.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the JSON results to FILE (atomically).")
 def bench(as_json, quick, repeats, only, out_path) -> int:
-    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce, Gymnasium, real time."""
+    """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce, Gymnasium, real
+    time, device runs."""
     from rich.console import Console
 
     from ..bench import format_report, run_benchmarks
