@@ -47,6 +47,42 @@ def study_assumptions(cfg) -> list[dict]:
                             "through a cross-validated smoothing spline onto the controller "
                             "grid); it replaces the default reach in stages 1-6, 7b, 7c. The "
                             "generalisation study (7a) keeps its own reaches."})
+    if getattr(cfg, "device", None) is not None:
+        rows += device_assumptions()
+    return rows
+
+
+def device_assumptions() -> list[dict]:
+    """The assumed values of a study measured on a device: the supervised move to each run's
+    start posture (:class:`viscoarm.loop.positioning.MoveSettings`) and the supervisor's freeze
+    check of the device runs (:data:`viscoarm.loop.device.FREEZE_TICKS`)."""
+    import dataclasses
+
+    from ..loop.device import FREEZE_TICKS
+    from ..loop.positioning import MoveSettings
+    units = {"speed": "rad/s", "min_duration": "s", "volts": "V", "qd_max": "rad/s",
+             "tolerance": "counts", "settle_ticks": "-", "timeout": "s", "frequency": "Hz",
+             "damping": "-", "integral_time": "s", "integral_volts": "V"}
+    doc = MoveSettings.__doc__
+    rows = []
+    for f in dataclasses.fields(MoveSettings):
+        value = getattr(MoveSettings(), f.name)
+        lines = doc.split(f"    {f.name} :", 1)[-1].split("\n")[1:]
+        para = []
+        for line in lines:
+            if not line.startswith("        "):
+                break
+            para.append(line.strip())
+        why = " ".join(para)
+        rows.append({"name": f"device.move.{f.name}", "unit": units.get(f.name, "-"),
+                     "value": list(value) if isinstance(value, tuple) else value,
+                     "source": "viscoarm.loop.positioning.MoveSettings", "why": why})
+    rows.append({"name": "device.freeze_ticks", "value": FREEZE_TICKS, "unit": "readings",
+                 "source": "viscoarm.loop.device.FREEZE_TICKS",
+                 "why": "Readings with unchanged counts under 1 V or more before the supervisor "
+                        "suspects a frozen encoder in a device run (the default 10 is computed "
+                        "for the paper preset from rest; slow reversals of a heavier arm with "
+                        "more friction hold a count longer)."})
     return rows
 
 
