@@ -5,6 +5,9 @@ The same runs (the proposed controller with the mechanical feedforward on the de
 reach, rigid paper arm, fixed seeds) executed four ways, interleaved repetitions, medians:
 
 * ``in process, fused``: :func:`viscoarm.simulate` (the fused compiled loop);
+
+each run builds its controller (``make_controller``, the same work on every way) and records
+no controller description;
 * ``in process, runner``: :func:`viscoarm.loop.reference.run_closed_loop` driving a
   ``SimulatedArm`` through the I/O protocol (the same ticks as the device path, no transport);
 * ``device, teleport``: :class:`viscoarm.loop.device.DeviceLink` to ``viscoarm device-sim
@@ -22,7 +25,6 @@ import re
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -88,11 +90,12 @@ def bench_device(repeats: int = 3, *, runs: int = 4) -> dict:
             last = {}
 
             def fused():
-                last["fused"] = [simulate(p, ctrl(), traj, seed=s) for s in seeds]
+                last["fused"] = [simulate(p, ctrl(), traj, seed=s, describe=False)
+                                 for s in seeds]
 
             def runner():
-                last["runner"] = [run_closed_loop(SimulatedArm(p, seed=s), ctrl(), traj, seed=s)
-                                  for s in seeds]
+                last["runner"] = [run_closed_loop(SimulatedArm(p, seed=s), ctrl(), traj, seed=s,
+                                                  describe=False) for s in seeds]
 
             def device(reset):
                 def go():
