@@ -17,7 +17,8 @@ from ..errors import ViscoarmError
 #: Every subcommand and the module of :mod:`viscoarm.cli` that defines it (``@cli.command``);
 #: a module is imported when its command is used (or listed by ``--help``), so that one
 #: command does not pay for the imports of all the others. Keep alphabetical.
-COMMANDS = {"bench": "bench", "device-sim": "device", "montecarlo": "montecarlo",
+COMMANDS = {"analyze": "analyze", "bench": "bench", "device-sim": "device",
+            "identify": "identify", "montecarlo": "montecarlo",
             "reproduce": "reproduce", "run": "run", "simulate": "simulate", "train": "train",
             "viscoelasticity": "viscoelasticity"}
 
