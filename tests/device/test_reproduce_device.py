@@ -100,7 +100,9 @@ def test_reproduce_quick_on_a_hold_device_killed_half_way_resumes(tmp_path):
     assert cached == ["viscoelasticity", "training", "c_sweep", "feedforward", "hand_path",
                       "operator"]
     assert all(st[s] is not None and st[s]["url"] == url for s in st)
-    assert res["device"]["measured"] + res["device"]["replayed"] == 657 - sum(
-        st[s]["measured"] for s in cached)
+    # this invocation's runs are exactly those of the stages it computed (every one of them on
+    # the device: a simulated run inside a device study raises)
+    assert res["device"]["measured"] + res["device"]["replayed"] == sum(
+        st[s]["measured"] + st[s]["replayed"] for s in st if s not in cached)
     html = (out / "report.html").read_text()
     assert f"Measured on device {url}" in html
