@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from ..errors import ParameterError
 from ..learning.dataset import DEFAULT_FC, Dataset, concat, dataset_from_arrays
-from ..loop.engine import simulate
+from ..loop.runner import closed_loop
 
 
 #: How the states of a training run are estimated: ``"causal"`` (the paper's RC-filtered
@@ -51,13 +51,13 @@ def dataset_from_run(run, *, fc_link2: float | None = DEFAULT_FC, meta: dict | N
 def _pd_run_task(task):
     """Worker: one logged PD run and its dataset (picklable, module level)."""
     (params, traj, seed, fc_link2, feedforward, n_modes, R, D, engine, integrator,
-     derivatives, keep_every) = task
+     derivatives, keep_every, runner) = task
     from ..control.system import make_controller
 
     ctrl = make_controller(params, traj, feedback="pd", feedforward=feedforward, k=None,
                            R=R, D=D)
-    run = simulate(params, ctrl, traj, engine=engine, seed=seed, n_modes=n_modes,
-                   integrator=integrator, label="PD (training)")
+    run = closed_loop(runner, params, ctrl, traj, engine=engine, seed=seed, n_modes=n_modes,
+                      integrator=integrator, label="PD (training)")
     return dataset_from_run(run, fc_link2=fc_link2,
                             meta={"params": params.name, "controller": "pd"},
                             derivatives=derivatives, keep_every=keep_every), run
@@ -68,7 +68,7 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
                           return_runs: bool = False, R=None, D=None,
                           derivatives: str = "causal", keep_every: int = 1,
                           n_jobs: int = 1, scheduler=None, engine: str = "auto",
-                          integrator: str | None = None):
+                          integrator: str | None = None, runner=None):
     """Log PD-control runs on ``trajs`` (one Trajectory or a list) and return a Dataset.
 
     Parameters
@@ -103,24 +103,28 @@ def collect_training_data(params, trajs, *, seed: int = 0, fc_link2: float | Non
         the study's reach).
     integrator : {"rk4", "ros2"}, optional
         The simulated arm's integrator (default ``params.equipment.integrator``).
+    runner : DeviceRunner, optional
+        Log the PD runs on that device instead of the simulated arm of ``params`` (which is
+        then the controller's model only; :func:`viscoarm.loop.runner.closed_loop`).
     """
     ((ds, runs),) = collect_groups(params, [(trajs, seed)], fc_link2=fc_link2,
                                    feedforward=feedforward, n_modes=n_modes, R=R, D=D,
                                    derivatives=derivatives, keep_every=keep_every,
                                    n_jobs=n_jobs, scheduler=scheduler, engine=engine,
-                                   integrator=integrator)
+                                   integrator=integrator, runner=runner)
     return (ds, runs) if return_runs else ds
 
 
 def collect_groups(params, groups, *, fc_link2: float | None = DEFAULT_FC, feedforward="none",
                    n_modes: int | None = None, R=None, D=None, derivatives: str = "causal",
                    keep_every: int = 1, n_jobs: int = 1, scheduler=None, engine: str = "auto",
-                   integrator: str | None = None) -> list:
+                   integrator: str | None = None, runner=None) -> list:
     """Several :func:`collect_training_data` calls whose runs go out as one set of tasks.
 
     ``groups`` is a list of ``(trajs, seed)``; returns ``[(Dataset, [Run]), ...]``, group by
     group, each what ``collect_training_data(params, trajs, seed=seed, return_runs=True, ...)``
-    returns (the runs are independent: each has its own seed).
+    returns (the runs are independent: each has its own seed). With a device ``runner`` the
+    runs are serial, in this process (the one that owns the device).
     """
     from .parallel import run_tasks
 
@@ -133,8 +137,10 @@ def collect_groups(params, groups, *, fc_link2: float | None = DEFAULT_FC, feedf
     for trajs, seed in groups:
         trajs = list(trajs) if isinstance(trajs, (list, tuple)) else [trajs]
         tasks += [(params, traj, seed + i, fc_link2, feedforward, n_modes, R, D, engine,
-                   integrator, derivatives, keep_every) for i, traj in enumerate(trajs)]
+                   integrator, derivatives, keep_every, runner) for i, traj in enumerate(trajs)]
         sizes.append(len(trajs))
+    if runner is not None:
+        n_jobs, scheduler = 1, None
     done = iter(run_tasks(_pd_run_task, tasks, n_jobs=n_jobs, scheduler=scheduler))
     out = []
     for n in sizes:
@@ -145,8 +151,8 @@ def collect_groups(params, groups, *, fc_link2: float | None = DEFAULT_FC, feedf
 
 
 def collect_per_seed(params, traj, seeds, *, R=None, D=None, n_jobs: int = 1,
-                     scheduler=None) -> list:
+                     scheduler=None, runner=None) -> list:
     """``[collect_training_data(params, traj, seed=s, return_runs=True, R=R, D=D) for s in
     seeds]`` as one set of tasks: ``[(Dataset, [Run]), ...]``."""
     return collect_groups(params, [(traj, s) for s in seeds], R=R, D=D, n_jobs=n_jobs,
-                          scheduler=scheduler)
+                          scheduler=scheduler, runner=runner)
