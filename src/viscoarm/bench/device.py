@@ -16,7 +16,7 @@ no controller description;
 * ``device, hold``: the same to ``--reset hold``: before each run the supervised move to the
   start posture.
 
-Absolute times go with the reference workload (:func:`viscoarm.bench.timing.reference_workload`)
+Absolute times go with the reference workload (:func:`viscoarm.bench.workload.reference_workload`)
 measured in the same call. Nothing is asserted: a loaded machine gives other numbers.
 """
 from __future__ import annotations
@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .timing import interleaved, reference_workload
+from .timing import interleaved
+from .workload import reference_workload
 
 
 def _serve(preset_file: str, reset: str):
@@ -45,7 +46,8 @@ def _serve(preset_file: str, reset: str):
     return proc, m.group(0)
 
 
-def _stop(proc) -> None:
+def stop_process(proc) -> None:
+    """Terminate ``proc`` (a helper process of a benchmark), killed if it does not exit in 5 s."""
     proc.terminate()
     try:
         proc.communicate(timeout=5)
@@ -116,7 +118,7 @@ def bench_device(repeats: int = 3, *, runs: int = 4) -> dict:
                 link.close()
         finally:
             for proc, _ in served:
-                _stop(proc)
+                stop_process(proc)
     ref = reference_workload()
     variants = {k: {**{kk: v[kk] for kk in ("median_s", "min_s")},
                     "runs_per_s": runs / v["median_s"]} for k, v in t.items()}

@@ -17,6 +17,8 @@ import sys
 
 import numpy as np
 
+from .device import stop_process
+
 
 class _Timed:
     """An Equipment wrapper that keeps the client's round trip of every READ and WRITE."""
@@ -106,12 +108,7 @@ def bench_realtime(duration: float = 2.0, *, rt_priority: int | None = None,
             restore()
             dev.close()
     finally:
-        proc.terminate()
-        try:
-            proc.communicate(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
+        stop_process(proc)
     return {"preflight": link.to_dict(), "rt_priority": rt_priority, "duration_s": duration,
             "run": {**run.meta["realtime"], "rtt": _stats(timed.rtts), "faults": run.faults,
                     "rmse_rad": run.rmse().tolist()}}

@@ -59,23 +59,3 @@ def machine() -> dict:
     except ImportError:
         info["mujoco"] = None
     return info
-
-
-#: C values of the reference workload (the paper's seven, three times each).
-REFERENCE_CS = (100.0, 10.0, 7.0, 1.0, 0.1, 0.05, 0.01)
-
-
-def reference_workload() -> float:
-    """Seconds of the project's reference workload, measured now (quote absolute times beside
-    it): 21 scikit-learn SVR fits (RBF, gamma="scale", epsilon=0.01) on 600 samples of 4
-    standard-normal features, seed 0, the seven C values of :data:`REFERENCE_CS` three times;
-    the same definition as the workspace's ``shared/tools/reference_workload.py``."""
-    from sklearn.svm import SVR
-    rng = np.random.default_rng(0)
-    X = rng.normal(size=(600, 4))
-    y = np.sin(X).sum(axis=1) + 0.1 * rng.normal(size=600)
-    t0 = time.perf_counter()
-    for _ in range(3):
-        for C in REFERENCE_CS:
-            SVR(C=C, epsilon=0.01, gamma="scale").fit(X, y)
-    return time.perf_counter() - t0
