@@ -1409,7 +1409,8 @@ _F64 = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 @given(typ=st.integers(0, 255), flags=st.integers(0, 2**16 - 1), seq=st.integers(0, 2**32 - 1),
        arg=st.integers(0, 2**32 - 1), x0=_F64, x1=_F64,
        c=st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1)),
-       version=st.sampled_from([2, 2, 2, 0, 1, 255]), magic=st.sampled_from([b"VARM", b"VARN"]))
+       version=st.sampled_from([3, 3, 3, 2, 0, 1, 255]),
+       magic=st.sampled_from([b"VARM", b"VARN"]))
 def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, seq, arg, x0, x1, c,
                                                                   version, magic):
     """Packets with a valid CRC but any header and field values (random bytes rarely get past
@@ -1418,7 +1419,7 @@ def test_codec_decoders_raise_only_packet_error_on_sealed_packets(typ, flags, se
     req = _crc_packet("<4sBBHIIdd", magic, version, typ, flags, seq, arg, x0, x1)
     t = x0
     rep = _crc_packet("<4sBBHIIdii", magic, version, typ, flags, seq, arg, t, *c)
-    valid_header = magic == b"VARM" and version == 2
+    valid_header = magic == b"VARM" and version == udp.VERSION == 3
     for data, decode, kinds in ((req, udp.decode_request, udp.REQUEST_TYPES),
                                 (rep, udp.decode_reply, udp.REPLY_TYPES)):
         try:
