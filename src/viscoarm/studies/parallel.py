@@ -58,11 +58,22 @@ def helper_pool(n: int):
     if n not in _POOLS:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
+        if not _POOLS:          # shut down before the interpreter tears its modules down
+            import atexit       # (else the pool's weakref callback prints a traceback)
+            atexit.register(shutdown_helpers)
         ctx = multiprocessing.get_context(helper_start_method())
         _POOLS[n] = ProcessPoolExecutor(
             max_workers=n, mp_context=ctx, initializer=_limit_native_threads,
             initargs=(max(1, (os.cpu_count() or 1) // n),))
     return _POOLS[n]
+
+
+def shutdown_helpers() -> None:
+    """Shut every helper pool down (waits for running tasks, drops queued ones); registered
+    with :mod:`atexit` when the first pool is made."""
+    while _POOLS:
+        _, pool = _POOLS.popitem()
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _noop() -> None:
