@@ -210,3 +210,30 @@ def test_the_compiled_action_conversion_is_the_documented_one():
         a = rng.uniform(-1.5, 1.5, 2).astype(np.float32)     # beyond [-1, 1]: clipped
         _, _, term, trunc, info = env.step(a)
         assert np.array_equal(info["volts"], env.task.actions(a[None])[0])
+
+
+@pytest.mark.parametrize("mode", ["residual", "impedance"])
+def test_threaded_vector_step_equals_the_single_thread_step(mode, monkeypatch):
+    """From THREAD_MIN_ENVS slots a step runs on numba's threads (chunks of slots): the same
+    observations, rewards and episode ends to the bit as the one-thread kernel, over 450 steps
+    (autoresets included), with an odd slot count (uneven chunks)."""
+    import numba
+    from viscoarm.envs import task as T
+    if numba.get_num_threads() < 2:
+        pytest.skip("numba runs one thread here")
+    N = 67
+
+    def run(threaded: bool):
+        monkeypatch.setattr(T, "THREAD_MIN_ENVS", 2 if threaded else 10**9)
+        venv = gym.make_vec("viscoarm/Reach-v0", num_envs=N, mode=mode)
+        out = [venv.reset(seed=3)[0]]
+        rng = np.random.default_rng(1)
+        for _ in range(450):
+            o, r, te, tr, _ = venv.step(0.5 * rng.uniform(-1, 1, (N, 2)))
+            out.append(np.concatenate([o.ravel(), r, te, tr]))
+        return out, T.step_threads(N)
+
+    seq, n1 = run(False)
+    thr, n2 = run(True)
+    assert n1 == 1 and n2 >= 2
+    assert all(np.array_equal(a, b) for a, b in zip(seq, thr))

@@ -11,7 +11,8 @@ Measured side by side in one run, interleaved repetitions, medians (:func:`bench
   ``make_vec("Reacher-v5", num_envs=M, vectorization_mode="sync")``, environment steps per
   second (N steps of one arm each count N). Sync vectorisation steps its copies one after the
   other, so its rate hardly depends on M (measured at M = 16 by default, the size the aim was
-  stated with); ours at N = 256.
+  stated with); ours at N = 256, whose steps run on numba's threads
+  (:data:`viscoarm.envs.task.THREAD_MIN_ENVS`; ``vector_threads`` in the result).
 
 Resets are part of the timed work (episodes end on their own: 201 steps here, 50 for Reacher).
 The aims are judged on medians; the ratios of the fastest repetitions are printed beside them
@@ -75,6 +76,7 @@ def bench_environments(repeats: int = 5, *, n_single: int = 2000, n_vector: int 
         return {"skipped": f"gymnasium[mujoco] is not installed ({exc.name}); "
                            "pip install 'viscoarm[test]'"}
     from ..envs.registration import register_envs
+    from ..envs.task import step_threads
     register_envs()
     try:
         reacher = gym.make("Reacher-v5")
@@ -111,6 +113,7 @@ def bench_environments(repeats: int = 5, *, n_single: int = 2000, n_vector: int 
             "ratio_single_best": best["viscoarm_single"] / best["reacher_single"],
             "ratio_vector_best": best["viscoarm_vector"] / best["reacher_vector_sync"],
             "n_vector": n_vector, "reacher_vector": reacher_vector,
+            "vector_threads": step_threads(n_vector),
             "env": "viscoarm/Reach-v0 (paper preset, rigid link 2, residual actions)",
             "gymnasium": gym.__version__}
 
@@ -124,7 +127,8 @@ def format_bench(r: dict) -> str:
         f"Gymnasium environments ({r['env']}; gymnasium {r['gymnasium']}) against Reacher-v5:",
         f"single: ours {s['viscoarm_single']:,.0f} steps/s, Reacher-v5 "
         f"{s['reacher_single']:,.0f} steps/s: {r['ratio_single']:.1f}x",
-        f"vector: ours (native, N = {r['n_vector']}) {s['viscoarm_vector']:,.0f} env-steps/s, "
+        f"vector: ours (native, N = {r['n_vector']}, {r.get('vector_threads', 1)} thread(s)) "
+        f"{s['viscoarm_vector']:,.0f} env-steps/s, "
         f"Reacher-v5 sync (N = {r['reacher_vector']}) {s['reacher_vector_sync']:,.0f} "
         f"env-steps/s: {r['ratio_vector']:.1f}x",
         f"(fastest repetitions: {r['ratio_single_best']:.1f}x single, "

@@ -3,7 +3,7 @@ of N slots in one call (:func:`env_step`: the agent's actions, the tick of
 :func:`viscoarm.loop.batch_kernel.tick_slot`, then the observation, reward and episode ends)."""
 from __future__ import annotations
 
-from numba import njit
+from numba import njit, prange
 
 from ..loop.batch_kernel import tick_slot, workspace
 
@@ -47,6 +47,22 @@ def signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scal
 
 
 @njit(cache=True)
+def _act_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP, UL,
+              ST, mode, ACT, act_scale, impedance_range, VOLTS, QT, ws):
+    """Slot ``i`` of :func:`env_step`: its action in the mode's units, then its tick."""
+    a0 = min(max(float(ACT[i, 0]), -1.0), 1.0)
+    a1 = min(max(float(ACT[i, 1]), -1.0), 1.0)
+    if mode == 2:
+        a0 = impedance_range ** a0
+        a1 = impedance_range ** a1
+    else:
+        a0 = a0 * act_scale
+        a1 = a1 * act_scale
+    tick_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP,
+              UL, ST, mode, a0, a1, VOLTS, QT, ws)
+
+
+@njit(cache=True)
 def env_step(X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP, UL, ST,
              mode, ACT, act_scale, impedance_range, skip, VOLTS, QT, RQDD, q_lo, q_hi, obs_high,
              error_scale, effort_weight, da_range, OBS, REW, TERM, TRUNC):
@@ -55,17 +71,27 @@ def env_step(X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS
     ``residual``, ``impedance_range ** a`` for ``impedance``), one tick, then :func:`signals`."""
     ws = workspace(X.shape[1])
     for i in range(X.shape[0]):
-        if skip[i]:
-            continue
-        a0 = min(max(float(ACT[i, 0]), -1.0), 1.0)
-        a1 = min(max(float(ACT[i, 1]), -1.0), 1.0)
-        if mode == 2:
-            a0 = impedance_range ** a0
-            a1 = impedance_range ** a1
-        else:
-            a0 = a0 * act_scale
-            a1 = a1 * act_scale
-        tick_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP,
-                  UL, ST, mode, a0, a1, VOLTS, QT, ws)
+        if not skip[i]:
+            _act_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS,
+                      ZSP, UL, ST, mode, ACT, act_scale, impedance_range, VOLTS, QT, ws)
+    signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scale,
+            effort_weight, da_range, OBS, REW, TERM, TRUNC)
+
+
+@njit(cache=True, parallel=True)
+def env_step_threads(X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA, ZS, ZSP, UL,
+                     ST, mode, ACT, act_scale, impedance_range, skip, VOLTS, QT, RQDD, q_lo,
+                     q_hi, obs_high, error_scale, effort_weight, da_range, OBS, REW, TERM, TRUNC,
+                     n_chunks):
+    """:func:`env_step` with the slots in ``n_chunks`` contiguous chunks on numba's threads
+    (each chunk its own work arrays; a slot's tick reads and writes only its own rows and the
+    encoder noise is drawn beforehand, so the result is the same to the bit, tested)."""
+    N = X.shape[0]
+    for c in prange(n_chunks):
+        ws = workspace(X.shape[1])
+        for i in range(c * N // n_chunks, (c + 1) * N // n_chunks):
+            if not skip[i]:
+                _act_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA,
+                          ZS, ZSP, UL, ST, mode, ACT, act_scale, impedance_range, VOLTS, QT, ws)
     signals(ST, QT, VOLTS, RQ, RQD, RQDD, skip, q_lo, q_hi, obs_high, error_scale,
             effort_weight, da_range, OBS, REW, TERM, TRUNC)

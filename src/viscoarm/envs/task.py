@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import ParameterError, expect
 from ..loop.batch_kernel import MODE_CODES
-from ._kernel import env_step, signals
+from ._kernel import env_step, env_step_threads, signals
 from .reaches import straight_reaches
 
 
@@ -71,6 +71,23 @@ REACH_RANGE = (0.02, 0.08)
 OBS_HIGH = np.array([2 * np.pi] * 2 + [1e3] * 2 + [2 * np.pi] * 2 + [1e2] * 2 + [1e4] * 2)
 #: Timing of a reach [s]: hold, movement, hold; assumed (2 s, 201 ticks: short episodes).
 T_HOLD_BEFORE, T_MOVE, T_HOLD_AFTER = 0.2, 1.0, 0.8
+
+
+#: Slots from which a vector step runs on numba's threads (one chunk of slots per thread;
+#: the same numbers to the bit, tested). Measured on the project's 2-core machine, idle: two
+#: threads 1.1-1.5x one from 96 to 256 slots, 0.8x at 64 (the threads' hand-over costs more
+#: than they save); on a loaded machine threads do not pay (0.3x at 256 with both cores busy).
+THREAD_MIN_ENVS = 96
+
+
+def step_threads(n_envs: int) -> int:
+    """Threads of a step of ``n_envs`` slots: numba's thread count (``NUMBA_NUM_THREADS``,
+    ``numba.set_num_threads``; the cores by default) from :data:`THREAD_MIN_ENVS` slots on,
+    else 1."""
+    if n_envs < THREAD_MIN_ENVS:
+        return 1
+    import numba
+    return max(1, min(int(numba.get_num_threads()), n_envs))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -290,7 +307,12 @@ class ReachTask:
         a = a.reshape(self.n_envs, 2)
         b = self.batch
         c = self.config
-        env_step(*b._args, self._mode, a, self._act_scale, float(c.impedance_range),
-                 self._no_skip if skip is None else skip, b.volts, b.q_true, self.qdd_ref,
-                 self.q_lo, self.q_hi, OBS_HIGH, float(c.error_scale), float(c.effort_weight),
-                 self.da_range, self.obs, self.reward, self.terminated, self.truncated)
+        args = (*b._args, self._mode, a, self._act_scale, float(c.impedance_range),
+                self._no_skip if skip is None else skip, b.volts, b.q_true, self.qdd_ref,
+                self.q_lo, self.q_hi, OBS_HIGH, float(c.error_scale), float(c.effort_weight),
+                self.da_range, self.obs, self.reward, self.terminated, self.truncated)
+        threads = step_threads(self.n_envs)
+        if threads > 1:
+            env_step_threads(*args, threads)
+        else:
+            env_step(*args)
