@@ -105,3 +105,22 @@ def test_memo_key_follows_every_input(tmp_path):
     a = _key(trajectory=str(traj))
     traj.write_text("t,theta1,theta2\n0,0.5,1.6\n")          # same name, other content
     assert a != _key(trajectory=str(traj)) and a != k
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "garbage", "folder"])
+def test_a_memo_that_is_not_a_memo_sends_the_call_down_the_full_path(tmp_path, kind):
+    """A FIFO, /dev/zero, broken JSON or a folder at the memo's name: read_memo says None at
+    once (no blocking, no reading without end), so the call takes the full path."""
+    import os
+    from viscoarm.report.warm import read_memo
+    key = "0" * 64
+    p = memo_path(tmp_path, key)
+    if kind == "fifo":
+        os.mkfifo(p)
+    elif kind == "dev-zero":
+        os.symlink("/dev/zero", p)
+    elif kind == "garbage":
+        p.write_bytes(b'{"format": "viscoarm-study-memo", "key": ' + b"9" * 5000)
+    else:
+        p.mkdir()
+    assert read_memo(tmp_path, key) is None

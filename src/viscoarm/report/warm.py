@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -39,11 +40,23 @@ VOLATILE = ("created", "complete", "stages", "timings", "wall_time_s")
 EXECUTION = ("n_jobs", "scheduler")
 
 
+#: Largest named input file the memo key hashes [bytes] (larger ones get no memo: the full
+#: path reads them under its own limits and says what is wrong).
+MAX_HASHED_BYTES = 64 << 20
+
+
 def _file_digest(given) -> str | None:
-    """SHA-256 of the file ``given`` names, None if it names no existing file."""
+    """SHA-256 of the regular file ``given`` names (streamed), None if it names none; ``"large"``
+    above :data:`MAX_HASHED_BYTES`."""
     if given is None or not is_existing_file(given):
         return None
-    return hashlib.sha256(Path(given).read_bytes()).hexdigest()
+    try:
+        with open(given, "rb") as f:
+            if os.fstat(f.fileno()).st_size > MAX_HASHED_BYTES:
+                return "large"
+            return hashlib.file_digest(f, "sha256").hexdigest()
+    except OSError:
+        return None
 
 
 def memo_key(*, preset, seed, quick, viscoelasticity, trajectory, integrator, out=None) -> str:
@@ -78,9 +91,12 @@ def write_memo(cache_root: Path, key: str, records: list, results: dict) -> None
 
 def read_memo(cache_root: Path, key: str) -> dict | None:
     """The memo of ``key``, or None (missing, unreadable, another key or format)."""
-    try:
-        memo = json.loads(memo_path(cache_root, key).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    from ..errors import ViscoarmError
+    from ..fileio import MAX_JSON_BYTES, read_input_bytes
+    try:      # a FIFO, device node or huge file there is refused, not read (nor waited on)
+        memo = json.loads(read_input_bytes(memo_path(cache_root, key), what="study memo",
+                                           kind="JSON", max_bytes=MAX_JSON_BYTES))
+    except (ViscoarmError, OSError, UnicodeDecodeError, ValueError):
         return None
     ok = (isinstance(memo, dict) and memo.get("format") == MEMO_FORMAT
           and memo.get("key") == key and isinstance(memo.get("stages"), list)
