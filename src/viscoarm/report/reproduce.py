@@ -189,8 +189,12 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
         fork_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1))
     # files (runs, figures) are written on one thread of their own, in order, then the stage's
     # entry is committed there: the next stage starts meanwhile; a stage that needs another
-    # waits for that one's commit
-    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer")
+    # waits for that one's commit. Not on a device: its runs are paced by the device (a real
+    # arm by the wall clock), and a second Python thread drawing figures would take the
+    # interpreter from the loop for milliseconds at a time, so there the files are written
+    # in turn, on this thread.
+    writer = (None if runner is not None else
+              ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer"))
     pending = {}
 
     def settle(sid):
@@ -216,8 +220,9 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
                        pending, StageContext, runner, out)
         for sid in list(pending):
             settle(sid)
-    finally:
-        writer.shutdown(wait=True, cancel_futures=True)
+    finally:     # also when the study stops (a fault, Ctrl-C, an output error): the commits of
+        if writer is not None:        # the stages that finished are made, not dropped
+            writer.shutdown(wait=True)
     entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
     return entries, list(records.values())
 
@@ -291,7 +296,10 @@ def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer
                 if journal is not None:    # the stage's runs are in its entry now
                     journal.remove()
                 return entry
-            pending[stage.id] = writer.submit(commit)
+            if writer is None:
+                entries[stage.id] = commit()
+            else:
+                pending[stage.id] = writer.submit(commit)
             rec.update(status="computed", compute_s=compute_s)
         except (KeyboardInterrupt, OutputError, SafetyFault):  # no output, no device: stop
             raise
