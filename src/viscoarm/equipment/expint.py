@@ -221,6 +221,13 @@ def _remainder(xi, tau_m, fric, c, dof, n, H, A, x, der, B, rhs, L, wk, acc, out
             x[i] += H[i, j] * xi[2 + j]
             x[dof + i] += H[i, j] * xi[dof + 2 + j]
     _acc_into(x, tau_m, fric, c, dof, der, B, rhs, L, wk, acc)
+    _remainder_of(acc, xi, dof, n, H, A, out)
+
+
+@njit(cache=True)
+def _remainder_of(acc, xi, dof, n, H, A, out):
+    """N = f - L xi on the acceleration rows from the accelerations ``acc`` (q-coordinates) at
+    ``xi`` (r-coordinates): the r-rows ``a_theta - H a_delta``, less the linear part."""
     for i in range(2):
         s = acc[i]
         for j in range(n):
@@ -323,18 +330,7 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             for j in range(n):
                 xi0[i] -= H[i, j] * y[2 + j]
                 xi0[dof + i] -= H[i, j] * y[dof + 2 + j]
-        for i in range(2):
-            s = acc0[i]
-            for j in range(n):
-                s -= H[i, j] * acc0[2 + j]
-            Nx[i] = s
-        for i in range(n):
-            Nx[2 + i] = acc0[2 + i]
-        for i in range(dof):
-            s = Nx[i]
-            for j in range(n):
-                s -= A[i, j] * xi0[2 + j] + A[i, n + j] * xi0[dof + 2 + j]
-            Nx[i] = s
+        _remainder_of(acc0, xi0, dof, n, H, A, Nx)    # at the frame: acc0 is known
         # ---- attempts from this frame ----
         while True:
             attempts += 1

@@ -107,14 +107,7 @@ def atomic_write_bytes(path, data: bytes, *, make_parents: bool = True,
         unchanged and no temporary file is left.
     """
     path = check_output_path(path, what)
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        if make_parents:
-            folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name[:200]}.", suffix=".tmp")
-    except (OSError, ValueError) as exc:
-        raise OutputError(f"{what}: expected a writable folder for {short(path)}, got "
-                          f"{os_text(exc)}") from None
+    fd, tmp = _temp_beside(path, what, make_parents)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -163,13 +156,7 @@ def create_new_file(path, data: bytes, *, what: str = "output") -> int:
                         f"replaced), got the existing {short(path)}")
     if os.path.lexists(path):
         raise taken
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name[:200]}.", suffix=".tmp")
-    except (OSError, ValueError) as exc:
-        raise OutputError(f"{what}: expected a writable folder for {short(path)}, got "
-                          f"{os_text(exc)}") from None
+    fd, tmp = _temp_beside(path, what, True)
     try:
         try:
             _write_all(fd, data)
@@ -203,6 +190,19 @@ def create_new_file(path, data: bytes, *, what: str = "output") -> int:
             os.unlink(tmp)
         except OSError:
             pass
+
+
+def _temp_beside(path: Path, what: str, make_parents: bool):
+    """``(fd, name)`` of a new hidden temporary file in ``path``'s folder (made first with
+    ``make_parents``), or a one-line :class:`OutputError`."""
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        if make_parents:
+            folder.mkdir(parents=True, exist_ok=True)
+        return tempfile.mkstemp(dir=folder, prefix=f".{path.name[:200]}.", suffix=".tmp")
+    except (OSError, ValueError) as exc:
+        raise OutputError(f"{what}: expected a writable folder for {short(path)}, got "
+                          f"{os_text(exc)}") from None
 
 
 def _write_all(fd: int, data: bytes) -> None:

@@ -327,6 +327,35 @@ def _write(v0, v1, eqp, tau_m):
 
 
 @njit(cache=True)
+def operator_volts(mode, kk, r0, r1, g0, g1, Sb, Sa, zS, e0, e1, s_y, SPb, SPa, zSP, ul0, ul1,
+                   sp_out):
+    """One tick of the operator loop (eq. 53-59) around the controller's torque ``r`` [N m]:
+    ``mode`` 1 coprime (S, R with ``kk``), 2 observer, 3 both; ``e`` = measured - start angles
+    [rad] into S (state ``zS``, output ``s_y``); the torque u is clipped to ``+-ul`` [N m] and
+    fed to the plant model (state ``zSP``, output ``sp_out``). Returns the loop's share of the
+    command ``((u - r) / g)`` [V] per joint (``g`` the chain gains [N m/V])."""
+    _lti_step(Sb, Sa, zS, e0, e1, s_y)
+    if mode == 1 or mode == 3:
+        us0 = (r0 - kk * s_y[0]) / (1.0 - kk)
+        us1 = (r1 - kk * s_y[1]) / (1.0 - kk)
+    else:
+        us0 = r0
+        us1 = r1
+    if mode == 2 or mode == 3:
+        pk0 = zSP[0, 0] if zSP.shape[1] > 0 else 0.0
+        pk1 = zSP[1, 0] if zSP.shape[1] > 0 else 0.0
+        u0 = us0 - (s_y[0] - pk0)
+        u1 = us1 - (s_y[1] - pk1)
+    else:
+        u0 = us0
+        u1 = us1
+    u0 = _clip(u0, -ul0, ul0)
+    u1 = _clip(u1, -ul1, ul1)
+    _lti_step(SPb, SPa, zSP, u0, u1, sp_out)
+    return (u0 - r0) / g0, (u1 - r1) / g1
+
+
+@njit(cache=True)
 def _clip(x, lo, hi):
     if x < lo:
         return lo
@@ -457,28 +486,9 @@ def closed_loop(x0, c, fric, fric_j, eqp, nsub, ctl, ref_q, ref_qd, plan, noise,
         vo0 = 0.0
         vo1 = 0.0
         if mode != 0:
-            r0 = tc0 + vf0 * g0
-            r1 = tc1 + vf1 * g1
-            _lti_step(Sb, Sa, zS, q0m - qo0, q1m - qo1, s_y)
-            if mode == 1 or mode == 3:
-                us0 = (r0 - kk * s_y[0]) / (1.0 - kk)
-                us1 = (r1 - kk * s_y[1]) / (1.0 - kk)
-            else:
-                us0 = r0
-                us1 = r1
-            if mode == 2 or mode == 3:
-                pk0 = zSP[0, 0] if zSP.shape[1] > 0 else 0.0
-                pk1 = zSP[1, 0] if zSP.shape[1] > 0 else 0.0
-                u0 = us0 - (s_y[0] - pk0)
-                u1 = us1 - (s_y[1] - pk1)
-            else:
-                u0 = us0
-                u1 = us1
-            u0 = _clip(u0, -u_limit[0], u_limit[0])
-            u1 = _clip(u1, -u_limit[1], u_limit[1])
-            _lti_step(SPb, SPa, zSP, u0, u1, sp_out)
-            vo0 = (u0 - r0) / g0
-            vo1 = (u1 - r1) / g1
+            vo0, vo1 = operator_volts(mode, kk, tc0 + vf0 * g0, tc1 + vf1 * g1, g0, g1, Sb, Sa,
+                                      zS, q0m - qo0, q1m - qo1, s_y, SPb, SPa, zSP,
+                                      u_limit[0], u_limit[1], sp_out)
         v0 = _clip(vc0 + vf0 + vo0, -lim0, lim0)
         v1 = _clip(vc1 + vf1 + vo1, -lim1, lim1)
         volts[k, 0] = v0

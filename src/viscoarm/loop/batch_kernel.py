@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from ..equipment.ros2 import BLOWUP
-from ._kernel import _clip, _lti_step, _write, advance
+from ._kernel import _clip, _write, advance, operator_volts
 
 MODE_CODES = {"volts": 0, "residual": 1, "impedance": 2}
 STATE_SIZE = 14
@@ -128,28 +128,9 @@ def tick_slot(i, X, C, FR, FRJ, EQ, NS, CTL, RQ, RQD, PLAN, NO, SB, SA, SPB, SPA
     op = int(ctl[14])
     kk = ctl[15]
     if op != 0:
-        r0 = tc0 + vf0 * g0
-        r1 = tc1 + vf1 * g1
-        _lti_step(SB[i], SA[i], zS, q0m - ST[i, 12], q1m - ST[i, 13], s_y)
-        if op == 1 or op == 3:
-            us0 = (r0 - kk * s_y[0]) / (1.0 - kk)
-            us1 = (r1 - kk * s_y[1]) / (1.0 - kk)
-        else:
-            us0 = r0
-            us1 = r1
-        if op == 2 or op == 3:
-            pk0 = zSP[0, 0] if zSP.shape[1] > 0 else 0.0
-            pk1 = zSP[1, 0] if zSP.shape[1] > 0 else 0.0
-            u0 = us0 - (s_y[0] - pk0)
-            u1 = us1 - (s_y[1] - pk1)
-        else:
-            u0 = us0
-            u1 = us1
-        u0 = _clip(u0, -UL[i, 0], UL[i, 0])
-        u1 = _clip(u1, -UL[i, 1], UL[i, 1])
-        _lti_step(SPB[i], SPA[i], zSP, u0, u1, sp_out)
-        vo0 = (u0 - r0) / g0
-        vo1 = (u1 - r1) / g1
+        vo0, vo1 = operator_volts(op, kk, tc0 + vf0 * g0, tc1 + vf1 * g1, g0, g1, SB[i], SA[i],
+                                  zS, q0m - ST[i, 12], q1m - ST[i, 13], s_y, SPB[i], SPA[i],
+                                  zSP, UL[i, 0], UL[i, 1], sp_out)
     if mode == 0:
         v0 = a0
         v1 = a1
