@@ -301,3 +301,56 @@ def test_a_step_the_controller_cannot_make_stops_the_run():
     for engine in ("fused", "reference"):
         with pytest.raises(SimulationBlowUp, match="blew up"):
             simulate(p, make_controller(p, traj), traj, engine=engine)
+
+
+# ----------------------------------------------------------------------------------- friction band
+#: a state of the paper arm (one mode) 7.02 ms into tick 257 of the full-controller reach, seed 0
+#: (the tight RK4 replay of its torques): link 2 at -4.06e-3 rad/s and accelerating through zero
+REVERSAL_STATE = np.array([7.3784162112995710e-01, 9.1180193683066357e-01,
+                           -1.6692660614692472e-07, -1.8366036459905609e-02,
+                           -4.0643081717725120e-03, 8.1511289113321542e-07])
+REVERSAL_TAU = np.array([-0.001120703125, 0.00518776171875])
+
+
+def test_a_step_over_the_friction_band_is_not_accepted():
+    """From a state just before a link-2 velocity reversal, a first step of the whole 0.9 ms
+    span: the defect's two samples both fall beside the Coulomb tanh transition (accepted at
+    0.35 tol with a 1.2e-4 rad/s error before the friction-band guard). Every kernel now splits
+    it and ends within 1e-7 rad/s of the tight RK4 solution (measured: 7.5e-9)."""
+    from viscoarm.loop._kernel import _rk4_flex1_inplace
+    from viscoarm.equipment.expint_reference import exp4_reference
+    arm = SimulatedArm(P, n_modes=1)
+    model = FlexibleModel(P, n_modes=1)
+    span, tol = 9e-4, 3e-8
+    ref = REVERSAL_STATE.copy()
+    _rk4_flex1_inplace(ref, REVERSAL_TAU.copy(), arm._fric, arm._consts, span / 4000, 4000)
+    fine = REVERSAL_STATE.copy()
+    _rk4_flex1_inplace(fine, REVERSAL_TAU.copy(), arm._fric, arm._consts, span / 8000, 8000)
+    assert np.max(np.abs(ref - fine)[3:5]) < 1e-12              # the reference is tight
+    assert ref[4] > 4e-3                                         # link 2 crossed the band
+    y1, ok1, att1, _ = X.exp4_advance(REVERSAL_STATE, REVERSAL_TAU, arm._fric, arm._consts,
+                                      span, tol, 5e-3, span)
+    y2 = REVERSAL_STATE.copy()
+    assert X.exp4_inplace(y2, REVERSAL_TAU, arm._fric, arm._consts, span, tol, 5e-3, span,
+                          np.zeros(2))
+    y3, ok3, att3, _ = exp4_reference(model, P, REVERSAL_STATE, REVERSAL_TAU, span, tol, 5e-3,
+                                      span)
+    assert ok1 and ok3 and att1 > 1 and att3 > 1
+    for y in (y1, y2, y3):
+        assert np.max(np.abs(y - ref)[3:5]) < 1e-7, y - ref
+
+
+def test_band_guard_factors():
+    """band_factor: 1 away from the band, for a small change inside it, or without Coulomb
+    friction; the fraction of the step that keeps the change at FRICTION_STEP v_c otherwise.
+    band_cap: the next step planned so that it would pass."""
+    vc = 1e-3
+    assert X.band_factor(0.05, 0.06, 2e-3, vc) == 1.0                 # far from the band
+    assert X.band_factor(-2e-3, -1.5e-3, 2e-3, vc) == 1.0             # small change inside
+    assert X.band_factor(-4e-3, 6e-3, 0.0, vc) == 1.0                 # no Coulomb friction
+    assert X.band_factor(-4e-3, 6e-3, 2e-3, vc) == pytest.approx(0.1)  # jumps over it
+    assert X.band_factor(-0.1, 0.1, 2e-3, vc) == pytest.approx(5e-3)
+    # at 1 (rad/s)/s from -10 v_c: a 5 ms step would end at -5 v_c (outside), 8 ms inside
+    assert X.band_cap(-10e-3, -11e-3, 1e-3, 5e-3, 2e-3, vc) == 5e-3
+    assert X.band_cap(-10e-3, -11e-3, 1e-3, 8e-3, 2e-3, vc) == pytest.approx(1e-3)
+    assert X.band_cap(-10e-3, -11e-3, 1e-3, 8e-3, 0.0, vc) == 8e-3

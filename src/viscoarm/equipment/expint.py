@@ -39,6 +39,14 @@ every step, in the state ``x_n`` (``z = (theta, delta)``, ``zd``):
    stage values did not (measured: it underestimated the local error by 10-3800x at such steps).
    One interior sample costs one evaluation per step; with two (``h/3``, ``2h/3``, a cubic)
    the same accuracy took more evaluations on the default reach (measured).
+6. **Friction-band guard.** Two samples cannot see a tanh transition shorter than the step that
+   falls between them: a step whose joint velocity touches the band ``|qd| < 4 v_c`` and changes
+   there by more than ``v_c`` is rejected whatever its defect (:func:`band_factor`), and the next
+   step is planned not to (:func:`band_cap`). Measured: without it, a 0.9 ms step across a link-2
+   velocity reversal was accepted at 0.35 tol with a true error of 1.2e-4 rad/s (test
+   ``test_a_step_over_the_friction_band_is_not_accepted``); on 52 runs of the study's
+   controllers and trajectories the worst link-2 error fell from 2.7e-7 to 5.7e-8 rad, at about
+   the same number of evaluations.
 
 Every tick starts at ``h0`` (``1 / omega_max``: a torque step excites the mode, which the first
 steps follow) and takes at most ``hmax``. The smooth Coulomb friction is what costs steps:
@@ -72,6 +80,13 @@ GROWTH = 5.0
 SHRINK = 0.2
 #: largest number of step attempts within one call (a stuck controller is a failure, not a hang)
 MAX_ATTEMPTS = 200000
+#: the smooth Coulomb friction's band, |qd| < FRICTION_BAND v_c (tanh(4) = 0.9993), and the
+#: largest change of a joint velocity within one step that touches it, in units of v_c: a step
+#: that jumps over the band is rejected whatever its defect says (the two defect samples can
+#: both fall beside a tanh transition that is shorter than the step: measured, a 0.9 ms step
+#: across a link-2 velocity reversal accepted at 0.35 tol with a true error of 1.2e-4 rad/s)
+FRICTION_BAND = 4.0
+FRICTION_STEP = 1.0
 
 
 # ----------------------------------------------------------------------------------- helpers
@@ -172,6 +187,32 @@ def oscillator_exp(m21, m22, t):
         S = math.sinh(w * t) / w
     e = math.exp(-sig * t)
     return e * (C + sig * S), e * S, e * m21 * S, e * (C - sig * S)
+
+
+@njit(cache=True, inline="always")
+def band_factor(wa, wb, fc, vc):
+    """Step factor (<= 1) of the friction-band guard for one joint whose velocity goes from
+    ``wa`` to ``wb`` [rad/s] within a step: 1 unless the step touches the band
+    ``|qd| < FRICTION_BAND vc`` of a joint with Coulomb friction ``fc`` > 0 [N m] and changes the
+    velocity by more than ``FRICTION_STEP vc``; then the step's fraction that would not."""
+    dw = abs(wb - wa)
+    if (fc > 0.0 and min(wa, wb) < FRICTION_BAND * vc and max(wa, wb) > -FRICTION_BAND * vc
+            and dw > FRICTION_STEP * vc):
+        return FRICTION_STEP * vc / dw
+    return 1.0
+
+
+@njit(cache=True, inline="always")
+def band_cap(w, w_prev, h_prev, h_next, fc, vc):
+    """The next step [s] capped so that, at the last step's rate of change of the joint velocity
+    (``w_prev`` -> ``w`` [rad/s] over ``h_prev`` [s]), it would not be rejected by
+    :func:`band_factor`."""
+    rate = (w - w_prev) / h_prev
+    if fc > 0.0 and rate != 0.0:
+        w_end = w + rate * h_next
+        if min(w, w_end) < FRICTION_BAND * vc and max(w, w_end) > -FRICTION_BAND * vc:
+            return min(h_next, FRICTION_STEP * vc / abs(rate))
+    return h_next
 
 
 # ----------------------------------------------------------------------------------- generic kernel
@@ -384,11 +425,18 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
                     ev += H[i, j] * err[dof + 2 + j]
                 e = max(e, abs(ev))
             e = e / tol
-            if not (e <= 1.0):
-                h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))
+            g = min(band_factor(y[dof], x1[dof], fric[2], fric[4]),
+                    band_factor(y[dof + 1], x1[dof + 1], fric[3], fric[4]))
+            if g < 1.0 or not (e <= 1.0):
+                if g < 1.0:
+                    h *= max(SHRINK * SHRINK, SAFETY * g)
+                else:
+                    h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))
                 if h < 1e-12 * span:
                     return False
                 continue
+            w0 = y[dof]
+            w1 = y[dof + 1]
             for i in range(m):
                 y[i] = x1[i]
             for i in range(dof):
@@ -396,7 +444,9 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             stats[1] += 1
             t = span if last else t + h
             fac = GROWTH if e == 0.0 else min(GROWTH, max(SHRINK, SAFETY * e ** (-0.25)))
-            h = min(h * fac, hmax)
+            hn = min(h * fac, hmax)
+            hn = band_cap(y[dof], w0, h, hn, fric[2], fric[4])
+            h = band_cap(y[dof + 1], w1, h, hn, fric[3], fric[4])
             break
         for i in range(m):
             if not abs(y[i]) < BLOWUP:
@@ -633,22 +683,32 @@ def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
                                             u0 - k20 * sq, u1 - k21 * sq, ud - k2d * sq,
                                             2.0 * k20, 2.0 * k21, 2.0 * k2d, 0.0, 0.0, 0.0)
             e = max(abs(s3 + H0 * s5), abs(s4 + H1 * s5)) / tol
-            if not (e <= 1.0):
-                h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))
+            we0 = z3 + H0 * z5
+            we1 = z4 + H1 * z5
+            g = min(band_factor(x3, we0, fric[2], fric[4]), band_factor(x4, we1, fric[3], fric[4]))
+            if g < 1.0 or not (e <= 1.0):
+                if g < 1.0:
+                    h *= max(SHRINK * SHRINK, SAFETY * g)
+                else:
+                    h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))
                 if h < 1e-12 * span:
                     return False
                 continue
+            w0 = x3
+            w1 = x4
             x0 = z0 + H0 * z2
             x1 = z1 + H1 * z2
             x2 = z2
-            x3 = z3 + H0 * z5
-            x4 = z4 + H1 * z5
+            x3 = we0
+            x4 = we1
             x5 = z5
             a0, a1, a2 = b0, b1, b2
             stats[1] += 1
             t = span if last else t + h
             fac = GROWTH if e == 0.0 else min(GROWTH, max(SHRINK, SAFETY * e ** (-0.25)))
-            h = min(h * fac, hmax)
+            hn = min(h * fac, hmax)
+            hn = band_cap(x3, w0, h, hn, fric[2], fric[4])
+            h = band_cap(x4, w1, h, hn, fric[3], fric[4])
             break
         if not (abs(x0) < BLOWUP and abs(x1) < BLOWUP and abs(x2) < BLOWUP
                 and abs(x3) < BLOWUP and abs(x4) < BLOWUP and abs(x5) < BLOWUP):
