@@ -158,7 +158,7 @@ def test_refined_replay_is_the_simulated_arm_and_converges(params, short):
     (fourth order shrinks the change ~16x per halving; on this short run the second change is
     already near the rounding floor of ~1e-11, so only a 4x shrink is required)."""
     cs = make_controller(params, short, feedforward="mechanical")
-    run = fast_run(params, cs, short, seed=0, n_modes=1, describe=False)
+    run = fast_run(params, cs, short, seed=0, n_modes=1, describe=False, integrator="rk4")
     r1, r2, r4 = (refined_replay(params, short.q[0], run.tau, 0.01, n_modes=1, refine=f)
                   for f in (1, 2, 4))
     np.testing.assert_allclose(r1, run.q_true, rtol=0, atol=1e-12)

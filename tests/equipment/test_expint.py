@@ -144,7 +144,8 @@ def test_tolerance_controls_the_error_and_the_work():
     """The paper arm, one mode, 0.3 s of a large open-loop command with velocity reversals
     (Coulomb friction on): a smaller exp_tolerance gives a smaller error against RK4 at a
     quarter of its reference substep, and takes more steps."""
-    ref = SimulatedArm(P.replace(**{"equipment.mode_step_factor": 0.125}), n_modes=1)
+    ref = SimulatedArm(P.replace(**{"equipment.mode_step_factor": 0.125,
+                                    "equipment.integrator": "rk4"}), n_modes=1)
     _, s_ref = _run(ref, 30)
     err, work = {}, {}
     for tol in (1e-6, 1e-8, 1e-10):

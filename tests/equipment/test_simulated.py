@@ -12,8 +12,8 @@ from viscoarm.equipment.simulated import SimulatedArm
 from viscoarm.errors import ParameterError
 from viscoarm.params import load_params
 
-P = load_params("paper")
-F = load_params("flexible")
+P = load_params("paper").replace(**{"equipment.integrator": "rk4"})   # the RK4 arm
+F = load_params("flexible").replace(**{"equipment.integrator": "rk4"})
 DT = 0.01
 
 

@@ -83,10 +83,13 @@ def test_saturation_and_limits_equal_reference(params, short):
     _assert_same_run(ref, fast)
 
 
-def test_flexible_equals_reference(params, short):
-    ref, fast = _both(params, short, seed=5, n_modes=1, k=0.5, feedforward="mechanical")
+@pytest.mark.parametrize("integrator", ["exp4", "rk4"])
+def test_flexible_equals_reference(params, short, integrator):
+    """The flexible arm with the default integrator (exp4) and with the reference RK4."""
+    p = params.replace(**{"equipment.integrator": integrator})
+    ref, fast = _both(p, short, seed=5, n_modes=1, k=0.5, feedforward="mechanical")
     _assert_same_run(ref, fast)
-    assert fast.meta["engine"] == "fastloop (rk4)"
+    assert fast.meta["engine"] == f"fastloop ({integrator})"
 
 
 def test_svr_feedforward_equals_reference(params, short):
@@ -193,7 +196,8 @@ def test_many_equals_single_runs(params, short):
 
 def test_many_flags_failures(params, short):
     cs = make_controller(params, short)
-    unstable = params.replace(**{"equipment.mode_step_factor": 10.0})   # RK4 at omega h ~ 20
+    unstable = params.replace(**{"equipment.mode_step_factor": 10.0,   # RK4 at omega h ~ 20
+                                 "equipment.integrator": "rk4"})
     m = fast_run_many([params, unstable], cs, short, [0, 1], n_modes=1)
     assert m.outcome.tolist() == [0, 1] and np.isnan(m.rmse[1]).all()
     run = fast_run(unstable, cs, short, n_modes=1)

@@ -125,9 +125,9 @@ def test_full_file_without_base(tmp_path):
     # a simulation setting added after files were written may be left out: its default is used
     old = tmp_path / "old.toml"
     old.write_text("\n".join(ln for ln in lines if not ln.startswith("integrator =")) + "\n")
-    assert load_params(old).equipment.integrator == "rk4"
+    assert load_params(old).equipment.integrator == "exp4"
     h = tmp_path / "ros2.toml"
-    h.write_text("\n".join(ln.replace('"rk4"', '"ros2"') for ln in lines) + "\n")
+    h.write_text("\n".join(ln.replace('"exp4"', '"ros2"') for ln in lines) + "\n")
     assert load_params(h).equipment.integrator == "ros2"
 
 

@@ -52,16 +52,16 @@ def test_integrator_option_sets_the_arm_and_the_keys():
     from viscoarm.report.stages import STAGES
     a = make_config("paper", quick=True)
     b = make_config("paper", quick=True, integrator="ros2")
-    assert a.params.equipment.integrator == "rk4" and b.params.equipment.integrator == "ros2"
-    assert a.design()["integrator"] == "rk4" and b.design()["integrator"] == "ros2"
-    assert make_config("paper", quick=True, integrator="rk4").design() == a.design()
+    assert a.params.equipment.integrator == "exp4" and b.params.equipment.integrator == "ros2"
+    assert a.design()["integrator"] == "exp4" and b.design()["integrator"] == "ros2"
+    assert make_config("paper", quick=True, integrator="exp4").design() == a.design()
     st = {s.id: s for s in STAGES}["c_sweep"]
     assert st.settings(a) != st.settings(b)
     from viscoarm.report.results import study_assumptions
     row = {r["name"]: r for r in study_assumptions(b)}["equipment.integrator"]
     assert row["value"] == "ros2" and row["source"] == "--integrator"
     row = {r["name"]: r for r in study_assumptions(a)}["equipment.integrator"]
-    assert row["value"] == "rk4" and row["source"].startswith("viscoarm.params")
+    assert row["value"] == "exp4" and row["source"].startswith("viscoarm.params")
 
 
 def _entry(cache, tmp):

@@ -179,10 +179,10 @@ def test_summary_and_failures(config, short):
     assert s["failure_rate"] == pytest.approx(1 - ok.mean())
     assert len(r.runs()) == 10 and r.runs()[0]["outcome"] in ("ok", "diverged")
     # the integrator used is named, also when the config leaves it to the preset
-    assert s["integrator"] == (config.integrator or "rk4")
+    assert s["integrator"] == (config.integrator or "exp4")
     s2 = run_study(2, "pd", config=MonteCarloConfig(**{**config.__dict__, "integrator": None}),
                    seed=0, traj=short).summary()
-    assert s2["integrator"] == "rk4"
+    assert s2["integrator"] == "exp4"
 
 
 def test_parse_controller():

@@ -38,10 +38,11 @@ from .main import cli
               help="Target trajectory CSV (columns t, theta1, theta2 in s, rad) in place of "
                    "the default reach.")
 @click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
-              help="Integrator of the simulated arm (default: the preset's, rk4); exp4 "
-                   "solves the stiff flexible mode exactly (each flexible run ~8x cheaper at "
-                   "the reference's accuracy), ros2 steps over it (~30x cheaper, less "
-                   "accurate; the full paper study, mostly SVR fitting, 37 s -> 31 s). "
+              help="Integrator of the simulated arm (default: the preset's, exp4, which "
+                   "solves the stiff flexible mode exactly: each flexible run ~8x cheaper than "
+                   "rk4 at the reference's accuracy); rk4 is the reference (the full paper "
+                   "study 24 s -> 32 s on the development machine); ros2 steps over the mode "
+                   "(~30x cheaper than rk4, less accurate). "
                    "Flexible arms only: on the rigid arm (--quick) exp4 is RK4 and ros2 is "
                    "slower and less accurate.")
 @click.option("--device", default=None, metavar="URL",

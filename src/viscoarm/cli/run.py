@@ -127,9 +127,10 @@ def _log_path(log_path, out_path, say) -> Path:
               help="Assumed modes of link 2 (default: the preset's).")
 @click.option("--integrator", type=click.Choice(list(INTEGRATORS)), default=None,
               help="Simulated arm's integrator (default: the preset's equipment.integrator, "
-                   "rk4 in the shipped ones): rk4, the reference; exp4, the exponential "
-                   "integrator, about 8x faster on the flexible arm at the reference's accuracy "
-                   "(viscoarm.equipment.expint); or ros2, the fastest and least accurate "
+                   "exp4 in the shipped ones): exp4, the exponential integrator, about 8x "
+                   "faster than rk4 on the flexible arm at the reference's accuracy "
+                   "(viscoarm.equipment.expint); rk4, the reference; or ros2, the fastest and "
+                   "least accurate "
                    "(n_modes >= 1; its accuracy: viscoarm.loop.fused). The run goes through "
                    "viscoarm.simulate (the fused compiled loop).")
 @click.option("--out", default=None, help="Write the run as OUT.csv + OUT.json.")

@@ -123,7 +123,7 @@ def simulate(params, controller, trajectory, *, engine: str = "auto",
     >>> traj = va.default_trajectory(p)
     >>> run = va.simulate(p, va.make_controller(p, traj, feedforward="mechanical"), traj)
     >>> run.meta["engine"], run.q.shape
-    ('fastloop (rk4)', (601, 2))
+    ('fastloop (exp4)', (601, 2))
     >>> bool(run.rmse().max() < 0.02)          # rad, paper eq. 60
     True
     """

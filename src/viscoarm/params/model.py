@@ -178,22 +178,26 @@ class EquipmentParams:
     mode_step_factor: float = _f(0.5, "rad", ASSUMED,
                                  "Internal step h satisfies omega_max*h <= this (RK4 is stable "
                                  "below 2.8 and accurate to ~1e-3 phase per step at 0.5).")
-    integrator: str = _f("rk4", "-", ASSUMED,
+    integrator: str = _f("exp4", "-", ASSUMED,
                          "Integrator of the simulated arm (a simulation setting, not a property "
-                         "of the arm): 'rk4', classical RK4 at the step rule of max_step and "
-                         "mode_step_factor (the reference; about 430 substeps per 10 ms tick with "
-                         "one mode at EI2 = 359 N m^2, whose free-joint mode is at 3.3 kHz); "
-                         "'ros2', the L-stable Rosenbrock-W method ROS2 at max_step, which steps "
-                         "over the stiff mode instead of resolving it (fast; max joint-angle "
-                         "error 6e-5 / 3e-4 rad on the full-controller 6 s reach); or 'exp4', "
-                         "the adaptive exponential Runge-Kutta method of "
-                         "viscoarm.equipment.expint, which solves the linearised modal subsystem "
-                         "exactly and controls its error per step (exp_tolerance, exp_max_step). "
+                         "of the arm): 'exp4' (the default), the adaptive exponential "
+                         "Runge-Kutta method of viscoarm.equipment.expint, which solves the "
+                         "linearised modal subsystem exactly and controls its error per step "
+                         "(exp_tolerance, exp_max_step); 'rk4', classical RK4 at the step rule of "
+                         "max_step and mode_step_factor (the reference; about 430 substeps per "
+                         "10 ms tick with one mode at EI2 = 359 N m^2, whose free-joint mode is at "
+                         "3.3 kHz); or 'ros2', the L-stable Rosenbrock-W method ROS2 at max_step, "
+                         "which steps over the stiff mode instead of resolving it (fast; max "
+                         "joint-angle error 6e-5 / 3e-4 rad on the full-controller 6 s reach). "
                          "Measured on that reach (viscoarm bench, benchmark 1): exp4 max "
-                         "joint-angle error 3.7e-8 / 2.6e-8 rad against the tight reference "
-                         "(RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time: the "
-                         "accuracy of the aim, not its 0.1x cost, so RK4 stays the default. "
-                         "On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
+                         "joint-angle error 3.7e-8 / 3.6e-8 rad against the tight reference "
+                         "(RK4: 9.7e-9 / 1.6e-7), and at most 9.0e-8 / 5.8e-8 over 52 runs of the "
+                         "study's controllers, trajectories and seeds, at 0.12-0.13x the fused RK4 "
+                         "loop's time. Assumed default: exp4 meets the accuracy aim of issue 17 "
+                         "(1e-7 / 1e-6 rad), not its 0.1x time aim; it is the default because the "
+                         "study's flexible runs are most of its work (the full study 32 s -> 24 s "
+                         "on the development machine). 'rk4' stays the reference (--integrator "
+                         "rk4). On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
                          "accurate and not faster.",
                          check="choice", choices=INTEGRATORS, optional=True)
     exp_tolerance: float = _f(3e-8, "rad/s", ASSUMED,
