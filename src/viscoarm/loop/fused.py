@@ -56,16 +56,17 @@ Integrators (``integrator=``, default ``params.equipment.integrator``, the simul
   since a run either flips a count early or not, so subsets of 8 or 16 seeds can stray by 3
   standard errors). Cost on a 2-core EPYC per 6 s run: 1.3 ms (1 ms step) and 2.5 ms (0.5 ms)
   against 80 ms for the scalar RK4 kernel. The fast path for flexible sweeps; RK4
-  stays the reference and the default.
+  stays the reference.
 - ``"exp4"``: the adaptive exponential Runge-Kutta integrator of
   :mod:`viscoarm.equipment.expint`, which solves the linearised modal subsystem exactly and
   resolves what its remainder does (torque steps, Coulomb friction across velocity reversals)
   under the error per step ``exp_tolerance``; one call per tick, the scalar one-mode kernel or
   the generic one; on the rigid arm it is RK4 (the same numbers). On the full-controller 6 s
-  reach (``viscoarm bench``, benchmark 1): max joint-angle error 3.7e-8 / 2.6e-8 rad against the
-  tight reference (RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time, and the
+  reach (``viscoarm bench``, benchmark 1): max joint-angle error 3.7e-8 / 3.6e-8 rad against the
+  tight reference (RK4: 9.7e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time, and the
   same RMSE as RK4 over 40 noise seeds (mean paired difference -0.003 +- 0.003 / -0.007 +- 0.005
-  mrad). The aim of 0.1x is not met, so RK4 stays the default.
+  mrad, measured before its friction-band guard). The default (``equipment.integrator``): it
+  meets the accuracy aim, not the 0.1x time aim (see the parameter's docstring).
 """
 from __future__ import annotations
 

@@ -57,9 +57,9 @@ class RunSpec:
         (:func:`viscoarm.human.default_gains`). The PD feedback uses its diagonal.
     D : array_like, shape (2, 2), optional
         Viscoelastic feedback viscosity [N m s/rad]; ``None``: the default gains.
-    integrator : {"rk4", "ros2"}, optional
-        Integrator of the simulated arm (default: the plant's ``equipment.integrator``): RK4,
-        the reference, or ROS2 at ``max_step``, the fast path for the flexible arm
+    integrator : {"exp4", "rk4", "ros2"}, optional
+        Integrator of the simulated arm (default: the plant's ``equipment.integrator``, exp4 in
+        the shipped presets): EXP4, RK4 (the reference) or ROS2 at ``max_step``
         (:mod:`viscoarm.loop.fused`).
     mismatch : float
         True over modelled inertia [-] (1: none). On the simulated arm the plant's masses and
