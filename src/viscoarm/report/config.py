@@ -347,11 +347,12 @@ def make_config(preset: str = "paper", *, seed: int = 0, quick: bool = False,
         :func:`load_gains`).
     trajectory : str or path, optional
         Target trajectory CSV (default: the default reach; :func:`load_target`).
-    integrator : {"rk4", "ros2"}, optional
+    integrator : {"exp4", "rk4", "ros2"}, optional
         Sets the preset's ``equipment.integrator`` (the simulated arm's integrator; default:
-        the preset's, RK4 in the shipped ones). ``"ros2"`` makes each flexible-arm run about 30x
-        cheaper at the accuracy documented in :mod:`viscoarm.loop.fused`; the full
-        study on the paper preset, mostly SVR fitting, goes from 37 s to 31 s.
+        the preset's, EXP4 in the shipped ones). ``"rk4"`` is the reference (each flexible-arm
+        run about 8x dearer than EXP4; the full study on the paper preset 24 s -> 32 s on the
+        development machine); ``"ros2"`` is about 30x cheaper than RK4 at the accuracy
+        documented in :mod:`viscoarm.loop.fused`.
     device : str, optional
         ``udp://HOST:PORT`` of the device every run is measured on (module docstring); needs
         one job and no scheduler, and no ``integrator`` (the device integrates itself).

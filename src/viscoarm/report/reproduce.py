@@ -394,7 +394,7 @@ def reproduce(out="viscoarm-results", *, preset: str = "paper", seed: int = 0,
         the robot for the feedback gains (default: the default entry).
     trajectory : str or path, optional
         Target trajectory CSV (``t, theta1, theta2`` in s, rad) replacing the default reach.
-    integrator : {"rk4", "ros2"}, optional
+    integrator : {"exp4", "rk4", "ros2"}, optional
         The simulated arm's integrator (default: the preset's; see :func:`make_config`).
     device : str, optional
         ``udp://HOST:PORT``: measure every run on that device (module docstring).

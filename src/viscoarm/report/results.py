@@ -37,7 +37,7 @@ def study_assumptions(cfg) -> list[dict]:
         for r in rows:
             if r["name"] == "equipment.integrator":
                 r.update(source="--integrator", why="Chosen by the user (--integrator); "
-                         "rk4 is the reference, ros2 the fast path of the flexible arm "
+                         "exp4 is the default, rk4 the reference, ros2 the fast path of the flexible arm "
                          "(viscoarm.loop.fused).")
     if getattr(cfg, "trajectory_file", None) is not None:
         rows = [r for r in rows if not r["name"].startswith("trajectory.")]

@@ -79,7 +79,7 @@ def summary_table(res: dict):
         extra += f", viscoelasticity {ve.get('entry')}"
     if st.get("trajectory_file"):
         extra += f", trajectory {st['trajectory_file'].get('name')}"
-    if st.get("integrator", "rk4") != "rk4":
+    if st.get("integrator", "exp4") != "exp4":          # not the shipped presets' default
         extra += f", integrator {st['integrator']}"
     t = Table(title=Text(f"RMSE [rad], paper vs ours (preset {st['preset']}, seed "
                          f"{st['seed']}{', quick' if st['quick'] else ''}{extra})"))
