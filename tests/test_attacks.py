@@ -713,8 +713,9 @@ def test_a_model_of_too_many_support_vectors_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize("toml, words", [
-    ('base = "paper"\n[arm]\nn_modes = 8\n[equipment]\nmax_step = 1e-9\n',
+    ('base = "paper"\n[arm]\nn_modes = 8\n[equipment]\nintegrator = "rk4"\nmax_step = 1e-9\n',
      ["equipment.max_step", "1e-09"]),
+    ('base = "paper"\n[equipment]\nexp_max_step = 1e-12\n', ["equipment.exp_max_step", "1e-12"]),
     ('base = "paper"\n[equipment]\nintegrator = "rk4"\nmode_step_factor = 1e-12\n',
      ["equipment.mode_step_factor", "arm.n_modes"])])
 def test_parameter_sets_that_never_finish_are_refused(tmp_path, capsys, monkeypatch, toml, words):

@@ -286,7 +286,7 @@ def test_compiled_equals_numpy_reference(params, n_modes, ticks):
 def test_rigid_arm_exp4_is_rk4_bit_for_bit():
     p = P.replace(**{"arm.n_modes": 0})
     c1, s1 = _run(SimulatedArm(p.replace(**{"equipment.integrator": "exp4"})), 50)
-    c2, s2 = _run(SimulatedArm(p), 50)
+    c2, s2 = _run(SimulatedArm(p.replace(**{"equipment.integrator": "rk4"})), 50)
     np.testing.assert_array_equal(s1, s2)
     np.testing.assert_array_equal(c1, c2)
 

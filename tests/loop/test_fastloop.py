@@ -245,7 +245,7 @@ def test_scalar_ros2_kernel_equals_the_array_kernel(params, coulomb_in_jacobian)
 
 def test_ros2_close_to_rk4_on_the_flexible_arm(params, short):
     cs = make_controller(params, short, feedforward="mechanical")
-    ref = fast_run(params, cs, short, seed=1, n_modes=1, describe=False)
+    ref = fast_run(params, cs, short, seed=1, n_modes=1, describe=False, integrator="rk4")
     err = {}
     for h in (2e-3, 5e-4):
         f = fast_run(params, cs, short, seed=1, n_modes=1, integrator="ros2", implicit_step=h,

@@ -25,14 +25,17 @@ from .rigid import mass_matrix
 def integration_step(p: Params, n_modes: int | None = None, integrator: str | None = None,
                      w: float | None = None) -> float:
     """The simulated arm's internal step [s]: RK4 at ``min(max_step, mode_step_factor / w)``
-    (``w`` the highest natural frequency with free joints [rad/s]), ROS2 at ``max_step``
-    (:class:`viscoarm.equipment.simulated.SimulatedArm`'s rule)."""
+    (``w`` the highest natural frequency with free joints [rad/s]), ROS2 at ``max_step``, EXP4
+    (adaptive) at most ``exp_max_step`` with modes and RK4's rule on the rigid arm, where it is
+    RK4 (:class:`viscoarm.equipment.simulated.SimulatedArm`'s rule)."""
     eq = p.equipment
-    integrator = integrator or eq.integrator or "rk4"
-    if integrator != "rk4":
+    integrator = integrator or eq.integrator or "exp4"
+    if integrator == "ros2":
         return float(eq.max_step)
     if w is None:
         w = FlexibleModel(p, n_modes).highest_frequency()
+    if integrator == "exp4" and w > 0:
+        return float(eq.exp_max_step)
     return float(min(eq.max_step, eq.mode_step_factor / w)) if w > 0 else float(eq.max_step)
 
 
@@ -54,7 +57,9 @@ def check_work(p: Params, origin: str | None = None, *, n_modes: int | None = No
     if steps <= MAX_STEPS_PER_SECOND:
         return h
     modes = p.arm.n_modes if n_modes is None else n_modes
-    if h >= eq.max_step * (1 - 1e-12):
+    if (integrator or eq.integrator) == "exp4" and h == eq.exp_max_step and modes > 0:
+        fields = f"equipment.exp_max_step = {eq.exp_max_step:g} s"
+    elif h >= eq.max_step * (1 - 1e-12):
         fields = f"equipment.max_step = {eq.max_step:g} s"
     else:
         fields = (f"equipment.mode_step_factor = {eq.mode_step_factor:g} with arm.n_modes = "

@@ -101,7 +101,7 @@ class ReachConfig:
     n_modes : int or None
         Retained modes of the simulated link 2 (None: the preset's; 0: rigid).
     integrator : str or None
-        ``"rk4"`` or ``"ros2"`` (None: the preset's).
+        ``"exp4"``, ``"rk4"`` or ``"ros2"`` (None: the preset's, exp4 in the shipped ones).
     mode : str
         One of :data:`MODES`.
     k : float or None

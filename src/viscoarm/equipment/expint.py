@@ -45,7 +45,7 @@ every step, in the state ``x_n`` (``z = (theta, delta)``, ``zd``):
    step is planned not to (:func:`band_cap`). Measured: without it, a 0.9 ms step across a link-2
    velocity reversal was accepted at 0.35 tol with a true error of 1.2e-4 rad/s (test
    ``test_a_step_over_the_friction_band_is_not_accepted``); on 52 runs of the study's
-   controllers and trajectories the worst link-2 error fell from 2.7e-7 to 5.7e-8 rad, at about
+   controllers and trajectories the worst link-2 error fell from 2.7e-7 to 5.8e-8 rad, at about
    the same number of evaluations.
 
 Every tick starts at ``h0`` (``1 / omega_max``: a torque step excites the mode, which the first

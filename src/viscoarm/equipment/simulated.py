@@ -3,19 +3,21 @@
 Signal chain per sample (section 3.2.3): the command voltage is held (zero-order hold) from one
 ``write`` to the next; DA quantisation and saturation, buffer amplifier, motor-driver dead zone,
 servo amplifier current limit and torque constant (:mod:`.chain`) give a constant motor torque over
-the sample; the joints feel viscous and smooth Coulomb friction; the assumed-mode dynamics are
-integrated by classical RK4 at an internal step ``h`` that satisfies ``h <= max_step`` and
-``omega_max h <= mode_step_factor`` for the stiffest retained mode with free joints (with one mode
-at EI = 359 N m^2 that mode is at up to 3.4 kHz, not the clamped 591.6 Hz: the elbow rotor
-is nearly free); encoders return quantised counts with optional Gaussian edge noise. Every random
-number comes from one ``numpy.random.Generator`` seeded at ``reset``.
+the sample; the joints feel viscous and smooth Coulomb friction; the assumed-mode dynamics are integrated by
+the integrator of ``equipment.integrator`` (or ``integrator=``); encoders return quantised counts
+with optional Gaussian edge noise. Every random number comes from one
+``numpy.random.Generator`` seeded at ``reset``.
 
-With ``equipment.integrator = "ros2"`` (or ``integrator="ros2"``) the arm is integrated instead
-by the L-stable Rosenbrock-W method ROS2 at ``max_step``, which steps over the stiff mode
-(:mod:`.ros2`; its accuracy: :mod:`viscoarm.loop.fused`). With ``"exp4"`` by the adaptive
-exponential integrator of :mod:`.expint`, which solves the linearised modal subsystem exactly
-(one call per ``wait_until``, error per step ``exp_tolerance``, steps up to ``exp_max_step``,
-the first of each span ``1 / omega_max``); on the rigid arm ``"exp4"`` is RK4.
+- ``"exp4"`` (the shipped presets' default): the adaptive exponential integrator of
+  :mod:`.expint`, which solves the linearised modal subsystem exactly (one call per
+  ``wait_until``, error per step ``exp_tolerance``, steps up to ``exp_max_step``, the first of
+  each span ``1 / omega_max``); on the rigid arm ``"exp4"`` is RK4.
+- ``"rk4"`` (the reference): classical RK4 at an internal step ``h`` that satisfies
+  ``h <= max_step`` and ``omega_max h <= mode_step_factor`` for the stiffest retained mode with
+  free joints (with one mode at EI = 359 N m^2 that mode is at up to 3.4 kHz, not the clamped
+  591.6 Hz: the elbow rotor is nearly free).
+- ``"ros2"``: the L-stable Rosenbrock-W method ROS2 at ``max_step``, which steps over the stiff
+  mode (:mod:`.ros2`; its accuracy: :mod:`viscoarm.loop.fused`).
 
 ``backend="compiled"`` (default) integrates with the numba kernels of :mod:`.kernels` and runs
 the drive chain of ``write`` as scalar Python arithmetic (about 2 us instead of 30 us);

@@ -19,7 +19,7 @@ any feedforward (only its ``plan(traj)`` is used: a feedforward sees only the re
 
 Integrators (``integrator=``, default ``params.equipment.integrator``, the simulated arm's own):
 
-- ``"rk4"`` (the reference, and the shipped presets' setting): classical RK4 with SimulatedArm's substep rule
+- ``"rk4"`` (the reference): classical RK4 with SimulatedArm's substep rule
   (``h <= max_step``, ``omega_max h <= mode_step_factor``). With one mode at EI = 359 N m^2 the
   free-joint mode is at 3.3 kHz, so that is about 430 substeps per 10 ms tick. The rigid and the
   one-mode arms use scalar kernels (:mod:`._fastkernel`) that give the numbers of
@@ -63,9 +63,9 @@ Integrators (``integrator=``, default ``params.equipment.integrator``, the simul
   under the error per step ``exp_tolerance``; one call per tick, the scalar one-mode kernel or
   the generic one; on the rigid arm it is RK4 (the same numbers). On the full-controller 6 s
   reach (``viscoarm bench``, benchmark 1): max joint-angle error 3.7e-8 / 3.6e-8 rad against the
-  tight reference (RK4: 9.7e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time, and the
-  same RMSE as RK4 over 40 noise seeds (mean paired difference -0.003 +- 0.003 / -0.007 +- 0.005
-  mrad, measured before its friction-band guard). The default (``equipment.integrator``): it
+  tight reference (RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time, and the
+  same RMSE as RK4 over 40 noise seeds (mean paired difference -0.002 +- 0.003 / -0.005 +- 0.005
+  mrad). The default (``equipment.integrator``): it
   meets the accuracy aim, not the 0.1x time aim (see the parameter's docstring).
 """
 from __future__ import annotations

@@ -191,7 +191,7 @@ class EquipmentParams:
                          "joint-angle error 6e-5 / 3e-4 rad on the full-controller 6 s reach). "
                          "Measured on that reach (viscoarm bench, benchmark 1): exp4 max "
                          "joint-angle error 3.7e-8 / 3.6e-8 rad against the tight reference "
-                         "(RK4: 9.7e-9 / 1.6e-7), and at most 9.0e-8 / 5.8e-8 over 52 runs of the "
+                         "(RK4: 9.8e-9 / 1.6e-7), and at most 9.0e-8 / 5.8e-8 over 52 runs of the "
                          "study's controllers, trajectories and seeds, at 0.12-0.13x the fused RK4 "
                          "loop's time. Assumed default: exp4 meets the accuracy aim of issue 17 "
                          "(1e-7 / 1e-6 rad), not its 0.1x time aim; it is the default because the "

@@ -96,7 +96,7 @@ class MonteCarloResult:
     nominal_rmse: np.ndarray
     wall_time_s: float = 0.0
     backend: str = "serial"
-    integrator: str = "rk4"
+    integrator: str = "exp4"
 
     def summary(self) -> dict:
         """RMSE statistics per link over the ok runs [rad], failure counts and rates."""
