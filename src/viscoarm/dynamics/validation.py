@@ -28,15 +28,23 @@ def integration_step(p: Params, n_modes: int | None = None, integrator: str | No
     (``w`` the highest natural frequency with free joints [rad/s]), ROS2 at ``max_step``, EXP4
     (adaptive) at most ``exp_max_step`` with modes and RK4's rule on the rigid arm, where it is
     RK4 (:class:`viscoarm.equipment.simulated.SimulatedArm`'s rule)."""
+    return _step_rule(p, n_modes, integrator, w)[0]
+
+
+def _step_rule(p: Params, n_modes, integrator, w) -> tuple[float, str]:
+    """:func:`integration_step` and the field that sets it (``"max_step"``,
+    ``"exp_max_step"`` or ``"mode_step_factor"``), with ``w`` [rad/s] as there."""
     eq = p.equipment
     integrator = integrator or eq.integrator or "exp4"
     if integrator == "ros2":
-        return float(eq.max_step)
+        return float(eq.max_step), "max_step"
     if w is None:
         w = FlexibleModel(p, n_modes).highest_frequency()
-    if integrator == "exp4" and w > 0:
-        return float(eq.exp_max_step)
-    return float(min(eq.max_step, eq.mode_step_factor / w)) if w > 0 else float(eq.max_step)
+    if w > 0 and integrator == "exp4":
+        return float(eq.exp_max_step), "exp_max_step"
+    if w > 0 and eq.mode_step_factor / w < eq.max_step:
+        return float(eq.mode_step_factor / w), "mode_step_factor"
+    return float(eq.max_step), "max_step"
 
 
 def check_work(p: Params, origin: str | None = None, *, n_modes: int | None = None,
@@ -52,15 +60,13 @@ def check_work(p: Params, origin: str | None = None, *, n_modes: int | None = No
     """
     origin = p.name if origin is None else origin
     eq = p.equipment
-    h = integration_step(p, n_modes, integrator, w)
+    h, field = _step_rule(p, n_modes, integrator, w)
     steps = 1.0 / h if h > 0 else math.inf
     if steps <= MAX_STEPS_PER_SECOND:
         return h
     modes = p.arm.n_modes if n_modes is None else n_modes
-    if (integrator or eq.integrator) == "exp4" and h == eq.exp_max_step and modes > 0:
-        fields = f"equipment.exp_max_step = {eq.exp_max_step:g} s"
-    elif h >= eq.max_step * (1 - 1e-12):
-        fields = f"equipment.max_step = {eq.max_step:g} s"
+    if field != "mode_step_factor":
+        fields = f"equipment.{field} = {getattr(eq, field):g} s"
     else:
         fields = (f"equipment.mode_step_factor = {eq.mode_step_factor:g} with arm.n_modes = "
                   f"{modes} and arm.EI2 = {p.arm.EI2:g} N m^2 (highest mode "

@@ -203,6 +203,16 @@ def band_factor(wa, wb, fc, vc):
 
 
 @njit(cache=True, inline="always")
+def rejected_step(h, e, g):
+    """The step [s] to retry after rejecting ``h``: shrunk to the guard's fraction ``g``
+    (:func:`band_factor`, < 1) when the step jumped over the friction band, else by its error
+    ``e`` (in tolerances; not finite: the largest shrink)."""
+    if g < 1.0:
+        return h * max(SHRINK * SHRINK, SAFETY * g)
+    return h * (SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25)))
+
+
+@njit(cache=True, inline="always")
 def band_cap(w, w_prev, h_prev, h_next, fc, vc):
     """The next step [s] capped so that, at the last step's rate of change of the joint velocity
     (``w_prev`` -> ``w`` [rad/s] over ``h_prev`` [s]), it would not be rejected by
@@ -428,10 +438,7 @@ def exp4_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             g = min(band_factor(y[dof], x1[dof], fric[2], fric[4]),
                     band_factor(y[dof + 1], x1[dof + 1], fric[3], fric[4]))
             if g < 1.0 or not (e <= 1.0):
-                if g < 1.0:
-                    h *= max(SHRINK * SHRINK, SAFETY * g)
-                else:
-                    h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))
+                h = rejected_step(h, e, g)
                 if h < 1e-12 * span:
                     return False
                 continue
@@ -687,10 +694,7 @@ def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             we1 = z4 + H1 * z5
             g = min(band_factor(x3, we0, fric[2], fric[4]), band_factor(x4, we1, fric[3], fric[4]))
             if g < 1.0 or not (e <= 1.0):
-                if g < 1.0:
-                    h *= max(SHRINK * SHRINK, SAFETY * g)
-                else:
-                    h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e ** (-0.25))
+                h = rejected_step(h, e, g)
                 if h < 1e-12 * span:
                     return False
                 continue

@@ -4,19 +4,20 @@ The same method step by step (modal frame, forward-difference modal columns, exa
 with polynomial forcing, Krogstad's ETDRK4-B, defect-based control of the error per step), written
 with matrices: the dynamics from :class:`~viscoarm.dynamics.flexible.FlexibleModel` and
 :func:`~viscoarm.equipment.chain.friction`, the linear flow as ``scipy.linalg.expm`` of the whole
-linear system augmented by the polynomial basis (any number of modes). The simulated arm's ``backend="reference"`` uses it; the
-tests compare it with the compiled kernels.
+linear system augmented by the polynomial basis (any number of modes). The step-size rules of
+a rejected step and of the friction-band guard (``rejected_step``, ``band_factor``,
+``band_cap``) are the compiled module's own functions, called from here: a policy both share,
+not dynamics to check twice. The simulated arm's ``backend="reference"`` uses it; the tests
+compare it with the compiled kernels.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from scipy.linalg import expm
 
 from . import chain
-from .expint import (FD_POSITION, FD_VELOCITY, FRICTION_BAND, FRICTION_STEP, GROWTH,
-                     MAX_ATTEMPTS, SAFETY, SHRINK)
+from .expint import (FD_POSITION, FD_VELOCITY, GROWTH, MAX_ATTEMPTS, SAFETY, SHRINK, band_cap,
+                     band_factor, rejected_step)
 from .ros2 import BLOWUP
 
 
@@ -84,23 +85,6 @@ class _Frame:
         return (expm(t * Z) @ u0)[:m]
 
 
-def _band_factor(wa, wb, fc, vc) -> float:
-    """The friction-band guard of one joint (:func:`viscoarm.equipment.expint.band_factor`)."""
-    dw = abs(wb - wa)
-    touches = min(wa, wb) < FRICTION_BAND * vc and max(wa, wb) > -FRICTION_BAND * vc
-    return FRICTION_STEP * vc / dw if fc > 0 and touches and dw > FRICTION_STEP * vc else 1.0
-
-
-def _band_cap(w, w_prev, h_prev, h_next, fc, vc) -> float:
-    """The next step capped by the guard at the last step's rate (``expint.band_cap``)."""
-    rate = (w - w_prev) / h_prev
-    if fc > 0 and rate != 0:
-        w_end = w + rate * h_next
-        if min(w, w_end) < FRICTION_BAND * vc and max(w, w_end) > -FRICTION_BAND * vc:
-            return min(h_next, FRICTION_STEP * vc / abs(rate))
-    return h_next
-
-
 def exp4_reference(model, params, x, tau_m, span, tol, hmax, h0):
     """Advance ``x`` by ``span`` [s] under the held motor torque ``tau_m`` [N m] with EXP4 in
     numpy; returns ``(new state, ok, attempts, accepted)`` like
@@ -152,12 +136,10 @@ def exp4_reference(model, params, x, tau_m, span, tol, hmax, h0):
             err = F.flow(np.zeros(2 * dof), h, [np.zeros(dof), uq - k2 * sq, 2 * k2])
             err_qd = err[dof:dof + 2] + F.H @ err[dof + 2:]
             e = float(np.max(np.abs(err_qd))) / tol
-            g = min(_band_factor(y[dof + i], x1[dof + i], fc[i], vc) for i in range(2))
+            # the friction-band guard: the compiled kernels' own rule (a policy, not dynamics)
+            g = min(band_factor(y[dof + i], x1[dof + i], fc[i], vc) for i in range(2))
             if g < 1.0 or not e <= 1.0:       # a step over the friction band, or too large
-                if g < 1.0:
-                    h *= max(SHRINK * SHRINK, SAFETY * g)
-                else:
-                    h *= SHRINK if not math.isfinite(e) else max(SHRINK, SAFETY * e**-0.25)
+                h = rejected_step(h, e, g)
                 if h < 1e-12 * span:
                     return y, False, attempts, accepted
                 continue
@@ -168,7 +150,7 @@ def exp4_reference(model, params, x, tau_m, span, tol, hmax, h0):
             fac = GROWTH if e == 0.0 else min(GROWTH, max(SHRINK, SAFETY * e**-0.25))
             h_next = min(h * fac, hmax)
             for i in range(2):
-                h_next = _band_cap(y[dof + i], w_prev[i], h, h_next, fc[i], vc)
+                h_next = band_cap(y[dof + i], w_prev[i], h, h_next, fc[i], vc)
             h = h_next
             break
         if not np.all(np.abs(y) < BLOWUP):
