@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import make_smoothing_spline
 
 from .dynamics.rigid import forward_kinematics, inverse_kinematics, jacobian
 from .csvinput import numeric_columns
@@ -432,6 +431,8 @@ def load_trajectory_csv(path, params: Params, *, dt: float | None = None,
             raise InputFileError(f"trajectory file {path.name} row {i + 1} column {col}: "
                                  f"expected an angle within [{lo[j - 1]}, {hi[j - 1]}] rad, "
                                  f"got {float(data[i, j])!r}")
+    from scipy.interpolate import make_smoothing_spline   # here: 0.3 s of import otherwise
+
     t0 = t_raw - t_raw[0]
     splines = []
     for j in (1, 2):

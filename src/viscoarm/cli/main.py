@@ -71,5 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("viscoarm: error: interrupted", err=True)
         code = 130
     if argv is None:
+        # the process ends here: the interpreter's last collections need not walk the ~10^6
+        # objects numba, scipy and the study left (measured 0.15-0.2 s of every command's
+        # exit); atexit handlers and reference-count teardown still run
+        import gc
+        gc.freeze()
         sys.exit(code)
     return code

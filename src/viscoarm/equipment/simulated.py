@@ -39,7 +39,6 @@ from ..errors import ParameterError
 from ..params import INTEGRATORS, Params
 from . import chain
 from .expint import exp4_advance
-from .expint_reference import exp4_reference
 from .kernels import rk4_advance
 from .ros2 import ROS2_GAMMA, ros2_advance
 from .protocol import STATUS_CURRENT_LIMIT, STATUS_DA_SATURATED, STATUS_OK, Reading, check_q0
@@ -218,7 +217,8 @@ class SimulatedArm:
             args = (self.tau_m, span, eq.exp_tolerance, eq.exp_max_step, self.h_target)
             if self.backend == "compiled":
                 x, ok, _, _ = exp4_advance(self.x, args[0], self._fric, self._consts, *args[1:])
-            else:
+            else:           # the numpy twin (scipy.linalg: imported only when used)
+                from .expint_reference import exp4_reference
                 x, ok, _, _ = exp4_reference(self.model, self.params, self.x, *args)
             # a step the controller cannot make ends the run as a blow-up would (NaN state)
             self.x = x if ok else np.full_like(x, np.nan)
