@@ -49,10 +49,8 @@ warning naming the entry and the reason.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import json
 import os
-import threading
 import time
 import traceback
 import warnings
@@ -197,8 +195,6 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
     # in turn, on this thread.
     writer = (None if runner is not None else
               ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer"))
-    if runner is None and (wanted is None or "linear_analysis" in wanted):
-        prefetch_import(PREFETCH_MODULE)
     pending = {}
 
     def settle(sid):
@@ -229,26 +225,6 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
             writer.shutdown(wait=True)
     entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
     return entries, list(records.values())
-
-
-#: imported on a thread of its own while the first stages run: python-control (0.5-0.9 s to
-#: import on the development machine), which only the linear-analysis stage near the end needs
-PREFETCH_MODULE = "control"
-
-
-def prefetch_import(module: str) -> threading.Thread:
-    """Import ``module`` on a daemon thread now, so that a later stage finds it imported: the
-    import overlaps with the stages before it, whose main thread mostly waits for helpers.
-    After the helpers are forked (a fork must not copy a thread holding an import lock); a
-    missing module is left for the stage to report."""
-    def work():
-        try:
-            importlib.import_module(module)
-        except Exception:        # ImportError and what a broken install raises: the stage says
-            pass
-    t = threading.Thread(target=work, name=f"viscoarm-import-{module}", daemon=True)
-    t.start()
-    return t
 
 
 def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer, pending,
