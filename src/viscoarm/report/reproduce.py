@@ -193,6 +193,11 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
     # arm by the wall clock), and a second Python thread drawing figures would take the
     # interpreter from the loop for milliseconds at a time, so there the files are written
     # in turn, on this thread.
+    # matplotlib (Agg) and pyplot are imported here, before the writer thread exists: else
+    # the writer's matplotlib.use("Agg") races a pyplot import on this thread (python-control
+    # imports pyplot; measured: stage 1 failed, "partially initialized module
+    # 'matplotlib.pyplot' has no attribute 'switch_backend'", in fresh processes)
+    from . import figures  # noqa: F401
     writer = (None if runner is not None else
               ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer"))
     pending = {}
