@@ -95,9 +95,11 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
     def dataset(training: str, residual: bool):
         if training not in runs:             # one set of PD runs, processed both ways
             trajs, s = (target, seed) if training == "target" else (excite, seed + 100)
-            fast = training == "excitation"        # many short runs: the fused loop
+            # the fused loop where it applies (a PD run: always, on the simulated arm); the
+            # datasets are the reference engine's to the bit (tested on the target reach)
+            fast = training == "excitation"        # many short runs: their own integrator
             runs[training] = collect_training_data(
-                params, trajs, seed=s, return_runs=True, engine="auto" if fast else "reference",
+                params, trajs, seed=s, return_runs=True, engine="auto",
                 integrator=excitation_integrator(params, n_modes) if fast else None,
                 n_jobs=n_jobs, scheduler=scheduler, **kw)[1]
         key = (training, residual)
