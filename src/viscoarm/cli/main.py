@@ -71,10 +71,13 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("viscoarm: error: interrupted", err=True)
         code = 130
     if argv is None:
-        # the process ends here: the interpreter's last collections need not walk the ~10^6
+        # when the process ends, the interpreter's last collections need not walk the ~10^6
         # objects numba, scipy and the study left (measured 0.15-0.2 s of every command's
-        # exit); atexit handlers and reference-count teardown still run
+        # exit): frozen by an atexit handler, so that only a real exit freezes them (not a
+        # caller that catches SystemExit); the other handlers and the reference-count
+        # teardown still run
+        import atexit
         import gc
-        gc.freeze()
+        atexit.register(gc.freeze)
         sys.exit(code)
     return code
