@@ -193,11 +193,6 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
     # arm by the wall clock), and a second Python thread drawing figures would take the
     # interpreter from the loop for milliseconds at a time, so there the files are written
     # in turn, on this thread.
-    # matplotlib (Agg) and pyplot are imported here, before the writer thread exists: else
-    # the writer's matplotlib.use("Agg") races a pyplot import on this thread (python-control
-    # imports pyplot; measured: stage 1 failed, "partially initialized module
-    # 'matplotlib.pyplot' has no attribute 'switch_backend'", in fresh processes)
-    from . import figures  # noqa: F401
     writer = (None if runner is not None else
               ThreadPoolExecutor(max_workers=1, thread_name_prefix="viscoarm-writer"))
     pending = {}
@@ -283,6 +278,12 @@ def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer
             from ..loop.journal import RunJournal
             journal = runner.journal = RunJournal(out / "cache" / "journal" /
                                                   f"{stage.id}-{key[:16]}")
+        # matplotlib (Agg) and pyplot are imported on this thread before the first figure is
+        # handed to the writer thread: else the writer's matplotlib.use("Agg") races a pyplot
+        # import here (python-control imports pyplot; measured: stage 1 failed, "partially
+        # initialized module 'matplotlib.pyplot' has no attribute 'switch_backend'", in fresh
+        # processes). Not before: a study whose stages all come from the cache draws nothing
+        from . import figures  # noqa: F401
         try:
             data = stage.compute(ctx)
             data = {**data, "runs": ctx.runs, "figures": ctx.figures,

@@ -138,7 +138,8 @@ class StageContext:
 
         ``fig`` is a matplotlib Figure or a function of no argument that draws one; with a
         :attr:`writer`, the function runs on the writer's thread (the only thread that then
-        touches matplotlib), after the writes submitted before it."""
+        draws; the main thread imported matplotlib before the first figure), after the writes
+        submitted before it."""
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.png"}
         path = self.folder / rec["file"]

@@ -72,8 +72,9 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
     """Log the PD training runs and fit every learner of ``learners`` once.
 
     Training data (``seed`` and ``seed + 100`` for the sensor noise): the target (the default
-    reach) and the excitation set (its runs through the fused loop with
-    :func:`~viscoarm.studies.excitation.excitation_integrator`), each processed causally
+    reach) and the excitation set (its runs with
+    :func:`~viscoarm.studies.excitation.excitation_integrator`), both through the fused loop
+    on the simulated arm (``engine="auto"``), each processed causally
     (voltage learners) and with zero-phase derivatives (residual learners; the excitation set
     thinned to every :data:`~viscoarm.studies.excitation.KEEP_EVERY`-th row). The PD runs of
     a set and the fits go out as parallel tasks (``n_jobs``, ``scheduler``:
@@ -96,11 +97,12 @@ def train_learners(params, *, seed: int = 0, C=0.1, quick: bool = False, n_modes
         if training not in runs:             # one set of PD runs, processed both ways
             trajs, s = (target, seed) if training == "target" else (excite, seed + 100)
             # the fused loop where it applies (a PD run: always, on the simulated arm); the
-            # datasets are the reference engine's to the bit (tested on the target reach)
-            fast = training == "excitation"        # many short runs: their own integrator
+            # datasets equal the reference engine's within 1e-9 (tested; to the bit on the
+            # paper preset's target reach, compared)
+            excitation = training == "excitation"     # many short runs: their own integrator
             runs[training] = collect_training_data(
                 params, trajs, seed=s, return_runs=True, engine="auto",
-                integrator=excitation_integrator(params, n_modes) if fast else None,
+                integrator=excitation_integrator(params, n_modes) if excitation else None,
                 n_jobs=n_jobs, scheduler=scheduler, **kw)[1]
         key = (training, residual)
         if key not in data:
