@@ -19,15 +19,23 @@ class RichReporter:
                                  TextColumn("{task.fields[status]}"), console=console,
                                  disable=not self.live)
         self.tasks = {}
+        self._shown = False
 
     def __enter__(self):
-        self.progress.__enter__()
+        # the display (and its refresh thread) starts with the first stage, not here: by then
+        # the study has forked its helper processes, which must be copies of a process of one
+        # thread (viscoarm.studies.parallel.fork_helpers)
         return self
 
     def __exit__(self, *exc):
-        return self.progress.__exit__(*exc)
+        if self._shown:
+            return self.progress.__exit__(*exc)
+        return False
 
     def stage_start(self, stage, total):
+        if not self._shown:
+            self._shown = True
+            self.progress.__enter__()
         self.tasks[stage.id] = self.progress.add_task(
             f"{stage.number:>2} {stage.id:<15}", total=total, status="")
 
