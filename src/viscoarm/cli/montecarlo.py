@@ -72,13 +72,16 @@ def montecarlo(n, controller, config_path, seed, workers, scheduler, model_path,
     from ..studies.montecarlo.study import run_study
 
     err = Console(stderr=True)
+    # redrawn at each finished chunk, without rich's refresh thread: the study forks its
+    # helper processes while the bar is shown, and a fork must copy a process of one thread
     with Progress(TextColumn("montecarlo"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=err, transient=True,
+                  TimeElapsedColumn(), console=err, transient=True, auto_refresh=False,
                   disable=not err.is_terminal) as bar:
         task = bar.add_task("runs", total=n)
         result = run_study(n, controller, config=config_path, seed=seed, workers=workers,
                            scheduler=scheduler, model=model_path, chunk_size=chunk_size,
-                           progress=lambda done, total: bar.update(task, completed=done))
+                           progress=lambda done, total: bar.update(task, completed=done,
+                                                                   refresh=True))
     summary = result.summary()
     if out_path is not None:
         result.save(out_path)
