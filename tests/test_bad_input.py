@@ -288,8 +288,10 @@ TEXT_FILES = {
     "toml_huge_int": 'base = "paper"\n[arm]\nrho1 = 1' + "0" * 400 + "\n",
     "toml_giant_int": 'base = "paper"\n[arm]\nrho1 = 1' + "0" * 5000 + "\n",
     "toml_huge_counts": 'base = "paper"\n[equipment]\nencoder_counts = [1' + "0" * 30 + ", 4096]\n",
-    "toml_tiny_step": 'base = "paper"\n[arm]\nn_modes = 8\n[equipment]\nintegrator = "rk4"\nmax_step = 1e-9\n',
-    "toml_tiny_factor": 'base = "paper"\n[equipment]\nintegrator = "rk4"\nmode_step_factor = 1e-12\n',
+    "toml_tiny_step": ('base = "paper"\n[arm]\nn_modes = 8\n[equipment]\n'
+                       'integrator = "rk4"\nmax_step = 1e-9\n'),
+    "toml_tiny_factor": ('base = "paper"\n[equipment]\n'
+                         'integrator = "rk4"\nmode_step_factor = 1e-12\n'),
     # viscoelasticity files
     "ve_not_2x2": VE_OK.format(R="[[15.0, 6.0, 1.0], [6.0, 16.0, 1.0]]"),
     "ve_not_symmetric": VE_OK.format(R="[[15.0, 6.0], [1.0, 16.0]]"),

@@ -129,7 +129,7 @@ def test_ablation_reusing_the_k_sweeps_runs_gives_the_same_rows(setup):
 
 
 def test_training_data_of_the_fused_engine_equals_the_reference_engines():
-    """The PD data on the flexible arm (one mode, the default EXP4) logged by the fused compiled loop
+    """The PD data on the flexible arm (one mode, the default EXP4) logged by the fused loop
     against the reference runner: angles and voltages within the engines' 1e-9 (here, as
     logged from encoder counts, to the bit), and the parallel collection equal to the serial
     one."""

@@ -3,9 +3,9 @@
 Signal chain per sample (section 3.2.3): the command voltage is held (zero-order hold) from one
 ``write`` to the next; DA quantisation and saturation, buffer amplifier, motor-driver dead zone,
 servo amplifier current limit and torque constant (:mod:`.chain`) give a constant motor torque over
-the sample; the joints feel viscous and smooth Coulomb friction; the assumed-mode dynamics are integrated by
-the integrator of ``equipment.integrator`` (or ``integrator=``); encoders return quantised counts
-with optional Gaussian edge noise. Every random number comes from one
+the sample; the joints feel viscous and smooth Coulomb friction; the assumed-mode dynamics are
+integrated by the integrator of ``equipment.integrator`` (or ``integrator=``); encoders return
+quantised counts with optional Gaussian edge noise. Every random number comes from one
 ``numpy.random.Generator`` seeded at ``reset``.
 
 - ``"exp4"`` (the shipped presets' default): the adaptive exponential integrator of

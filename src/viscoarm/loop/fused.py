@@ -65,8 +65,8 @@ Integrators (``integrator=``, default ``params.equipment.integrator``, the simul
   reach (``viscoarm bench``, benchmark 1): max joint-angle error 3.7e-8 / 3.6e-8 rad against the
   tight reference (RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time, and the
   same RMSE as RK4 over 40 noise seeds (mean paired difference -0.002 +- 0.003 / -0.005 +- 0.005
-  mrad). The default (``equipment.integrator``): it
-  meets the accuracy aim, not the 0.1x time aim (see the parameter's docstring).
+  mrad). The default (``equipment.integrator``): it meets the accuracy aim, not the 0.1x
+  time aim (see the parameter's docstring).
 """
 from __future__ import annotations
 

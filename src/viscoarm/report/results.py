@@ -37,8 +37,8 @@ def study_assumptions(cfg) -> list[dict]:
         for r in rows:
             if r["name"] == "equipment.integrator":
                 r.update(source="--integrator", why="Chosen by the user (--integrator); "
-                         "exp4 is the default, rk4 the reference, ros2 the fast path of the flexible arm "
-                         "(viscoarm.loop.fused).")
+                         "exp4 is the default, rk4 the reference, ros2 the fast path of the "
+                         "flexible arm (viscoarm.loop.fused).")
     if getattr(cfg, "trajectory_file", None) is not None:
         rows = [r for r in rows if not r["name"].startswith("trajectory.")]
         rows.append({"name": "trajectory.file", "value": str(cfg.trajectory_file), "unit": "-",
