@@ -25,8 +25,18 @@ LINKS = ("link 1 (shoulder)", "link 2 (elbow)")
 def save_png(fig, path, *, what: str = "output") -> None:
     """Write ``fig`` as PNG to ``path`` atomically and close it (``what`` names the output in
     a one-line :class:`~viscoarm.errors.OutputError`)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+    # one draw (the layout engine runs within it), then the pixels encoded: the same bytes
+    # as fig.savefig(buf, format="png", dpi=DPI, ...) (tested), which draws the figure twice
+    # when it has a layout engine (once without rendering, for the layout, then again):
+    # 20-30 % of each figure's cost
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.set_dpi(DPI)
+    canvas.draw()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    imsave(buf, canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI,
+           metadata={"Software": None})
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue(), what=what)
 
