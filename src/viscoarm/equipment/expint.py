@@ -572,6 +572,14 @@ def _square(e00, e01, e10, e11):
             e10 * e01 + e11 * e11)
 
 
+@njit(cache=True, inline="always")
+def _product(a00, a01, a10, a11, b00, b01, b10, b11):
+    """The product [[a00, a01], [a10, a11]] [[b00, b01], [b10, b11]]: exp((s + u) M) from
+    exp(s M) and exp(u M)."""
+    return (a00 * b00 + a01 * b10, a00 * b01 + a01 * b11, a10 * b00 + a11 * b10,
+            a10 * b01 + a11 * b11)
+
+
 @njit(cache=True)
 def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
     """:func:`exp4_inplace` for the one-mode arm (dof 3) in scalar code: the same method, the
@@ -635,10 +643,12 @@ def exp4_flex1_inplace(y, tau_m, fric, c, span, tol, hmax, h0, stats):
             if last:
                 h = span - t
             stats[0] += 1
-            # exp(s M) at s = h/2, h (squared), h/3 and 2h/3 (squared)
-            h00, h01, h10, h11 = oscillator_exp(m21, m22, 0.5 * h)
+            # exp(s M) at s = h/6 (closed form), then h/3 (squared), h/2 (times h/6), h and
+            # 2h/3 (squared): one set of transcendental functions per attempt
+            k00, k01, k10, k11 = oscillator_exp(m21, m22, h / 6.0)
+            g00, g01, g10, g11 = _square(k00, k01, k10, k11)
+            h00, h01, h10, h11 = _product(g00, g01, g10, g11, k00, k01, k10, k11)
             f00, f01, f10, f11 = _square(h00, h01, h10, h11)
-            g00, g01, g10, g11 = oscillator_exp(m21, m22, h / 3.0)
             j00, j01, j10, j11 = _square(g00, g01, g10, g11)
             # stage a: W = (Nx)
             s0, s1, s2_, s3, s4, s5 = _flow1(r0, r1, x2, rd0, rd1, x5, 0.5 * h, m21, m22, tt,
