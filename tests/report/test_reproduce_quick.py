@@ -237,11 +237,23 @@ def test_failing_stage_is_reported_and_dependants_skipped(study_copy, monkeypatc
     assert "Incomplete" in page and "c_sweep failed" in page
 
 
-def test_same_seed_same_numbers_other_seed_other_numbers(quick_study, tmp_path):
+def test_same_seed_same_numbers_other_seed_other_numbers(quick_study, tmp_path, monkeypatch):
+    import importlib
+    module = importlib.import_module("viscoarm.report.reproduce")
     _, cold, _ = quick_study
+    order = []
+
+    def latest_ready(todo, records, pending):      # another order than the study's: the last
+        ready = [st for st in todo if all(n in records for n in st.needs)]   # stage that can
+        order.append(ready[-1].id)                                           # run
+        return ready[-1]
+    monkeypatch.setattr(module, "next_stage", latest_ready)
     again = reproduce(tmp_path / "again", quick=True)        # a cold run of its own
+    assert order[:2] == ["linear_analysis", "generalisation"] and sorted(order) == sorted(STAGE_IDS)
+    assert [s["id"] for s in again["stages"]] == list(STAGE_IDS)    # recorded in study order
     assert all(s["status"] == "computed" for s in again["stages"])
-    assert tables(again) == tables(cold)
+    assert tables(again) == tables(cold)                # the order changes no number
+    monkeypatch.undo()
     # another seed: other noise, other numbers (training data and C-sweep only, to keep it short)
     cfg = make_config("paper", seed=1, quick=True)
     entries, _ = run_stages(cfg, tmp_path / "seed1", only=["c_sweep"])

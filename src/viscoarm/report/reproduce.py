@@ -1,8 +1,9 @@
 """``reproduce``: the paper's whole study in one call.
 
-Runs the stages of :mod:`viscoarm.report.stages` in order, each taken from the stage cache
-(``DIR/cache``) when a valid entry with the same configuration key exists, else computed and
-stored. Then publishes the outputs::
+Runs the stages of :mod:`viscoarm.report.stages` (in their order, except that a stage whose
+needs are still being written lets one that needs nothing pending go first: :func:`next_stage`),
+each taken from the stage cache (``DIR/cache``) when a valid entry with the same configuration
+key exists, else computed and stored. Then publishes the outputs::
 
     DIR/results.json          every table as data (docs/RESULTS.md), written last
     DIR/results.schema.json   its JSON schema
@@ -210,10 +211,11 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
             records[sid].update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
             records[sid]["traceback"] = "".join(traceback.format_exception(exc, limit=6))
 
+    todo = [st for st in STAGES if wanted is None or st.id in wanted]
     try:
-        for stage in STAGES:
-            if wanted is not None and stage.id not in wanted:
-                continue
+        while todo:
+            stage = next_stage(todo, records, pending)
+            todo.remove(stage)
             for n in stage.needs:
                 settle(n)
             _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer,
@@ -224,7 +226,24 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
         if writer is not None:        # the stages that finished are made, not dropped
             writer.shutdown(wait=True)
     entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
-    return entries, list(records.values())
+    return entries, [records[st.id] for st in STAGES if st.id in records]
+
+
+def next_stage(todo: list, records: dict, pending: dict):
+    """The stage to run next: the first of ``todo`` (in study order) whose needs have all run
+    and are committed (``records`` holds the stages that ran, ``pending`` the futures of the
+    commits not settled yet); if none is, the first of ``todo``, which then waits for its needs.
+
+    So while a stage waits for the commit of one it needs (whose runs and figures the writer
+    thread is still writing: 0.6-1.2 s after training, the C-sweep and the feedforward stage,
+    measured), a stage that needs nothing pending computes, and the helper processes are not
+    idle meanwhile. The order does not change a number: every stage computes from its settings
+    and its inputs only (the results of the two orders are compared in the tests). Without a
+    writer thread (on a device) every commit is made at once, so the order is the study's."""
+    for st in todo:
+        if all(n in records and (n not in pending or pending[n].done()) for n in st.needs):
+            return st
+    return todo[0]
 
 
 def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer, pending,
