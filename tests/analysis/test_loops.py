@@ -221,3 +221,25 @@ def test_lqr_runs_in_the_fused_loop_as_in_the_reference_engine():
     ref = simulate(p, ctrl, tr, engine="reference")
     assert np.abs(fast.q_true - ref.q_true).max() < 1e-9
     assert ctrl.label.startswith("lqr")
+
+
+def test_analysis_loops_are_the_loops_analyze_analyses():
+    """What the report's linear-analysis stage draws (built where the figures are drawn, while
+    the analysis runs in a helper) is the loops analyze() analysed: the same systems."""
+    import numpy as np
+    from viscoarm.analysis.lqr import lqr_feedback
+    from viscoarm.analysis.summary import analysis_loops, analyze
+    from viscoarm.params import load_params
+    p = load_params("paper")
+    q0 = np.array([0.5, 1.4])
+    for fb in (None, lqr_feedback(p, q0)):
+        ref = analyze(p, posture=q0, k=0.3, feedback=fb, loops=True)["_loops"]
+        got = analysis_loops(p, posture=q0, k=0.3, feedback=fb)
+        assert list(got) == list(ref) == ["feedback", "proposed"]
+        for name in ref:
+            for a, b in zip(got[name].loop_at_a_time + [got[name].complementary],
+                            ref[name].loop_at_a_time + [ref[name].complementary]):
+                for m in "ABCD":
+                    assert np.array_equal(getattr(a, m), getattr(b, m))
+            assert got[name].dt == ref[name].dt
+    assert list(analysis_loops(p, k=None)) == ["feedback"]

@@ -203,6 +203,31 @@ def _loop_summary(loop: Loop) -> dict:
             "pole_radius": float(np.abs(loop.closed_poles()).max())}
 
 
+def _build(params, posture, k, feedback, R, D, n_modes, fc_velocity, fc_diff):
+    """The posture, gains, feedback name and the loops (``feedback``, and ``proposed`` if
+    ``k`` is not None) that :func:`analyze` analyses."""
+    if posture is None:
+        from ..trajectories import Q_START
+        posture = Q_START
+    q = check_posture(posture, params)
+    Rm, Dm, fb_name = _feedback_gains(params, R, D, feedback)
+    common = dict(R=Rm, D=Dm, n_modes=n_modes, fc_velocity=fc_velocity)
+    built = {"feedback": viscoelastic_loop(params, q, **common)}
+    if k is not None:
+        built["proposed"] = viscoelastic_loop(params, q, k=k, fc_diff=fc_diff, **common)
+    return q, Rm, Dm, fb_name, built
+
+
+def analysis_loops(params: Params, *, posture=None, k: float | None = 0.3, feedback=None,
+                   R=None, D=None, n_modes: int | None = None,
+                   fc_velocity: float = FC_VELOCITY, fc_diff: float | None = FC_DIFF) -> dict:
+    """The :class:`Loop` objects :func:`analyze` analyses with the same arguments (name ->
+    Loop: ``feedback`` and, if ``k`` is not None, ``proposed``), for plots: what
+    ``analyze(..., loops=True)["_loops"]`` holds, without the analysis (python-control's
+    systems cannot be pickled, so a process that analyses elsewhere builds them here)."""
+    return _build(params, posture, k, feedback, R, D, n_modes, fc_velocity, fc_diff)[-1]
+
+
 def analyze(params: Params, *, posture=None, k: float | None = 0.3, feedback=None, R=None,
             D=None, n_modes: int | None = None, fc_velocity: float = FC_VELOCITY,
             fc_diff: float | None = FC_DIFF, loops: bool = False) -> dict:
@@ -243,16 +268,9 @@ def analyze(params: Params, *, posture=None, k: float | None = 0.3, feedback=Non
     >>> round(res["critical_k"]["python_control"], 3), round(res["critical_k"]["bezout"], 3)
     (0.683, 0.683)
     """
-    if posture is None:
-        from ..trajectories import Q_START
-        posture = Q_START
-    q = check_posture(posture, params)
-    Rm, Dm, fb_name = _feedback_gains(params, R, D, feedback)
+    q, Rm, Dm, fb_name, built = _build(params, posture, k, feedback, R, D, n_modes,
+                                       fc_velocity, fc_diff)
     dt = params.sample_time
-    common = dict(R=Rm, D=Dm, n_modes=n_modes, fc_velocity=fc_velocity)
-    built = {"feedback": viscoelastic_loop(params, q, **common)}
-    if k is not None:
-        built["proposed"] = viscoelastic_loop(params, q, k=k, fc_diff=fc_diff, **common)
     out = {"posture_rad": q.tolist(), "n_modes": built["feedback"].description["n_modes"],
            "dt": dt, "feedback": fb_name, "R": Rm.tolist(), "D": Dm.tolist(),
            "k": None if k is None else float(k), "fc_velocity_hz": float(fc_velocity),

@@ -745,6 +745,19 @@ def _linear_settings(cfg):
             "seed": cfg.noise_seeds[0], "feedforward": "mechanical"}
 
 
+def _linear_task(task) -> tuple:
+    """Worker (picklable): python-control's analysis of one feedback's loops (:func:`viscoarm.
+    analysis.summary.analyze`) and the closed-loop run of the proposed controller with that
+    feedback and the mechanical feedforward on the target -> ``(analysis, Run)``."""
+    from ..analysis import summary
+    from ..control.system import DEFAULT_K, make_controller
+    from ..loop.runner import closed_loop
+    p, traj, q0, name, fb, seed, runner = task
+    res = summary.analyze(p, posture=q0, k=DEFAULT_K, feedback=fb)
+    ctrl = make_controller(p, traj, feedforward="mechanical", feedback=fb, k=DEFAULT_K)
+    return res, closed_loop(runner, p, ctrl, traj, seed=seed, describe=False, on_blowup="record")
+
+
 def _linear_analysis(ctx: StageContext) -> dict:
     """Linear analysis (python-control) of the study's loops about the target's start posture,
     and the closed-loop runs of the proposed controller with each feedback on the target."""
@@ -756,8 +769,8 @@ def _linear_analysis(ctx: StageContext) -> dict:
     from ..analysis.lqr import lqr_feedback
     from ..analysis.plots import bode_figure, nyquist_figure
     from ..control.feedback import PDFeedback, ViscoelasticFeedback
-    from ..control.system import DEFAULT_K, default_feedback_gains, make_controller
-    from ..loop.runner import closed_loop
+    from ..control.system import DEFAULT_K, default_feedback_gains
+    from ..studies.parallel import run_tasks
 
     p, traj = ctx.params, ctx.traj
     q0 = np.asarray(traj.q[0], float)
@@ -767,16 +780,16 @@ def _linear_analysis(ctx: StageContext) -> dict:
     feedbacks = {"viscoelastic": ViscoelasticFeedback(R, D),
                  "pd": PDFeedback(np.diag(np.asarray(R)), np.diag(np.asarray(D))),
                  "lqr": lqr_feedback(p, q0)}
-    analyses, rows, loops = {}, [], None
+    analyses, rows = {}, []
     s0 = ctx.cfg.noise_seeds[0]
-    for i, (name, fb) in enumerate(feedbacks.items()):
-        res = summary.analyze(p, posture=q0, k=DEFAULT_K, feedback=fb,
-                              loops=name == "viscoelastic")
-        loops = res.pop("_loops", loops)
+    # one task per feedback, in the helpers (on a device, here: its runs are measured there)
+    local = ctx.runner is not None
+    done = run_tasks(_linear_task, [(p, traj, q0, name, fb, s0, ctx.runner)
+                                    for name, fb in feedbacks.items()],
+                     n_jobs=1 if local else ctx.n_jobs, scheduler=None if local else ctx.scheduler,
+                     progress=ctx.progress)
+    for (name, fb), (res, run) in zip(feedbacks.items(), done):
         analyses[name] = res
-        ctrl = make_controller(p, traj, feedforward="mechanical", feedback=fb, k=DEFAULT_K)
-        run = closed_loop(ctx.runner, p, ctrl, traj, seed=s0, describe=False,
-                          on_blowup="record")
         ctx.save_run(f"linear_{name}", run, feedback=name)
         sat = float(np.mean(run.status != 0))
         rows.append({"feedback": name, "rmse": _flist(run.rmse()), "saturated_fraction": sat,
@@ -786,8 +799,8 @@ def _linear_analysis(ctx: StageContext) -> dict:
                         for key in ("gain_margin", "phase_margin_deg", "bandwidth_hz")},
                      "gain_limit": res["loops"]["feedback"]["gain_limit"],
                      "critical_k_on_arm": res["critical_k"]["proposed_loop_on_arm"]})
-        ctx.progress(i + 1)
     ve = analyses["viscoelastic"]
+    loops = summary.analysis_loops(p, posture=q0, k=DEFAULT_K, feedback=feedbacks["viscoelastic"])
     ctx.save_figure("fig_linear_bode", lambda: bode_figure(loops), paper_figure=None,
                     title="Linear analysis: Bode diagram",
                     caption=f"Beyond the paper: loop transfer of each joint (broken at its "
