@@ -216,3 +216,10 @@ def test_cli_bench(capsys):
     assert list(res["results"]) == ["svr"]
     assert main(["bench", "--only", "gpu"]) == 2
     assert "--only" in capsys.readouterr().err
+
+
+def test_a_benchmarks_workload_is_the_faster_one_measured_around_it():
+    from viscoarm.bench.workload import Workloads
+    w = Workloads()
+    w.times_s = [2.0, 4.6, 2.4]          # the VM slowed for a moment at the second
+    assert [w.around(i) for i in range(3)] == [2.0, 2.4, 2.4]

@@ -66,8 +66,9 @@ def bench_reproduce(quick: bool = False, *, preset: str = "paper", seed: int = 0
     Returns
     -------
     dict
-        ``{"command", "quick", "workload_s" (mean of the reference workloads measured before
-        and after), "workloads_s" (each), "cold": {"wall_s" (process start to exit),
+        ``{"command", "quick", "workload_s" (the smaller of the reference workloads measured
+        before and after: the machine's speed in this run, not a moment when it was slowed),
+        "workloads_s" (each), "cold": {"wall_s" (process start to exit),
         "workloads" (wall_s / workload_s), "reported_wall_s" (recorded in results.json),
         "stages": {id: {"status", "wall_s"}}, "returncode", "complete"}, "warm": {...},
         "one_job": {... cold with --jobs 1, "speedup", "stage_speedups"} (compare_jobs),
@@ -85,13 +86,15 @@ def bench_reproduce(quick: bool = False, *, preset: str = "paper", seed: int = 0
         if compare_jobs:
             one = _once(Path(tmp) / "one-job", [a for a in args] + ["--jobs", "1"], timeout)
             wl.append(reference_workload())
-    w = sum(wl[:2]) / 2
+    # the faster of the workloads measured around the runs: a workload slowed by the VM for a
+    # moment (measured: 2.44, 4.59 and 2.46 s in one run) must not make the study look fast
+    w = min(wl[:2])
     for rec in (cold, warm):
         rec["workloads"] = rec["wall_s"] / w
     res = {"command": "viscoarm reproduce " + " ".join(args), "quick": quick, "cold": cold,
            "warm": warm, "workload_s": w, "workloads_s": wl}
     if one is not None:
-        w1 = sum(wl[1:]) / 2
+        w1 = min(wl[1:])
         one["workloads"] = one["wall_s"] / w1
         one["speedup"] = one["workloads"] / cold["workloads"]
         one["stage_speedups"] = {

@@ -8,7 +8,8 @@ Absolute times do not travel between machines; ratios to a fixed workload do. Th
 workload (:mod:`viscoarm.bench.workload`: 21 scikit-learn SVR fits) is measured before the
 first benchmark and after each one, and every absolute time of a benchmark is also given in
 workloads (``..._wl`` beside each ``..._s`` in the JSON, "wl" in the report): its time over the
-mean of the workloads measured just before and just after that benchmark.
+smaller of the workloads measured just before and just after that benchmark (a workload that
+the VM slowed for a moment does not make a benchmark look faster).
 """
 from __future__ import annotations
 

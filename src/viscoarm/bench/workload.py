@@ -52,9 +52,11 @@ class Workloads:
         return self.times_s[-1]
 
     def around(self, i: int) -> float:
-        """Mean of measurement ``i`` (before a benchmark) and ``i + 1`` (after it) [s]."""
+        """The smaller of measurement ``i`` (before a benchmark) and ``i + 1`` (after it) [s]:
+        the machine's speed then, not a moment when the VM was slowed (one of three workloads
+        took 4.6 s against 2.4-2.5 s in one run, measured)."""
         t = self.times_s
-        return 0.5 * (t[i] + t[min(i + 1, len(t) - 1)])
+        return min(t[i], t[min(i + 1, len(t) - 1)])
 
     def summary(self) -> dict:
         import numpy as np
