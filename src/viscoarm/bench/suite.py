@@ -250,7 +250,7 @@ def format_report(res: dict) -> str:
     if rw:
         L.append(f"reference workload (wl: {rw['definition']}): "
                  + ", ".join(f"{t:.2f}" for t in rw["times_s"]) + " s, measured before the "
-                 "first benchmark and after each; a benchmark's times in wl use the mean of "
+                 "first benchmark and after each; a benchmark's times in wl use the faster of "
                  "the two around it: " + ", ".join(f"{k} {v:.2f} s" for k, v in ws.items()))
     L.append("")
     r = res["results"]
