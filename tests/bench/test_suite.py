@@ -223,3 +223,18 @@ def test_a_benchmarks_workload_is_the_faster_one_measured_around_it():
     w = Workloads()
     w.times_s = [2.0, 4.6, 2.4]          # the VM slowed for a moment at the second
     assert [w.around(i) for i in range(3)] == [2.0, 2.4, 2.4]
+
+
+def test_the_machine_record_says_whether_the_package_bytecode_is_compiled(tmp_path, monkeypatch):
+    import importlib.util
+    import os
+    import viscoarm.bench.timing as T
+    src = tmp_path / "timing.py"
+    src.write_text("x = 1\n")
+    monkeypatch.setattr(T, "__file__", str(src))
+    assert T.package_bytecode() is False                 # no .pyc beside the source
+    import py_compile
+    py_compile.compile(str(src), cfile=importlib.util.cache_from_source(str(src)))
+    assert T.package_bytecode() is True
+    os.utime(src, (src.stat().st_atime, src.stat().st_mtime + 10))   # the source edited since
+    assert T.package_bytecode() is False

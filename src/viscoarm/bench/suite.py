@@ -244,7 +244,11 @@ def format_report(res: dict) -> str:
          f"interleaved repetitions)",
          f"machine: {m.get('cpu', m.get('processor'))}, {m.get('cpu_count')} cores, "
          f"{m.get('platform')}, python {m.get('python')}, numba {m.get('numba')}, "
-         f"mujoco {m.get('mujoco')}, load {m.get('load_average_1min', float('nan')):.2f}"]
+         f"mujoco {m.get('mujoco')}, load {m.get('load_average_1min', float('nan')):.2f}"
+         + ("" if m.get("package_bytecode", True) else
+            "; the package's bytecode is not compiled (each command compiles what it imports: "
+            "about 0.1 s more per command; `python -m compileall` on the package, or "
+            "`pip install .`, compiles it)")]
     ws = res.get("workload_s", {})
     rw = res.get("reference_workload")
     if rw:

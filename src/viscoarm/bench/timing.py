@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -58,4 +59,19 @@ def machine() -> dict:
         info["mujoco"] = mujoco.__version__
     except ImportError:
         info["mujoco"] = None
+    info["package_bytecode"] = package_bytecode()
     return info
+
+
+def package_bytecode() -> bool:
+    """Whether this package's modules have up-to-date compiled bytecode beside them: without it
+    (an editable install under ``PYTHONDONTWRITEBYTECODE``, as in some sandboxes) every command
+    compiles the modules it imports, about 0.1 s of each (measured: the warm study 0.43 s
+    against 0.33 s); ``pip install .`` compiles them when it installs."""
+    import importlib.util
+    src = Path(__file__)
+    pyc = Path(importlib.util.cache_from_source(str(src)))
+    try:
+        return pyc.stat().st_mtime >= src.stat().st_mtime
+    except OSError:
+        return False
