@@ -243,9 +243,10 @@ def test_same_seed_same_numbers_other_seed_other_numbers(quick_study, tmp_path, 
     _, cold, _ = quick_study
     order = []
 
-    def latest_ready(todo, records, pending):      # another order than the study's: the last
-        ready = [st for st in todo if all(n in records for n in st.needs)]   # stage that can
-        order.append(ready[-1].id)                                           # run
+    def latest_ready(todo, records, pending):
+        """Another order than the study's: always the last stage whose needs have run."""
+        ready = [st for st in todo if all(n in records for n in st.needs)]
+        order.append(ready[-1].id)
         return ready[-1]
     monkeypatch.setattr(module, "next_stage", latest_ready)
     again = reproduce(tmp_path / "again", quick=True)        # a cold run of its own
@@ -253,7 +254,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers(quick_study, tmp_path, 
     assert [s["id"] for s in again["stages"]] == list(STAGE_IDS)    # recorded in study order
     assert all(s["status"] == "computed" for s in again["stages"])
     assert tables(again) == tables(cold)                # the order changes no number
-    monkeypatch.undo()
+    monkeypatch.undo()                                  # the seed-1 study in the study's order
     # another seed: other noise, other numbers (training data and C-sweep only, to keep it short)
     cfg = make_config("paper", seed=1, quick=True)
     entries, _ = run_stages(cfg, tmp_path / "seed1", only=["c_sweep"])
