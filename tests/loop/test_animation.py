@@ -100,3 +100,18 @@ def test_animate_writes_through_the_atomic_writer(flex_runs, tmp_path):
     assert out == tmp_path / "new" / "arm.gif" and out.stat().st_size > 0
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["a_file", "arm.gif", "dir.gif",
                                                           "new", "pipe.gif"]
+
+
+def test_animation_bytes_are_the_file_animate_writes(flex_runs, tmp_path):
+    """animation_bytes (what the study's drawing process makes) is the file animate_runs
+    writes, with the same checks of its options."""
+    from viscoarm.loop.animation import animation_bytes
+    _, fused, _ = flex_runs
+    runs = {"a": fused, "b": fused}
+    path = animate_runs(runs, tmp_path / "two.gif", fps=5, dpi=40, max_frames=3, title="two")
+    data = animation_bytes(runs, "gif", fps=5, dpi=40, max_frames=3, title="two")
+    assert data == path.read_bytes() and data.startswith(b"GIF8")
+    with pytest.raises(ParameterError, match="fps"):
+        animation_bytes(runs, "gif", fps=-1)
+    with pytest.raises(ParameterError, match="animation format"):
+        animation_bytes(runs, "png")

@@ -319,3 +319,46 @@ def test_a_failed_file_write_fails_its_stage_and_skips_the_dependants(study_copy
     for dep in ("feedforward", "hand_path", "autotune", "refinement"):
         assert st[dep]["status"] == "skipped"
     assert res["complete"] is False and validate(res) == []
+
+
+TWO_JOBS = r"""
+import json, multiprocessing, sys
+from viscoarm.report import drawing
+from viscoarm.cli.main import main
+drawn = []
+real = drawing.FigureProcess.submit
+def submit(self, fn):
+    ticket = real(self, fn)
+    drawn.append(ticket is not None)
+    return ticket
+drawing.FigureProcess.submit = submit
+code = main(["reproduce", "--quick", "--jobs", "2", "--out", sys.argv[1]])
+left = [p.name for p in multiprocessing.active_children() if p.name == "viscoarm-figures"]
+print("RESULT " + json.dumps({"code": code, "drawn": drawn, "left": left}))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked helpers (Linux)")
+def test_two_jobs_give_the_same_numbers_and_the_same_figure_files(quick_study, tmp_path):
+    """With two jobs (helpers forked with the compiled loop loaded, every figure and the
+    animation drawn in the drawing process, the held-out plans made in the helpers, the
+    animation stage moved after its needs) the tables and the figure files are those of the
+    one-job study (--quick's default), but for the autotune figure, which plots wall times;
+    the drawing process has ended when the command returns."""
+    import subprocess
+    out1, cold, _ = quick_study
+    out2 = tmp_path / "two"
+    p = subprocess.run([sys.executable, "-c", TWO_JOBS, str(out2)], capture_output=True,
+                       text=True, timeout=900)
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
+    assert lines, p.stderr[-2000:]
+    got = json.loads(lines[-1][len("RESULT "):])
+    assert got["code"] == 0 and got["left"] == [], got
+    two = json.loads((out2 / "results.json").read_text())
+    assert two["study"]["n_jobs"] == 2 and tables(two) == tables(cold)
+    files = sorted(f.name for f in (out1 / "figures").iterdir())
+    assert files == sorted(f.name for f in (out2 / "figures").iterdir())
+    assert len(got["drawn"]) == len(files) and all(got["drawn"])   # all drawn over there
+    differ = [n for n in files if (out1 / "figures" / n).read_bytes()
+              != (out2 / "figures" / n).read_bytes()]
+    assert differ in ([], ["fig_autotune.png"]), differ

@@ -44,3 +44,18 @@ def test_a_need_that_has_not_run_is_not_ready_and_the_first_stage_waits():
     assert next_stage(todo, records, pending).id == "c_sweep"
     todo = [BY_ID["feedforward"], BY_ID["operator"]]       # c_sweep has not run
     assert next_stage(todo, {"training": {}}, {}).id == "operator"
+
+
+def test_drawing_stages_move_to_just_after_their_needs():
+    from viscoarm.report.reproduce import DRAWING_STAGES, drawing_first
+    order = [st.id for st in drawing_first(list(STAGES))]
+    assert sorted(order) == sorted(st.id for st in STAGES)          # the same stages
+    assert DRAWING_STAGES == ("animation",)
+    assert order.index("animation") == order.index("feedforward") + 1
+    for i, sid in enumerate(order):                                 # each after its needs
+        assert all(order.index(n) < i for n in BY_ID[sid].needs), sid
+    others = [s for s in order if s not in DRAWING_STAGES]
+    assert others == [st.id for st in STAGES if st.id not in DRAWING_STAGES]
+    # a selection without the stage's needs (``only``): it goes first, where next_stage sees it
+    assert [st.id for st in drawing_first([BY_ID["animation"], BY_ID["operator"]])] == \
+        ["animation", "operator"]

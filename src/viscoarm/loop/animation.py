@@ -95,23 +95,47 @@ def animate_runs(runs: dict, path, *, params=None, fps: float = 10.0, scale: flo
     -------
     Path
     """
-    import matplotlib.pyplot as plt
-    from matplotlib import animation
-
     path = Path(path)
     suffix = path.suffix.lower()
     expect(suffix in (".gif", ".mp4"), "animation path", "a file name ending in .gif or .mp4",
            str(path), ParameterError)
+    _check_options(runs, fps, scale)
+    path = check_output_path(path, "animation path")     # refused before the work, not after
+    _check_writer(suffix, repr(str(path)))
+    data = animation_bytes(runs, suffix[1:], params=params, fps=fps, scale=scale, dpi=dpi,
+                           max_frames=max_frames, title=title)
+    return atomic_write_bytes(path, data, what="animation path")
+
+
+def _check_options(runs, fps, scale) -> None:
     expect(isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0, "fps",
            "a positive frame rate [1/s]", fps, ParameterError)
     expect(scale is None or (isinstance(scale, (int, float)) and math.isfinite(scale)
                              and scale > 0), "scale", "a positive factor", scale, ParameterError)
     expect(isinstance(runs, dict) and len(runs) > 0, "runs", "a dict label -> Run",
            type(runs).__name__, ParameterError)
-    path = check_output_path(path, "animation path")     # refused before the work, not after
+
+
+def _check_writer(suffix: str, got: str) -> None:
+    from matplotlib import animation
     if suffix == ".mp4" and not animation.writers.is_available("ffmpeg"):
         raise ParameterError(f"animation path: expected .gif, or .mp4 with ffmpeg installed, "
-                             f"got {str(path)!r} and no ffmpeg on the PATH")
+                             f"got {got} and no ffmpeg on the PATH")
+
+
+def animation_bytes(runs: dict, fmt: str = "gif", *, params=None, fps: float = 10.0,
+                    scale: float | None = None, dpi: int = 80, max_frames: int | None = None,
+                    title: str | None = None) -> bytes:
+    """The animation of :func:`animate_runs` as the bytes of a ``fmt`` file ("gif" or "mp4"),
+    written nowhere (the same bytes :func:`animate_runs` writes; the study's drawing process
+    makes its animation with it)."""
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
+    expect(fmt in ("gif", "mp4"), "animation format", "gif or mp4", fmt, ParameterError)
+    suffix = "." + fmt
+    _check_options(runs, fps, scale)
+    _check_writer(suffix, f"format {fmt!r}")
     items = list(runs.items())
     first = items[0][1]
     t = np.asarray(first.t, float)
@@ -185,7 +209,7 @@ def animate_runs(runs: dict, path, *, params=None, fps: float = 10.0, scale: flo
                     data = fh.read()
     finally:
         plt.close(fig)
-    return atomic_write_bytes(path, data, what="animation path")
+    return data
 
 
 def _save_gif(fig, draw, frames, fps, path, groups) -> None:

@@ -25,6 +25,11 @@ LINKS = ("link 1 (shoulder)", "link 2 (elbow)")
 def save_png(fig, path, *, what: str = "output") -> None:
     """Write ``fig`` as PNG to ``path`` atomically and close it (``what`` names the output in
     a one-line :class:`~viscoarm.errors.OutputError`)."""
+    atomic_write_bytes(path, png_bytes(fig), what=what)
+
+
+def png_bytes(fig) -> bytes:
+    """``fig`` as PNG bytes at :data:`DPI`; the figure is closed."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.image import imsave
     # one draw (the layout engine runs within it), then the pixels encoded: the same bytes
@@ -38,7 +43,7 @@ def save_png(fig, path, *, what: str = "output") -> None:
     imsave(buf, canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI,
            metadata={"Software": None})
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue(), what=what)
+    return buf.getvalue()
 
 
 def _plain_log(ax) -> None:

@@ -183,10 +183,20 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
                 wanted.add(sid)
                 todo += list(by_id[sid].needs)
     entries, records, keys = {}, {}, {}
+    drawer = None
+    if cfg.n_jobs != 1 and cfg.scheduler is None and runner is None:
+        from .drawing import FigureProcess
+        if FigureProcess.available():  # forked first, while this process runs one thread
+            drawer = FigureProcess()
     if cfg.n_jobs != 1 and cfg.scheduler is None:
         # forked helpers are made now, before the writer thread exists (spawned ones start
-        # at the first stage that computes, see _run_stage)
-        from ..studies.parallel import fork_helpers
+        # at the first stage that computes, see _run_stage); first this process loads the
+        # compiled loop (a short run), so that each forked helper starts with it loaded
+        # instead of loading it itself (0.7 s each, measured)
+        from ..studies.parallel import fork_helpers, helper_start_method
+        if runner is None and helper_start_method() == "fork":
+            from ..studies.spec import warm_worker
+            warm_worker(cfg.params)
         fork_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1))
     # files (runs, figures) are written on one thread of their own, in order, then the stage's
     # entry is committed there: the next stage starts meanwhile; a stage that needs another
@@ -212,6 +222,8 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
             records[sid]["traceback"] = "".join(traceback.format_exception(exc, limit=6))
 
     todo = [st for st in STAGES if wanted is None or st.id in wanted]
+    if drawer is not None:
+        todo = drawing_first(todo)
     try:
         while todo:
             stage = next_stage(todo, records, pending)
@@ -219,14 +231,33 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
             for n in stage.needs:
                 settle(n)
             _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer,
-                       pending, StageContext, runner, out)
+                       pending, StageContext, runner, out, drawer=drawer)
         for sid in list(pending):
             settle(sid)
     finally:     # also when the study stops (a fault, Ctrl-C, an output error): the commits of
         if writer is not None:        # the stages that finished are made, not dropped
             writer.shutdown(wait=True)
+        if drawer is not None:
+            drawer.close()
     entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
     return entries, [records[st.id] for st in STAGES if st.id in records]
+
+
+#: Stages whose work is drawing (with a drawing process, all of it is done there).
+DRAWING_STAGES = ("animation",)
+
+
+def drawing_first(stages: list) -> list:
+    """``stages`` with each of :data:`DRAWING_STAGES` moved to just after the last stage it
+    needs: with a drawing process, its drawing (the animation: about 1 s) then overlaps the
+    stages after it, instead of being the study's last second. The order changes no number
+    (:func:`next_stage`)."""
+    out = [st for st in stages if st.id not in DRAWING_STAGES]
+    for st in stages:
+        if st.id in DRAWING_STAGES:
+            at = max((i + 1 for i, o in enumerate(out) if o.id in st.needs), default=0)
+            out.insert(at, st)
+    return out
 
 
 def next_stage(todo: list, records: dict, pending: dict):
@@ -247,7 +278,7 @@ def next_stage(todo: list, records: dict, pending: dict):
 
 
 def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer, pending,
-               StageContext, runner=None, out=None) -> None:
+               StageContext, runner=None, out=None, drawer=None) -> None:
     """Load one stage from the cache, or compute it and hand its commit to ``writer``; with a
     device ``runner``, the stage's runs are journalled (a killed study keeps them) and the
     journal is removed once the stage's entry is committed."""
@@ -291,7 +322,7 @@ def _run_stage(stage, cfg, cache, traj, reporter, entries, records, keys, writer
         ctx = StageContext(cfg=cfg, traj=traj, folder=folder,
                            inputs={n: entries[n] for n in stage.needs},
                            progress=lambda done, _s=stage: reporter.stage_progress(_s, done),
-                           writer=writer, runner=runner)
+                           writer=writer, runner=runner, drawer=drawer)
         journal = None
         if runner is not None:
             from ..loop.journal import RunJournal

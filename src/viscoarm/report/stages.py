@@ -35,12 +35,14 @@ stages' settings (:meth:`StudyConfig.inputs`), 7a's without the trajectory file.
 from __future__ import annotations
 
 import re
+from functools import partial
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from ..fileio import atomic_write_bytes
 from ..loop.run import Run
 from .cache import CacheEntry
 from .config import StudyConfig
@@ -86,6 +88,9 @@ class StageContext:
     #: or None (written at once); :attr:`pending` holds the futures of this stage.
     writer: object = None
     pending: list = field(default_factory=list)
+    #: A :class:`~viscoarm.report.drawing.FigureProcess` that draws the figures given as
+    #: picklable functions (a ``functools.partial``), or None (drawn on the writer's thread).
+    drawer: object = None
 
     def _write(self, fn) -> None:
         if self.writer is None:
@@ -139,11 +144,19 @@ class StageContext:
         ``fig`` is a matplotlib Figure or a function of no argument that draws one; with a
         :attr:`writer`, the function runs on the writer's thread (the only thread that then
         draws; the main thread imported matplotlib before the first figure), after the writes
-        submitted before it."""
+        submitted before it; with a :attr:`drawer` too, a function that pickles (a
+        ``functools.partial`` of a module-level function and its data) is drawn in that
+        process, and the writer's thread writes its bytes, in the same order."""
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.png"}
         path = self.folder / rec["file"]
-        if callable(fig):
+        ticket = None
+        if callable(fig) and self.drawer is not None and self.writer is not None:
+            ticket = self.drawer.submit(fig)     # None: cannot be pickled; drawn here then
+        if ticket is not None:
+            self._write(lambda: atomic_write_bytes(path, self.drawer.output(ticket),
+                                                   what="output"))
+        elif callable(fig):
             self._write(lambda: F.save_png(fig(), path))
         else:
             F.save_png(fig, path)
@@ -155,13 +168,21 @@ class StageContext:
         """Write ``figures/<fig_id>.gif`` (:func:`viscoarm.loop.animation.animate_runs` of
         ``runs``, label -> Run, ``heading`` the animation's own title) and record it like a
         figure."""
-        from ..loop.animation import animate_runs
+        from ..loop.animation import animate_runs, animation_bytes
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.gif"}
         (self.folder / "figures").mkdir(parents=True, exist_ok=True)
         path = self.folder / rec["file"]
-        self._write(lambda: animate_runs(runs, path, params=self.params, title=heading,
-                                         **options))     # matplotlib: on the writer's thread
+        ticket = None
+        if self.drawer is not None and self.writer is not None:    # drawn in that process
+            ticket = self.drawer.submit(partial(animation_bytes, runs, "gif", params=self.params,
+                                                title=heading, **options))
+        if ticket is not None:
+            self._write(lambda: atomic_write_bytes(path, self.drawer.output(ticket),
+                                                   what="animation path"))
+        else:
+            self._write(lambda: animate_runs(runs, path, params=self.params, title=heading,
+                                             **options))     # matplotlib: on the writer's thread
         self.figures.append(rec)
         return rec
 
@@ -238,14 +259,14 @@ def _viscoelasticity(ctx: StageContext) -> dict:
            "our stand-in for the paper's Figure 6, whose numbers are not in the text")
     ell = ellipses_along_path(ctx.traj.t, ctx.traj.q, ctx.traj.hand, sc.R, sc.D, ctx.params)
     ctx.progress(1)
-    ctx.save_figure("fig06_viscoelasticity", lambda: F.fig6_viscoelasticity(human, sc),
+    ctx.save_figure("fig06_viscoelasticity", partial(F.fig6_viscoelasticity, human, sc),
                     paper_figure=6,
                     title="Multi-joint arm stiffness and viscosity",
                     caption=f"Figure 6: joint stiffness R [N m/rad] and viscosity D [N m s/rad] "
                             f"of the human arm ({human.name}, {human.citation}) and the values "
                             f"scaled to the robot at the start posture, used by the feedback "
                             f"controller (log scale); {why}.")
-    ctx.save_figure("fig07_ellipses", lambda: F.fig7_ellipses(ctx.traj.q, sc.R, ctx.params),
+    ctx.save_figure("fig07_ellipses", partial(F.fig7_ellipses, ctx.traj.q, sc.R, ctx.params),
                     paper_figure=7,
                     title="Multi-joint viscoelasticity along the path",
                     caption="Figure 7: hand stiffness ellipses K = J^-T R J^-1 [N/m] of the "
@@ -280,7 +301,7 @@ def _training(ctx: StageContext) -> dict:
                      "pd_rmse": _flist(runs[0].rmse())})
         ctx.progress(i + 1)
     s0 = ctx.cfg.noise_seeds[0]
-    ctx.save_figure("fig08_training", lambda: F.fig8_training(first, s0), paper_figure=8,
+    ctx.save_figure("fig08_training", partial(F.fig8_training, first, s0), paper_figure=8,
                     title="Training data of link 1 and link 2",
                     caption=f"Figure 8: training data logged under PD control on the target "
                             f"trajectory (noise seed {s0}): voltage applied to each motor "
@@ -310,13 +331,13 @@ def _c_sweep(ctx: StageContext) -> dict:
     rows = [{"C": float(r["C"]), "rmse": _flist(r["rmse"]), "rmse_std": _flist(r["rmse_std"]),
              "rmse_seeds": [_flist(x) for x in r["rmse_seeds"]]} for r in res["rows"]]
     chosen = [float(c) for c in res["chosen_C"]]
-    ctx.save_figure("fig10_c_sweep", lambda: F.fig10_c_sweep(res["runs"]), paper_figure=10,
+    ctx.save_figure("fig10_c_sweep", partial(F.fig10_c_sweep, res["runs"]), paper_figure=10,
                     title="The experimental results (C-sweep)",
                     caption="Figure 10: proposed control system with the SVR feedforward "
                             "trained at each C: angle of link 1 and link 2 [rad] against the "
                             "target, and tracking error [mrad] (first noise seed).")
     ctx.save_figure("fig10b_table3",
-                    lambda: F.fig_table3(rows, paper.TABLE3, paper.TABLE3_READ, chosen),
+                    partial(F.fig_table3, rows, paper.TABLE3, paper.TABLE3_READ, chosen),
                     paper_figure=None, title="Table 3 as a plot",
                     caption="Table 3 as a plot: RMSE [mrad] against C, ours (mean and std over "
                             "the noise seeds) and the paper's; the dotted line is our choice of "
@@ -354,19 +375,19 @@ def _feedforward(ctx: StageContext) -> dict:
             for r in res["rows"]]
     runs = res["runs"]
     ctx.save_figure("fig11_none_vs_mechanical",
-                    lambda: F.fig11_13(runs, ("none", "mechanical"), 11,
+                    partial(F.fig11_13, runs, ("none", "mechanical"), 11,
                                "no feedforward vs mechanical-model feedforward"),
                     paper_figure=11, title="FF none vs mechanical model",
                     caption="Figure 11: comparison of no feedforward and the feedforward of the "
                             "mechanical (dynamic) model; angles [rad] and tracking errors [mrad].")
     ctx.save_figure("fig12_none_vs_svr",
-                    lambda: F.fig11_13(runs, ("none", "svr"), 12,
+                    partial(F.fig11_13, runs, ("none", "svr"), 12,
                                        "no feedforward vs SVR feedforward"),
                     paper_figure=12, title="FF none vs SVR",
                     caption=f"Figure 12: comparison of no feedforward and the SVR feedforward "
                             f"(C = {C[0]:g} / {C[1]:g} for link 1 / link 2); angles [rad] and "
                             f"tracking errors [mrad].")
-    ctx.save_figure("fig13_all", lambda: F.fig11_13(runs, ("none", "mechanical", "svr"), 13,
+    ctx.save_figure("fig13_all", partial(F.fig11_13, runs, ("none", "mechanical", "svr"), 13,
                                             "comparison of all control results"),
                     paper_figure=13, title="All control results",
                     caption="Figure 13: no feedforward, mechanical-model feedforward and SVR "
@@ -382,7 +403,7 @@ def _hand_path(ctx: StageContext) -> dict:
     rows = [{"feedforward": kind, **{k: _f(v) for k, v in hand_errors(r).items()}}
             for kind, r in runs.items()]
     ctx.progress(1)
-    ctx.save_figure("fig14_hand_path", lambda: F.fig14_hand(runs), paper_figure=14,
+    ctx.save_figure("fig14_hand_path", partial(F.fig14_hand, runs), paper_figure=14,
                     title="Multi-joint arm movement trajectory",
                     caption="Figure 14: hand position [m], target and measured (encoder angles "
                             "through the forward kinematics) with the proposed control system "
@@ -431,7 +452,8 @@ def _operator(ctx: StageContext) -> dict:
                 "k": float(r["k"]), "rmse_without": _flist(r["rmse_without"]),
                 "rmse_with": _flist(r["rmse_with"]), "improvement": _flist(r["improvement"])}
                for r in ab["rows"]]
-    ctx.save_figure("fig_operator_k_sweep", lambda: F.fig_k_sweep(rows, k_crit), paper_figure=None,
+    ctx.save_figure("fig_operator_k_sweep", partial(F.fig_k_sweep, rows, k_crit),
+                    paper_figure=None,
                     title="Operator design: k sweep",
                     caption=f"Operator design (paper section 4.3, eq. 58-59), mechanical-model "
                             f"feedforward: tracking RMSE [mrad] against the design parameter k "
@@ -440,7 +462,7 @@ def _operator(ctx: StageContext) -> dict:
                             f"limit). Right: the numerical Lipschitz estimate of "
                             f"||[A(N + dN) - A N] M^-1|| (robust stability if < 1) and the "
                             f"critical k of the discrete Bezout loop.")
-    ctx.save_figure("fig_operator_ablation", lambda: F.fig_ablation(ab_rows), paper_figure=None,
+    ctx.save_figure("fig_operator_ablation", partial(F.fig_ablation, ab_rows), paper_figure=None,
                     title="Operator design: ablation",
                     caption=f"The same controller with and without the operator loop "
                             f"(k = {DEFAULT_K:g}), nominal arm and with inertia mismatch: RMSE "
@@ -497,7 +519,7 @@ def _generalisation(ctx: StageContext) -> dict:
                 "beats_none_on_all_unseen": bool(s["beats_none_on_all_unseen"])}
                for s in summarise_generalisation(res)]
     tests = [str(t) for t in res.get("test_trajectories", [])]
-    ctx.save_figure("fig_generalisation", lambda: F.fig_generalisation(rows, tests),
+    ctx.save_figure("fig_generalisation", partial(F.fig_generalisation, rows, tests),
                     paper_figure=None,
                     title="Generalisation to unseen trajectories",
                     caption="Beyond the paper: RMSE [mrad] of each feedforward (rows) on each "
@@ -540,7 +562,8 @@ def _heldout(ctx: StageContext, h: dict, members: dict) -> dict:
     names = list(members)
     summary = summarise_heldout(h, names)
     summary_raw = summarise_heldout(h, names, variant="raw")
-    ctx.save_figure("fig_heldout", lambda: FT.fig_heldout(summary, summary_raw), paper_figure=None,
+    ctx.save_figure("fig_heldout", partial(FT.fig_heldout, summary, summary_raw),
+                    paper_figure=None,
                     title="Held-out benchmark",
                     caption=f"Beyond the paper: each learner on the {len(h['cases'])} held-out "
                             f"reaches and paths (viscoarm.studies.heldout; never used for "
@@ -559,7 +582,7 @@ def _heldout(ctx: StageContext, h: dict, members: dict) -> dict:
             ctx.save_run(f"heldout_gate_{key}", run, role=key, learner=ex["learner"],
                          trajectory=ex["trajectory"])
         base = "the mechanical model" if ex["base"] == "mechanical" else "no feedforward"
-        ctx.save_figure("fig_gate_example", lambda: FT.fig_gate_example(runs, gate, ex),
+        ctx.save_figure("fig_gate_example", partial(FT.fig_gate_example, runs, gate, ex),
                         paper_figure=None, title="The out-of-distribution gate at work",
                         caption=f"Beyond the paper: {ex['learner']} on the held-out case "
                                 f"{ex['trajectory']} (noise seed {h['seeds'][0]}): without its "
@@ -599,7 +622,7 @@ def _autotune(ctx: StageContext) -> dict:
              "gamma": [str(g) for g in np.atleast_1d(r.get("gamma", ["paper", "paper"]))],
              "rmse_test": _flist(r["rmse_test"]), "cost_s": float(r["cost_s"])}
             for r in res["rows"]]
-    ctx.save_figure("fig_autotune", lambda: F.fig_autotune(rows), paper_figure=None,
+    ctx.save_figure("fig_autotune", partial(F.fig_autotune, rows), paper_figure=None,
                     title="Automatic hyperparameter choice",
                     caption="Beyond the paper: test RMSE [mrad] (fresh noise seeds) of the SVR "
                             "feedforward with hyperparameters chosen by the C-sweep (the "
@@ -636,7 +659,7 @@ def _refinement(ctx: StageContext) -> dict:
     ctx.progress(2 * len(rows))
     rows_plain = [{"iteration": int(r["iteration"]), "rmse": _flist(r["rmse"])}
                   for r in plain["rows"]]
-    ctx.save_figure("fig_refinement", lambda: F.fig_refinement(rows, rows_plain, k=DEFAULT_K),
+    ctx.save_figure("fig_refinement", partial(F.fig_refinement, rows, rows_plain, k=DEFAULT_K),
                     paper_figure=None, title="Iterative refinement",
                     caption="Beyond the paper: RMSE [mrad] per iteration; iteration 0 is trained "
                             "on PD data (the paper), iteration i on the data logged in the "
@@ -689,7 +712,7 @@ def _best_tracking(ctx: StageContext) -> dict:
     ctx.save_run("best_tracking", run, **{k: v for k, v in best.items() if k != "feedforward"},
                  feedforward=best["feedforward"])
     ctx.save_figure("fig_best_tracking",
-                    lambda: FT.fig_best_tracking(run, res["floor"], res["search"]["step1"]),
+                    partial(FT.fig_best_tracking, run, res["floor"], res["search"]["step1"]),
                     paper_figure=None, title="Best tracking against the encoder floor",
                     caption=f"Beyond the paper: the best combination of the building blocks "
                             f"found by the search (viscoarm.studies.best_tracking) on the "
@@ -758,6 +781,16 @@ def _linear_task(task) -> tuple:
     return res, closed_loop(runner, p, ctrl, traj, seed=seed, describe=False, on_blowup="record")
 
 
+def _linear_figure(kind: str, params, posture, k, feedback):
+    """Stage 8's ``kind`` ("bode" or "nyquist") figure of the loops of
+    :func:`viscoarm.analysis.summary.analysis_loops` (built where the figure is drawn:
+    python-control's systems cannot be pickled, their inputs can)."""
+    from ..analysis import summary
+    from ..analysis.plots import bode_figure, nyquist_figure
+    loops = summary.analysis_loops(params, posture=posture, k=k, feedback=feedback)
+    return (bode_figure if kind == "bode" else nyquist_figure)(loops)
+
+
 def _linear_analysis(ctx: StageContext) -> dict:
     """Linear analysis (python-control) of the study's loops about the target's start posture,
     and the closed-loop runs of the proposed controller with each feedback on the target."""
@@ -765,9 +798,7 @@ def _linear_analysis(ctx: StageContext) -> dict:
         import control  # noqa: F401
     except ImportError:
         return {"skipped": "python-control is not installed (pip install 'viscoarm[control]')"}
-    from ..analysis import summary
     from ..analysis.lqr import lqr_feedback
-    from ..analysis.plots import bode_figure, nyquist_figure
     from ..control.feedback import PDFeedback, ViscoelasticFeedback
     from ..control.system import DEFAULT_K, default_feedback_gains
     from ..studies.parallel import run_tasks
@@ -800,8 +831,8 @@ def _linear_analysis(ctx: StageContext) -> dict:
                      "gain_limit": res["loops"]["feedback"]["gain_limit"],
                      "critical_k_on_arm": res["critical_k"]["proposed_loop_on_arm"]})
     ve = analyses["viscoelastic"]
-    loops = summary.analysis_loops(p, posture=q0, k=DEFAULT_K, feedback=feedbacks["viscoelastic"])
-    ctx.save_figure("fig_linear_bode", lambda: bode_figure(loops), paper_figure=None,
+    ctx.save_figure("fig_linear_bode", partial(_linear_figure, "bode", p, q0, DEFAULT_K,
+                                               feedbacks["viscoelastic"]), paper_figure=None,
                     title="Linear analysis: Bode diagram",
                     caption=f"Beyond the paper: loop transfer of each joint (broken at its "
                             f"input, the other joint's loop closed) of the viscoelastic "
@@ -810,7 +841,8 @@ def _linear_analysis(ctx: StageContext) -> dict:
                             f"the sampling (zero-order hold, dt = {p.sample_time:g} s); "
                             f"magnitude [dB] and phase [deg] against frequency [Hz] up to the "
                             f"Nyquist frequency.")
-    ctx.save_figure("fig_linear_nyquist", lambda: nyquist_figure(loops), paper_figure=None,
+    ctx.save_figure("fig_linear_nyquist", partial(_linear_figure, "nyquist", p, q0, DEFAULT_K,
+                                                  feedbacks["viscoelastic"]), paper_figure=None,
                     title="Linear analysis: Nyquist curves",
                     caption="Beyond the paper: Nyquist curves of the same loop transfers "
                             "(solid: positive frequencies, dashed: their mirror) around the "

@@ -38,6 +38,12 @@ def _same(a, b) -> bool:
         a.base, b.base) and (a.correction is None or np.array_equal(a.correction, b.correction))
 
 
+def _plan_task(task):
+    """Worker: :func:`~viscoarm.learning.planned.plan_many` of one learner on every case."""
+    member, trajs, name = task
+    return plan_many(member, trajs, label=name)
+
+
 def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False, n_jobs=1,
                       scheduler=None, progress=None, R=None, D=None,
                       seeds=HELDOUT_SEEDS, runner=None) -> dict:
@@ -73,8 +79,12 @@ def heldout_benchmark(params, members: dict, *, k=DEFAULT_K, quick: bool = False
     trajs = load_heldout(p, quick=quick)
     entries = [("none", "-", t, "none", None) for t in trajs]
     entries += [("mechanical", "-", t, "mechanical", None) for t in trajs]
-    for name, member in members.items():
-        for t, (raw, gated, gate) in zip(trajs, plan_many(member, trajs, label=name)):
+    # each learner's plans on every case in a task of its own (the helpers: 1-1.5 s of this
+    # process's time in the study, measured, while they idled); the same arrays as here
+    planned = run_tasks(_plan_task, [(member, trajs, name) for name, member in members.items()],
+                        n_jobs=n_jobs, scheduler=scheduler)
+    for name, plans in zip(members, planned):
+        for t, (raw, gated, gate) in zip(trajs, plans):
             gmin = gate.min(axis=0).tolist()
             entries.append((name, "gated", t, gated, gmin))
             if not _same(raw, gated):           # the same plan gives the same run: run once

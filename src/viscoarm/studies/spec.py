@@ -135,7 +135,8 @@ def execute(spec: RunSpec, *, fast: bool = True):
 
 def warm_worker(params: Params) -> None:
     """Start-up work of a fresh helper process of a study (a spawned one,
-    :func:`~viscoarm.studies.parallel.start_helpers`): the study modules imported, the compiled
+    :func:`~viscoarm.studies.parallel.start_helpers`), or of the study's own process before it
+    forks its helpers (they then start with it done): the study modules imported, the compiled
     loop loaded by a 0.4 s run of ``params``'s arm with the mechanical feedforward and one
     with a small learned one."""
     import numpy as np

@@ -1,0 +1,140 @@
+"""A process of its own that draws the study's figures, so that drawing leaves this process.
+
+Drawing a figure is pure Python (matplotlib's layout engines and text measurement) and holds
+the interpreter lock. In the study that was 10-15 s of CPU on the writer thread, in the one
+process that also runs the stages' own work: that process was the study's bottleneck
+(measured: its lock held nearly all the time while the helper processes idled). A
+:class:`FigureProcess` takes figure jobs, draws them and sends back the PNG bytes; the writer
+thread writes them, in order, as before (:meth:`StageContext.save_figure
+<viscoarm.report.stages.StageContext.save_figure>`).
+
+A job is a picklable function of no argument (a ``functools.partial`` of a module-level
+function and its data) that returns a figure, sent back as PNG bytes
+(:func:`viscoarm.report.figures.png_bytes`), or bytes (an animation,
+:func:`viscoarm.loop.animation.animation_bytes`). The bytes are those the writer thread would
+have written (the same functions in both; tested).
+When a job cannot be pickled (python-control's systems cannot), or the process is gone, the
+figure is drawn in this process instead: a figure is never lost to the drawing process.
+
+The process is forked (Linux only), while this process runs one thread (before the helpers
+and the writer thread start), and ends when told to, when its parent is gone, or on Ctrl-C.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import queue as _queue
+import sys
+
+#: How often [s] the drawing process checks that its parent is alive while idle, and the
+#: writer thread that the drawing process is alive while it waits for a figure.
+POLL_S = 0.5
+
+
+def _bytes(fn) -> bytes:
+    """What job ``fn`` makes, as bytes (a figure as PNG)."""
+    out = fn()
+    if isinstance(out, bytes):
+        return out
+    from . import figures as F
+    return F.png_bytes(out)
+
+
+def _serve(jobs, results, parent: int) -> None:
+    """The drawing process: ``(job id, pickled function)`` from ``jobs`` -> ``(job id, bytes,
+    None)`` or ``(job id, None, error)`` to ``results``; ``None`` ends it."""
+    try:
+        from . import figures  # noqa: F401  (matplotlib, Agg, before the first job)
+        while True:
+            try:
+                item = jobs.get(timeout=POLL_S)
+            except _queue.Empty:
+                if os.getppid() != parent:          # the study is gone (killed): so are we,
+                    results.cancel_join_thread()    # without waiting to send what none reads
+                    return
+                continue
+            if item is None:
+                return
+            jid, blob = item
+            try:
+                results.put((jid, _bytes(pickle.loads(blob)), None))
+            except Exception as exc:                # the figure's own error: the stage's
+                results.put((jid, None, _portable(exc)))
+    except KeyboardInterrupt:                       # Ctrl-C reaches the whole process group
+        return
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """``exc`` if it pickles, else a RuntimeError that carries its type and message."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return RuntimeError(f"{exc.__class__.__name__}: {exc}")
+
+
+class FigureProcess:
+    """One forked process that draws figures (:mod:`module docstring <viscoarm.report.drawing>`).
+
+    :meth:`submit` is called on one thread (the stages' own), :meth:`output` on another (the
+    writer thread), each job's :meth:`output` once, in the order of the submits."""
+
+    def __init__(self):
+        import multiprocessing
+        ctx = multiprocessing.get_context("fork")
+        self._jobs = ctx.Queue()          # put from the stage thread (a feeder thread sends)
+        self._results = ctx.Queue()
+        self._proc = ctx.Process(target=_serve, args=(self._jobs, self._results, os.getpid()),
+                                 name="viscoarm-figures", daemon=True)
+        self._proc.start()
+        self._next = 0
+        self._early = {}                  # results that came before the one waited for
+
+    @staticmethod
+    def available() -> bool:
+        """Whether a drawing process can be forked here (Linux)."""
+        return sys.platform.startswith("linux")
+
+    def submit(self, fn):
+        """Queue ``fn`` (no argument; returns a Figure or bytes) for drawing; returns the job's
+        ticket, or None when ``fn`` cannot be pickled or the process is gone (draw it here
+        then)."""
+        if not self._proc.is_alive():
+            return None
+        try:
+            blob = pickle.dumps(fn, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:
+            return None
+        jid = self._next
+        self._next += 1
+        self._jobs.put((jid, blob))
+        return jid, fn
+
+    def output(self, ticket) -> bytes:
+        """The bytes of the submitted job ``ticket`` (a figure's PNG); the job's own error is
+        raised here. If the drawing process died, the job runs in this process."""
+        jid, fn = ticket
+        while jid not in self._early:
+            try:
+                got, png, err = self._results.get(timeout=POLL_S)
+            except _queue.Empty:
+                if not self._proc.is_alive() and self._results.empty():
+                    return _bytes(fn)
+                continue
+            self._early[got] = (png, err)
+        png, err = self._early.pop(jid)
+        if err is not None:
+            raise err
+        return png
+
+    def close(self) -> None:
+        """Let the process finish the queued jobs and end; wait for it."""
+        if self._proc.is_alive():
+            self._jobs.put(None)
+            self._proc.join(timeout=30)
+        if self._proc.is_alive():        # pragma: no cover - a figure that never ends
+            self._proc.kill()
+            self._proc.join()
+        self._jobs.cancel_join_thread()  # jobs a dead process never took: not waited for
+        self._jobs.close()
+        self._results.close()

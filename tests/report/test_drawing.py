@@ -1,0 +1,133 @@
+"""The study's drawing process (viscoarm.report.drawing): the bytes it sends back are those this
+process draws, a job's own error reaches the writer, what cannot be pickled or outlives the
+process is drawn here, and the process ends with its parent (a study killed with -9).
+
+The whole-study check (a quick study with two jobs, whose figures are drawn there, against the
+one-job study's files) is in test_reproduce_quick.py.
+"""
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the drawing process is forked (Linux)")
+
+
+def _figure(n: int):
+    """A small figure with a constrained layout, a legend and text (module level: pickles)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+    fig, ax = plt.subplots(figsize=(3, 2), constrained_layout=True)
+    ax.plot(np.arange(n), np.sin(np.arange(n)), label=f"n = {n}")
+    ax.set_xlabel("time [s]")
+    ax.legend()
+    return fig
+
+
+def _fails(n: int):
+    raise ValueError(f"no figure for {n}")
+
+
+def _raw(n: int) -> bytes:
+    return b"x" * n
+
+
+def _slow_elsewhere(pid: int):
+    """Blocks for a minute in any process but ``pid`` (the drawing process, not here)."""
+    if os.getpid() != pid:
+        time.sleep(60)
+    return _figure(5)
+
+
+@pytest.fixture
+def drawer():
+    from viscoarm.report.drawing import FigureProcess
+    d = FigureProcess()
+    yield d
+    d.close()
+
+
+def test_figures_come_back_as_the_bytes_drawn_here(drawer):
+    from viscoarm.report.figures import png_bytes
+    tickets = [drawer.submit(functools.partial(_figure, n)) for n in (5, 30, 12)]
+    tickets.append(drawer.submit(functools.partial(_raw, 7)))        # bytes pass as they are
+    assert all(t is not None for t in tickets)
+    got = [drawer.output(t) for t in tickets]
+    assert got[:3] == [png_bytes(_figure(n)) for n in (5, 30, 12)]
+    assert got[0].startswith(b"\x89PNG") and got[3] == b"xxxxxxx"
+
+
+def test_results_taken_out_of_order_still_match(drawer):
+    a = drawer.submit(functools.partial(_raw, 1))
+    b = drawer.submit(functools.partial(_raw, 2))
+    assert drawer.output(b) == b"xx" and drawer.output(a) == b"x"
+
+
+def test_a_jobs_own_error_is_raised_where_its_output_is_taken(drawer):
+    t = drawer.submit(functools.partial(_fails, 3))
+    with pytest.raises(ValueError, match="no figure for 3"):
+        drawer.output(t)
+    assert drawer.output(drawer.submit(functools.partial(_raw, 2))) == b"xx"  # still serving
+
+
+def test_what_cannot_be_pickled_is_left_to_this_process(drawer):
+    assert drawer.submit(lambda: _figure(5)) is None
+
+
+def test_a_killed_drawing_process_costs_no_figure(drawer):
+    from viscoarm.report.figures import png_bytes
+    slow = drawer.submit(functools.partial(_slow_elsewhere, os.getpid()))
+    queued = drawer.submit(functools.partial(_figure, 9))
+    os.kill(drawer._proc.pid, signal.SIGKILL)
+    t0 = time.monotonic()
+    assert drawer.output(slow) == png_bytes(_figure(5))       # drawn here instead
+    assert drawer.output(queued) == png_bytes(_figure(9))
+    assert time.monotonic() - t0 < 50                         # not after the job's minute
+    assert drawer.submit(functools.partial(_figure, 9)) is None    # gone: drawn here
+
+
+def test_close_ends_the_process(drawer):
+    drawer.output(drawer.submit(functools.partial(_raw, 1)))
+    drawer.close()
+    assert not drawer._proc.is_alive()
+
+
+SCRIPT = r"""
+import sys
+from viscoarm.report.drawing import FigureProcess
+d = FigureProcess()
+print(d._proc.pid, flush=True)
+sys.stdin.readline()
+"""
+
+
+def test_the_drawing_process_ends_with_a_killed_parent():
+    p = subprocess.Popen([sys.executable, "-c", SCRIPT], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(p.stdout.readline())
+        os.kill(child, 0)                                     # alive while the parent is
+        p.kill()                                              # kill -9 of the study
+        p.wait(timeout=30)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                with open(f"/proc/{child}/stat") as fh:
+                    if fh.read().rsplit(")", 1)[1].split()[0] == "Z":   # ended, not reaped
+                        break
+            except FileNotFoundError:
+                break
+            time.sleep(0.1)
+        else:
+            os.kill(child, signal.SIGKILL)
+            pytest.fail("the drawing process outlived its parent by 30 s")
+    finally:
+        if p.poll() is None:
+            p.kill()
