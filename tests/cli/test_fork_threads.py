@@ -1,6 +1,7 @@
 """The commands that fork helper processes do so from a process of one thread, also when their
 progress bars are shown on a terminal (rich's display refreshes on a thread of its own; a fork
-copies whatever lock another thread holds, stderr's say, into the helper).
+copies whatever lock another thread holds, stderr's say, into the helper); so does the study's
+drawing process (viscoarm.report.drawing), forked before the helpers.
 
 Each check runs a fresh interpreter (helper pools live as long as their process) whose console
 claims to be a terminal, and records the threads alive when the helper pool is first made.
@@ -28,6 +29,12 @@ def helper_pool(n):
             raise KeyboardInterrupt
     return real(n)
 P.helper_pool = helper_pool
+import viscoarm.report.drawing as Dr
+real_init = Dr.FigureProcess.__init__
+def init(self):
+    seen.append(["drawing"] + [t.name for t in threading.enumerate()])
+    real_init(self)
+Dr.FigureProcess.__init__ = init
 import rich.console
 rich.console.Console.is_terminal = property(lambda self: True)
 from viscoarm.cli.main import main
@@ -56,4 +63,4 @@ def test_montecarlo_forks_its_helper_with_one_thread(tmp_path):
 def test_reproduce_forks_its_helpers_with_one_thread(tmp_path):
     seen = _threads_at_fork(tmp_path, "reproduce", "--quick", "--jobs", "2", "--out",
                             str(tmp_path / "out"), "--stop-at-fork", code=130)
-    assert seen == [["MainThread"]], seen
+    assert seen == [["drawing", "MainThread"], ["MainThread"]], seen   # drawing process first

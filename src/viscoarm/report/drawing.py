@@ -17,7 +17,8 @@ When a job cannot be pickled (python-control's systems cannot), or the process i
 figure is drawn in this process instead: a figure is never lost to the drawing process.
 
 The process is forked (Linux only), while this process runs one thread (before the helpers
-and the writer thread start), and ends when told to, when its parent is gone, or on Ctrl-C.
+and the writer thread start), and ends when told to, with its parent (killed with it, or
+within :data:`POLL_S` of its end), or on Ctrl-C.
 """
 from __future__ import annotations
 
@@ -40,9 +41,15 @@ def _bytes(fn) -> bytes:
     return F.png_bytes(out)
 
 
-def _serve(jobs, results, parent: int) -> None:
+def _serve(jobs, results, parent: int, tied: bool) -> None:
     """The drawing process: ``(job id, pickled function)`` from ``jobs`` -> ``(job id, bytes,
-    None)`` or ``(job id, None, error)`` to ``results``; ``None`` ends it."""
+    None)`` or ``(job id, None, error)`` to ``results``; ``None`` ends it. ``tied``: forked
+    from the main thread, so killed with its parent
+    (:func:`~viscoarm.studies.parallel.die_with_parent`; else it notices within
+    :data:`POLL_S`)."""
+    if tied:
+        from ..studies.parallel import die_with_parent
+        die_with_parent(parent)
     try:
         from . import figures  # noqa: F401  (matplotlib, Agg, before the first job)
         while True:
@@ -84,7 +91,10 @@ class FigureProcess:
         ctx = multiprocessing.get_context("fork")
         self._jobs = ctx.Queue()          # put from the stage thread (a feeder thread sends)
         self._results = ctx.Queue()
-        self._proc = ctx.Process(target=_serve, args=(self._jobs, self._results, os.getpid()),
+        import threading
+        tied = threading.current_thread() is threading.main_thread()
+        self._proc = ctx.Process(target=_serve,
+                                 args=(self._jobs, self._results, os.getpid(), tied),
                                  name="viscoarm-figures", daemon=True)
         self._proc.start()
         self._next = 0

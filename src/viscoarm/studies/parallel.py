@@ -49,6 +49,37 @@ def _limit_native_threads(n_threads: int) -> None:
     threadpool_limits(n_threads)
 
 
+def die_with_parent(parent: int) -> None:
+    """Linux: have this process killed (SIGKILL) when its parent ends, however it ends
+    (``prctl(PR_SET_PDEATHSIG)``); if the parent, process ``parent``, has ended already, end now.
+
+    So a study or Monte Carlo run killed with -9 leaves no helper behind: a helper blocks on
+    its task queue for ever, and, forked while the study held its folder's lock, it would hold
+    that lock too, so that the study could not be run again in that folder (measured, before).
+    The signal is tied to the parent's thread that forked: call it only in processes forked
+    from the main thread. Elsewhere (not Linux) nothing happens."""
+    import sys
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)       # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):      # pragma: no cover - no prctl: as before
+        return
+    if os.getppid() != parent:             # it ended between the fork and the prctl
+        os._exit(1)
+
+
+def _helper_start(n_threads: int, parent: int, tied: bool) -> None:
+    """Helper initializer: native thread pools limited (:func:`_limit_native_threads`), and,
+    for helpers forked from the main thread, ended with their parent (:func:`die_with_parent`)."""
+    if tied:
+        die_with_parent(parent)
+    _limit_native_threads(n_threads)
+
+
 def helper_pool(n: int):
     """The pool of ``n`` helper processes of :func:`share_tasks` (a ``concurrent.futures``
     process pool started by :func:`helper_start_method`, native thread pools limited to the
@@ -61,10 +92,15 @@ def helper_pool(n: int):
         if not _POOLS:          # shut down before the interpreter tears its modules down
             import atexit       # (else the pool's weakref callback prints a traceback)
             atexit.register(shutdown_helpers)
-        ctx = multiprocessing.get_context(helper_start_method())
+        import threading
+        method = helper_start_method()
+        ctx = multiprocessing.get_context(method)
+        # forked from the main thread (they are forked at the first task submitted, from
+        # the thread that submits it): ended with this process (die_with_parent)
+        tied = method == "fork" and threading.current_thread() is threading.main_thread()
         _POOLS[n] = ProcessPoolExecutor(
-            max_workers=n, mp_context=ctx, initializer=_limit_native_threads,
-            initargs=(max(1, (os.cpu_count() or 1) // n),))
+            max_workers=n, mp_context=ctx, initializer=_helper_start,
+            initargs=(max(1, (os.cpu_count() or 1) // n), os.getpid(), tied))
     return _POOLS[n]
 
 
