@@ -131,3 +131,37 @@ def test_the_drawing_process_ends_with_a_killed_parent():
     finally:
         if p.poll() is None:
             p.kill()
+
+
+SECOND = r"""
+import json, sys, threading
+from pathlib import Path
+import viscoarm.report.drawing as Dr
+from viscoarm.report import run_stages
+from viscoarm.report.config import make_config
+made = []
+real = Dr.FigureProcess.__init__
+def init(self):
+    made.append(threading.active_count())
+    real(self)
+Dr.FigureProcess.__init__ = init
+cfg = make_config("paper", quick=True, n_jobs=2)
+_, first = run_stages(cfg, Path(sys.argv[1]) / "a", only=["viscoelasticity"])
+_, second = run_stages(cfg, Path(sys.argv[1]) / "b", only=["viscoelasticity"])  # pool lives on
+figs = sorted(p.name for p in (Path(sys.argv[1]) / "b").rglob("*.png"))
+print(json.dumps({"made": made, "status": [first[0]["status"], second[0]["status"]],
+                  "figs": figs, "threads": threading.active_count()}))
+"""
+
+
+def test_a_second_study_in_a_process_with_threads_draws_on_its_writer(tmp_path):
+    """The drawing process is forked only from a process of one thread: the first study's
+    helper pool (and its threads) lives on, so the second study draws on its writer thread."""
+    p = subprocess.run([sys.executable, "-c", SECOND, str(tmp_path)], capture_output=True,
+                       text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    import json
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["made"] == [1] and out["threads"] > 1, out       # once, from one thread
+    assert out["status"] == ["computed", "computed"]
+    assert out["figs"] == ["fig06_viscoelasticity.png", "fig07_ellipses.png"], out

@@ -1,9 +1,10 @@
 """A process of its own that draws the study's figures, so that drawing leaves this process.
 
 Drawing a figure is pure Python (matplotlib's layout engines and text measurement) and holds
-the interpreter lock. In the study that was 10-15 s of CPU on the writer thread, in the one
-process that also runs the stages' own work: that process was the study's bottleneck
-(measured: its lock held nearly all the time while the helper processes idled). A
+the interpreter lock. In the study that was about 9 s of CPU (measured: 7.4 s drawing and
+encoding the PNGs, 1.6 s building the figures) on the writer thread, in the one process that
+also runs the stages' own work: that process was the study's bottleneck (sampled: its lock
+held nearly all the time, while the helper processes were idle at times). A
 :class:`FigureProcess` takes figure jobs, draws them and sends back the PNG bytes; the writer
 thread writes them, in order, as before (:meth:`StageContext.save_figure
 <viscoarm.report.stages.StageContext.save_figure>`).

@@ -185,8 +185,11 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
     entries, records, keys = {}, {}, {}
     drawer = None
     if cfg.n_jobs != 1 and cfg.scheduler is None and runner is None:
+        import threading
         from .drawing import FigureProcess
-        if FigureProcess.available():  # forked first, while this process runs one thread
+        # forked first, and only from a process of one thread (a second study in a process
+        # whose helper pool, threads included, lives on draws on its writer thread instead)
+        if FigureProcess.available() and threading.active_count() == 1:
             drawer = FigureProcess()
     if cfg.n_jobs != 1 and cfg.scheduler is None:
         # forked helpers are made now, before the writer thread exists (spawned ones start
