@@ -187,6 +187,17 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
     if cfg.n_jobs != 1 and cfg.scheduler is None and runner is None:
         import threading
         from .drawing import FigureProcess
+        from ..studies.parallel import helper_start_method
+        if helper_start_method() == "fork":
+            # imported here, on this thread, before any other starts, rather than by each
+            # forked process: matplotlib (this process draws on its writer thread too) and
+            # python-control (stage 8's analyses in the helpers, its figures in the drawing
+            # process): 1 s per process, measured; stage 8 gained nothing from two jobs
+            from . import figures  # noqa: F401
+            try:
+                import control  # noqa: F401
+            except ImportError:
+                pass
         # forked first, and only from a process of one thread (a second study in a process
         # whose helper pool, threads included, lives on draws on its writer thread instead)
         if FigureProcess.available() and threading.active_count() == 1:
