@@ -32,7 +32,8 @@ def test_cold_then_warm_on_the_same_folder_in_workloads_and_aims(monkeypatch):
     assert res["warm"]["workloads"] == pytest.approx(0.5 / 2.0)
     one = res["one_job"]
     assert one["workloads"] == pytest.approx(24.0 / 2.4)
-    assert one["speedup"] == pytest.approx((24.0 / 2.4) / (14.0 / 2.0))
+    assert one["speedup"] == pytest.approx(24.0 / 14.0)          # the two runs' own times
+    assert one["speedup_workloads"] == pytest.approx((24.0 / 2.4) / (14.0 / 2.0))
     assert one["stage_speedups"]["c_sweep"] == pytest.approx(8.0 / (14.0 / 3))
     assert res["aims"]["cold"] == {"aim_workloads": 7.5, "met": True}
     assert res["aims"]["warm"] == {"aim_workloads": 0.15, "met": False}
@@ -40,6 +41,7 @@ def test_cold_then_warm_on_the_same_folder_in_workloads_and_aims(monkeypatch):
     text = B.format_bench([res])
     assert "cold: 14.00 s end to end = 7.000 workloads" in text and "NOT met" in text
     assert "reference workload 2.00 s" in text
+    assert "1.71x whole study (1.43x in workloads" in text
 
 
 def test_quick_study_has_no_aims(monkeypatch):

@@ -4,9 +4,10 @@ imports and the loading of the compiled kernels count as a user would see them, 
 reference workloads (:mod:`viscoarm.bench.workload`) measured in the same run.
 
 Aims of the full study: at most 7.5 reference workloads cold and 0.15 warm. With
-``compare_jobs`` the cold study also runs with ``--jobs 1`` (another fresh folder), and each
-stage's wall time on one worker over its time on the default workers is its parallel speed-up
-(aim: at least 1.6 for the stages that run tasks in parallel).
+``compare_jobs`` the cold study also runs with ``--jobs 1`` (another fresh folder, a workload
+after the default one): its wall time over the default's is the study's parallel speed-up (aim:
+at least 1.6; also given with each run divided by its own workloads), and each stage's the
+same ratio of its own times.
 Used by ``viscoarm bench`` and ``benchmarks/bench_reproduce.py``.
 """
 from __future__ import annotations
@@ -96,7 +97,12 @@ def bench_reproduce(quick: bool = False, *, preset: str = "paper", seed: int = 0
     if one is not None:
         w1 = min(wl[1:])
         one["workloads"] = one["wall_s"] / w1
-        one["speedup"] = one["workloads"] / cold["workloads"]
+        # the two runs' own times, as the stages' speed-ups below: a ratio of two runs made
+        # side by side (a workload apart), where dividing each by its own workloads, 2.5 s
+        # measured when the VM's speed moved by 30 % within a minute, added that noise to it
+        # (measured: 1.48x in seconds, 1.10x in workloads, in one run)
+        one["speedup"] = one["wall_s"] / cold["wall_s"]
+        one["speedup_workloads"] = one["workloads"] / cold["workloads"]
         one["stage_speedups"] = {
             sid: one["stages"][sid]["wall_s"] / max(cold["stages"][sid]["wall_s"], 1e-9)
             for sid in cold.get("stages", {}) if sid in one.get("stages", {})}
@@ -140,7 +146,9 @@ def format_bench(results: list) -> str:
                                                 x["stages"].items()) + " s")
         if "one_job" in r:
             o = r["one_job"]
-            lines.append(f"  one job / default jobs: {o['speedup']:.2f}x whole study; per stage "
+            lines.append(f"  one job / default jobs: {o['speedup']:.2f}x whole study "
+                         f"({o['speedup_workloads']:.2f}x in workloads, each run over the "
+                         f"workloads around it); per stage "
                          + ", ".join(f"{k} {v:.2f}x" for k, v in o["stage_speedups"].items()))
             a = r.get("aims", {}).get("parallel")
             if a:
