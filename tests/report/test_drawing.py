@@ -93,6 +93,44 @@ def test_a_killed_drawing_process_costs_no_figure(drawer):
     assert drawer.submit(functools.partial(_figure, 9)) is None    # gone: drawn here
 
 
+def test_large_outputs_come_back_through_files_and_messages_stay_short(drawer):
+    """Bytes travel by file; what goes through the pipe is short enough to be written at once,
+    so a drawing process killed while it sends leaves no half message to wait for."""
+    import pickle
+    from viscoarm.report.drawing import MAX_MESSAGE, _portable
+    t = drawer.submit(functools.partial(_raw, 20_000_000))
+    assert drawer.output(t) == b"x" * 20_000_000
+    assert os.listdir(drawer._folder) == []                    # taken: removed
+    huge = _portable(ValueError("y" * 100_000))                # an error's message is capped
+    assert len(pickle.dumps(huge)) <= MAX_MESSAGE < 4096 and "ValueError" in str(huge)
+    small = _portable(KeyError("k"))
+    assert isinstance(small, KeyError)
+    folder = drawer._folder
+    drawer.close()
+    assert not os.path.exists(folder)
+
+
+def test_a_job_that_cannot_be_unpickled_over_there_is_run_here(drawer, monkeypatch):
+    import types
+    import viscoarm.report.drawing as D
+    from viscoarm.report.figures import png_bytes
+    late = types.FunctionType(_figure.__code__, globals(), "_late")
+    late.__qualname__ = "_late"
+    globals()["_late"] = late                          # a function made after the fork
+    here = []
+    real = D._bytes
+    monkeypatch.setattr(D, "_bytes", lambda fn: here.append(fn) or real(fn))  # this process
+    try:
+        t = drawer.submit(functools.partial(late, 6))
+        assert t is not None
+        assert drawer.output(t) == png_bytes(_figure(6))
+        assert len(here) == 1                          # drawn here, not over there
+        assert drawer.output(drawer.submit(functools.partial(_raw, 3))) == b"xxx"
+        assert len(here) == 1                          # the next job drawn there again
+    finally:
+        del globals()["_late"]
+
+
 def test_close_ends_the_process(drawer):
     drawer.output(drawer.submit(functools.partial(_raw, 1)))
     drawer.close()
@@ -137,31 +175,42 @@ SECOND = r"""
 import json, sys, threading
 from pathlib import Path
 import viscoarm.report.drawing as Dr
+import viscoarm.report.reproduce  # noqa: F401
+R = sys.modules["viscoarm.report.reproduce"]
 from viscoarm.report import run_stages
 from viscoarm.report.config import make_config
-made = []
+made, prepared = [], []
 real = Dr.FigureProcess.__init__
 def init(self):
     made.append(threading.active_count())
     real(self)
 Dr.FigureProcess.__init__ = init
+real_prepare = R._prepare_forks
+R._prepare_forks = lambda cfg: prepared.append(1) or real_prepare(cfg)
 cfg = make_config("paper", quick=True, n_jobs=2)
-_, first = run_stages(cfg, Path(sys.argv[1]) / "a", only=["viscoelasticity"])
-_, second = run_stages(cfg, Path(sys.argv[1]) / "b", only=["viscoelasticity"])  # pool lives on
-figs = sorted(p.name for p in (Path(sys.argv[1]) / "b").rglob("*.png"))
-print(json.dumps({"made": made, "status": [first[0]["status"], second[0]["status"]],
-                  "figs": figs, "threads": threading.active_count()}))
+base = Path(sys.argv[1])
+status = []
+for folder in ("a", "a", "b"):   # a study, the same again (all cached), another (pool lives on)
+    _, recs = run_stages(cfg, base / folder, only=["viscoelasticity"])
+    status.append(recs[0]["status"])
+figs = sorted(p.name for p in (base / "b").rglob("*.png"))
+print(json.dumps({"made": made, "prepared": len(prepared), "status": status, "figs": figs,
+                  "threads": threading.active_count()}))
 """
 
 
-def test_a_second_study_in_a_process_with_threads_draws_on_its_writer(tmp_path):
-    """The drawing process is forked only from a process of one thread: the first study's
-    helper pool (and its threads) lives on, so the second study draws on its writer thread."""
+def test_start_up_work_only_for_a_study_that_computes_and_a_fork_only_from_one_thread(
+        tmp_path):
+    """The start-up work before the forks (imports, the compiled loop, the drawing process) is
+    done only when a stage is to be computed; the drawing process is forked only from a
+    process of one thread: after a first study its helper pool (and their threads) live on, so
+    a second study in that process draws on its writer thread."""
     p = subprocess.run([sys.executable, "-c", SECOND, str(tmp_path)], capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     import json
     out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["status"] == ["computed", "cached", "computed"], out
+    assert out["prepared"] == 2, out                            # not for the cached study
     assert out["made"] == [1] and out["threads"] > 1, out       # once, from one thread
-    assert out["status"] == ["computed", "computed"]
     assert out["figs"] == ["fig06_viscoelasticity.png", "fig07_ellipses.png"], out

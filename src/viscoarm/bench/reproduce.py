@@ -72,7 +72,8 @@ def bench_reproduce(quick: bool = False, *, preset: str = "paper", seed: int = 0
         "workloads_s" (each), "cold": {"wall_s" (process start to exit),
         "workloads" (wall_s / workload_s), "reported_wall_s" (recorded in results.json),
         "stages": {id: {"status", "wall_s"}}, "returncode", "complete"}, "warm": {...},
-        "one_job": {... cold with --jobs 1, "speedup", "stage_speedups"} (compare_jobs),
+        "one_job": {... cold with --jobs 1, "speedup" (its wall time over the default's),
+        "speedup_workloads" (the same in workloads), "stage_speedups"} (compare_jobs),
         "aims": {"cold": {"aim_workloads", "met"}, "warm": {...}, "parallel": {...}}}``.
     """
     args = ["--preset", preset, "--seed", str(seed)] + (["--quick"] if quick else [])

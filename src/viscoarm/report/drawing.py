@@ -14,12 +14,17 @@ function and its data) that returns a figure, sent back as PNG bytes
 (:func:`viscoarm.report.figures.png_bytes`), or bytes (an animation,
 :func:`viscoarm.loop.animation.animation_bytes`). The bytes are those the writer thread would
 have written (the same functions in both; tested).
-When a job cannot be pickled (python-control's systems cannot), or the process is gone, the
-figure is drawn in this process instead: a figure is never lost to the drawing process.
+The bytes come back through a file of a private temporary folder (removed by
+:meth:`FigureProcess.close`), the message that says so through a queue: every message is short
+enough to be written to the pipe at once, so that a drawing process killed at any moment leaves
+no half-sent message to wait for. When a job cannot be pickled (python-control's systems
+cannot) or unpickled there, or the process dies before it finishes a job, the figure is drawn
+in this process instead: a figure is never lost to the drawing process.
 
 The process is forked (Linux only), while this process runs one thread (before the helpers
-and the writer thread start), and ends when told to, with its parent (killed with it, or
-within :data:`POLL_S` of its end), or on Ctrl-C.
+and the writer thread start), and ends when told to, on Ctrl-C, or with its parent: killed
+with it when forked from the main thread, else when it next waits for a job and sees it gone.
+A study killed with -9 leaves its temporary folder behind (in the system's temporary folder).
 """
 from __future__ import annotations
 
@@ -42,12 +47,19 @@ def _bytes(fn) -> bytes:
     return F.png_bytes(out)
 
 
-def _serve(jobs, results, parent: int, tied: bool) -> None:
-    """The drawing process: ``(job id, pickled function)`` from ``jobs`` -> ``(job id, bytes,
-    None)`` or ``(job id, None, error)`` to ``results``; ``None`` ends it. ``tied``: forked
-    from the main thread, so killed with its parent
-    (:func:`~viscoarm.studies.parallel.die_with_parent`; else it notices within
-    :data:`POLL_S`)."""
+#: Largest pickled error sent back [bytes]: every message stays under the pipe's atomic write
+#: size (POSIX PIPE_BUF, 4096 bytes), so a process killed while it sends leaves no half message.
+MAX_MESSAGE = 3000
+
+
+def _serve(jobs, results, folder: str, parent: int, tied: bool) -> None:
+    """The drawing process: ``(job id, pickled function)`` from ``jobs``; the bytes of each
+    job go to a file of ``folder`` (written whole, then renamed), and a short message to
+    ``results``: ``(job id, "done", file name)``, ``(job id, "error", error)`` (the job's own
+    error) or ``(job id, "here", None)`` (it could not be unpickled here: the study runs it
+    itself). ``None`` ends it. ``tied``: forked from the main thread, so killed with its
+    parent (:func:`~viscoarm.studies.parallel.die_with_parent`); else it ends when it sees
+    its parent gone (within :data:`POLL_S` while idle)."""
     if tied:
         from ..studies.parallel import die_with_parent
         die_with_parent(parent)
@@ -65,20 +77,34 @@ def _serve(jobs, results, parent: int, tied: bool) -> None:
                 return
             jid, blob = item
             try:
-                results.put((jid, _bytes(pickle.loads(blob)), None))
+                fn = pickle.loads(blob)
+            except Exception:                       # e.g. defined after the fork
+                results.put((jid, "here", None))
+                continue
+            try:
+                data = _bytes(fn)
             except Exception as exc:                # the figure's own error: the stage's
-                results.put((jid, None, _portable(exc)))
+                results.put((jid, "error", _portable(exc)))
+                continue
+            name = f"{jid}.out"
+            with open(os.path.join(folder, name + ".part"), "wb") as fh:
+                fh.write(data)
+            os.replace(os.path.join(folder, name + ".part"), os.path.join(folder, name))
+            results.put((jid, "done", name))
     except KeyboardInterrupt:                       # Ctrl-C reaches the whole process group
         return
 
 
 def _portable(exc: BaseException) -> BaseException:
-    """``exc`` if it pickles, else a RuntimeError that carries its type and message."""
+    """``exc`` if it pickles in at most :data:`MAX_MESSAGE` bytes, else a RuntimeError that
+    carries its type and (the start of) its message."""
     try:
-        pickle.loads(pickle.dumps(exc))
-        return exc
+        if len(pickle.dumps(exc)) <= MAX_MESSAGE:
+            pickle.loads(pickle.dumps(exc))
+            return exc
     except Exception:
-        return RuntimeError(f"{exc.__class__.__name__}: {exc}")
+        pass
+    return RuntimeError(f"{exc.__class__.__name__}: {str(exc)[:1000]}")
 
 
 class FigureProcess:
@@ -89,17 +115,20 @@ class FigureProcess:
 
     def __init__(self):
         import multiprocessing
-        ctx = multiprocessing.get_context("fork")
-        self._jobs = ctx.Queue()          # put from the stage thread (a feeder thread sends)
-        self._results = ctx.Queue()
+        import tempfile
         import threading
+        ctx = multiprocessing.get_context("fork")
+        self._folder = tempfile.mkdtemp(prefix="viscoarm-figures-")   # the bytes, by file
+        self._jobs = ctx.Queue()          # put from the stage thread (a feeder thread sends)
+        self._results = ctx.Queue()       # short messages only (MAX_MESSAGE)
         tied = threading.current_thread() is threading.main_thread()
         self._proc = ctx.Process(target=_serve,
-                                 args=(self._jobs, self._results, os.getpid(), tied),
+                                 args=(self._jobs, self._results, self._folder, os.getpid(),
+                                       tied),
                                  name="viscoarm-figures", daemon=True)
         self._proc.start()
         self._next = 0
-        self._early = {}                  # results that came before the one waited for
+        self._early = {}                  # messages that came before the one waited for
 
     @staticmethod
     def available() -> bool:
@@ -123,23 +152,31 @@ class FigureProcess:
 
     def output(self, ticket) -> bytes:
         """The bytes of the submitted job ``ticket`` (a figure's PNG); the job's own error is
-        raised here. If the drawing process died, the job runs in this process."""
+        raised here. If the drawing process died before it finished the job, or could not
+        unpickle it, the job runs in this process."""
         jid, fn = ticket
         while jid not in self._early:
             try:
-                got, png, err = self._results.get(timeout=POLL_S)
+                got, kind, value = self._results.get(timeout=POLL_S)
             except _queue.Empty:
                 if not self._proc.is_alive() and self._results.empty():
-                    return _bytes(fn)
+                    return _bytes(fn)         # it died: whole messages only, none left
                 continue
-            self._early[got] = (png, err)
-        png, err = self._early.pop(jid)
-        if err is not None:
-            raise err
-        return png
+            self._early[got] = (kind, value)
+        kind, value = self._early.pop(jid)
+        if kind == "error":
+            raise value
+        if kind == "here":
+            return _bytes(fn)
+        path = os.path.join(self._folder, value)
+        with open(path, "rb") as fh:
+            data = fh.read()
+        os.unlink(path)
+        return data
 
     def close(self) -> None:
-        """Let the process finish the queued jobs and end; wait for it."""
+        """Let the process finish the queued jobs and end; wait for it; remove its files."""
+        import shutil
         if self._proc.is_alive():
             self._jobs.put(None)
             self._proc.join(timeout=30)
@@ -149,3 +186,4 @@ class FigureProcess:
         self._jobs.cancel_join_thread()  # jobs a dead process never took: not waited for
         self._jobs.close()
         self._results.close()
+        shutil.rmtree(self._folder, ignore_errors=True)

@@ -183,34 +183,72 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
                 wanted.add(sid)
                 todo += list(by_id[sid].needs)
     entries, records, keys = {}, {}, {}
+    todo = [st for st in STAGES if wanted is None or st.id in wanted]
     drawer = None
     if cfg.n_jobs != 1 and cfg.scheduler is None and runner is None:
-        import threading
-        from .drawing import FigureProcess
         from ..studies.parallel import helper_start_method
-        if helper_start_method() == "fork":
-            # imported here, on this thread, before any other starts, rather than by each
-            # forked process: matplotlib (this process draws on its writer thread too) and
-            # python-control (stage 8's analyses in the helpers, its figures in the drawing
-            # process): 1 s per process, measured; stage 8 gained nothing from two jobs
-            from . import figures  # noqa: F401
-            try:
-                import control  # noqa: F401
-            except ImportError:
-                pass
-        # forked first, and only from a process of one thread (a second study in a process
-        # whose helper pool, threads included, lives on draws on its writer thread instead)
-        if FigureProcess.available() and threading.active_count() == 1:
-            drawer = FigureProcess()
+        if helper_start_method() == "fork" and _any_to_compute(todo, cfg, cache):
+            drawer = _prepare_forks(cfg)
+    try:
+        _run_all(cfg, out, cache, traj, reporter, todo, entries, records, keys, runner,
+                 drawer, StageContext)
+    finally:
+        if drawer is not None:
+            drawer.close()
+    entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
+    return entries, [records[st.id] for st in STAGES if st.id in records]
+
+
+def _any_to_compute(stages, cfg, cache) -> bool:
+    """Whether one of ``stages`` (in study order, each after its needs) has no cache entry:
+    a cheap look (an entry that is there but turns out invalid is computed all the same,
+    without the start-up work of :func:`_prepare_forks`)."""
+    from .cache import ENTRY
+    keys = {}
+    for st in stages:
+        keys[st.id] = stage_key(st.id, st.settings(cfg), {n: keys[n] for n in st.needs})
+        if not os.path.lexists(cache.folder(st.id, keys[st.id]) / ENTRY):
+            return True
+    return False
+
+
+def _prepare_forks(cfg):
+    """Before a study with forked helpers forks them: what they would each load themselves,
+    loaded once here, and the drawing process (returned; None where it cannot be made)."""
+    import threading
+    from .drawing import FigureProcess
+    from ..studies.spec import warm_worker
+    # imported here, on this thread, before any other starts, rather than by each forked
+    # process: matplotlib (this process draws on its writer thread too) and python-control
+    # (stage 8's analyses in the helpers, its figures in the drawing process): 1 s per
+    # process, measured; stage 8 gained nothing from two jobs
+    from . import figures  # noqa: F401
+    try:
+        import control  # noqa: F401
+    except ImportError:
+        pass
+    drawer = None
+    # forked first, and only from a process of one thread (a second study in a process whose
+    # helper pool, threads included, lives on draws on its writer thread instead)
+    if FigureProcess.available() and threading.active_count() == 1:
+        drawer = FigureProcess()
+    # the compiled loop loaded by a short run, so that each forked helper starts with it
+    # loaded instead of loading it itself (0.7 s each, measured). Only a head start: if it
+    # fails, the stage whose runs meet the fault reports it
+    try:
+        warm_worker(cfg.params)
+    except Exception:
+        pass
+    return drawer
+
+
+def _run_all(cfg, out, cache, traj, reporter, todo, entries, records, keys, runner, drawer,
+             StageContext) -> None:
+    """The stages of ``todo``, computed or loaded, into ``entries`` and ``records``."""
     if cfg.n_jobs != 1 and cfg.scheduler is None:
         # forked helpers are made now, before the writer thread exists (spawned ones start
-        # at the first stage that computes, see _run_stage); first this process loads the
-        # compiled loop (a short run), so that each forked helper starts with it loaded
-        # instead of loading it itself (0.7 s each, measured)
-        from ..studies.parallel import fork_helpers, helper_start_method
-        if runner is None and helper_start_method() == "fork":
-            from ..studies.spec import warm_worker
-            warm_worker(cfg.params)
+        # at the first stage that computes, see _run_stage)
+        from ..studies.parallel import fork_helpers
         fork_helpers(cfg.n_jobs if cfg.n_jobs > 0 else (os.cpu_count() or 1))
     # files (runs, figures) are written on one thread of their own, in order, then the stage's
     # entry is committed there: the next stage starts meanwhile; a stage that needs another
@@ -235,7 +273,6 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
             records[sid].update(status="failed", error=f"{exc.__class__.__name__}: {msg}")
             records[sid]["traceback"] = "".join(traceback.format_exception(exc, limit=6))
 
-    todo = [st for st in STAGES if wanted is None or st.id in wanted]
     if drawer is not None:
         todo = drawing_first(todo)
     try:
@@ -251,10 +288,6 @@ def run_stages(cfg: StudyConfig, out: Path, *, reporter=None, only=None,
     finally:     # also when the study stops (a fault, Ctrl-C, an output error): the commits of
         if writer is not None:        # the stages that finished are made, not dropped
             writer.shutdown(wait=True)
-        if drawer is not None:
-            drawer.close()
-    entries = {st.id: entries[st.id] for st in STAGES if st.id in entries}    # stage order
-    return entries, [records[st.id] for st in STAGES if st.id in records]
 
 
 #: Stages whose work is drawing (with a drawing process, all of it is done there).

@@ -95,8 +95,9 @@ def helper_pool(n: int):
         import threading
         method = helper_start_method()
         ctx = multiprocessing.get_context(method)
-        # forked from the main thread (they are forked at the first task submitted, from
-        # the thread that submits it): ended with this process (die_with_parent)
+        # a pool made on the main thread is ended with this process (die_with_parent): its
+        # processes are forked at the first task submitted, by the thread that submits it,
+        # and every caller here submits on the thread that made the pool
         tied = method == "fork" and threading.current_thread() is threading.main_thread()
         _POOLS[n] = ProcessPoolExecutor(
             max_workers=n, mp_context=ctx, initializer=_helper_start,
