@@ -214,3 +214,19 @@ def test_start_up_work_only_for_a_study_that_computes_and_a_fork_only_from_one_t
     assert out["prepared"] == 2, out                            # not for the cached study
     assert out["made"] == [1] and out["threads"] > 1, out       # once, from one thread
     assert out["figs"] == ["fig06_viscoelasticity.png", "fig07_ellipses.png"], out
+
+
+def test_no_drawing_process_where_it_cannot_be_made(monkeypatch):
+    """No temporary folder or no semaphores (OSError making the process): the study goes on
+    and draws on its writer thread."""
+    import threading
+    import viscoarm.report.drawing as D
+    import viscoarm.report.reproduce  # noqa: F401
+    from viscoarm.report.config import make_config
+    R = sys.modules["viscoarm.report.reproduce"]
+
+    def refuse(self):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(D.FigureProcess, "__init__", refuse)
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
+    assert R._prepare_forks(make_config("paper", quick=True, n_jobs=2)) is None

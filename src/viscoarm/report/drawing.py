@@ -87,9 +87,13 @@ def _serve(jobs, results, folder: str, parent: int, tied: bool) -> None:
                 results.put((jid, "error", _portable(exc)))
                 continue
             name = f"{jid}.out"
-            with open(os.path.join(folder, name + ".part"), "wb") as fh:
-                fh.write(data)
-            os.replace(os.path.join(folder, name + ".part"), os.path.join(folder, name))
+            try:
+                with open(os.path.join(folder, name + ".part"), "wb") as fh:
+                    fh.write(data)
+                os.replace(os.path.join(folder, name + ".part"), os.path.join(folder, name))
+            except OSError:                         # e.g. the temporary folder is full:
+                results.put((jid, "here", None))    # the study's writer makes it instead
+                continue
             results.put((jid, "done", name))
     except KeyboardInterrupt:                       # Ctrl-C reaches the whole process group
         return

@@ -231,7 +231,10 @@ def _prepare_forks(cfg):
     # forked first, and only from a process of one thread (a second study in a process whose
     # helper pool, threads included, lives on draws on its writer thread instead)
     if FigureProcess.available() and threading.active_count() == 1:
-        drawer = FigureProcess()
+        try:
+            drawer = FigureProcess()
+        except OSError:        # no temporary folder, no semaphores (/dev/shm): drawn here
+            drawer = None
     # the compiled loop loaded by a short run, so that each forked helper starts with it
     # loaded instead of loading it itself (0.7 s each, measured). Only a head start: if it
     # fails, the stage whose runs meet the fault reports it
