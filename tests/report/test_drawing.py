@@ -1,6 +1,7 @@
 """The study's drawing process (viscoarm.report.drawing): the bytes it sends back are those this
 process draws, a job's own error reaches the writer, what cannot be pickled or outlives the
-process is drawn here, and the process ends with its parent (a study killed with -9).
+process is drawn here, and the process ends with its parent (a study killed with -9),
+removing its temporary files.
 
 The whole-study check (a quick study with two jobs, whose figures are drawn there, against the
 one-job study's files) is in test_reproduce_quick.py.
@@ -141,7 +142,7 @@ SCRIPT = r"""
 import sys
 from viscoarm.report.drawing import FigureProcess
 d = FigureProcess()
-print(d._proc.pid, flush=True)
+print(d._proc.pid, d._folder, flush=True)
 sys.stdin.readline()
 """
 
@@ -150,8 +151,10 @@ def test_the_drawing_process_ends_with_a_killed_parent():
     p = subprocess.Popen([sys.executable, "-c", SCRIPT], stdin=subprocess.PIPE,
                          stdout=subprocess.PIPE, text=True)
     try:
-        child = int(p.stdout.readline())
+        pid, folder = p.stdout.readline().split()
+        child = int(pid)
         os.kill(child, 0)                                     # alive while the parent is
+        assert os.path.isdir(folder)
         p.kill()                                              # kill -9 of the study
         p.wait(timeout=30)
         deadline = time.monotonic() + 30
@@ -166,6 +169,7 @@ def test_the_drawing_process_ends_with_a_killed_parent():
         else:
             os.kill(child, signal.SIGKILL)
             pytest.fail("the drawing process outlived its parent by 30 s")
+        assert not os.path.exists(folder)                     # and it removed its files
     finally:
         if p.poll() is None:
             p.kill()

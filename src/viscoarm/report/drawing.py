@@ -22,9 +22,10 @@ cannot) or unpickled there, or the process dies before it finishes a job, the fi
 in this process instead: a figure is never lost to the drawing process.
 
 The process is forked (Linux only), while this process runs one thread (before the helpers
-and the writer thread start), and ends when told to, on Ctrl-C, or with its parent: killed
-with it when forked from the main thread, else when it next waits for a job and sees it gone.
-A study killed with -9 leaves its temporary folder behind (in the system's temporary folder).
+and the writer thread start), and ends when told to, on Ctrl-C, or with its parent (signalled
+when forked from the main thread, else when it next waits for a job and sees it gone),
+removing its temporary folder; only a drawing process killed with -9 together with its parent
+leaves that folder behind.
 """
 from __future__ import annotations
 
@@ -57,21 +58,28 @@ def _serve(jobs, results, folder: str, parent: int, tied: bool) -> None:
     job go to a file of ``folder`` (written whole, then renamed), and a short message to
     ``results``: ``(job id, "done", file name)``, ``(job id, "error", error)`` (the job's own
     error) or ``(job id, "here", None)`` (it could not be unpickled here: the study runs it
-    itself). ``None`` ends it. ``tied``: forked from the main thread, so killed with its
-    parent (:func:`~viscoarm.studies.parallel.die_with_parent`); else it ends when it sees
-    its parent gone (within :data:`POLL_S` while idle)."""
+    itself). ``None`` ends it. ``tied``: forked from the main thread, so sent SIGTERM when its
+    parent ends (:func:`~viscoarm.studies.parallel.die_with_parent`); else it ends when it
+    sees its parent gone (within :data:`POLL_S` while idle); either way it removes ``folder``
+    first."""
+    import shutil
+    import signal
+
+    def orphaned(*_):                 # the study is gone (killed): so are we, and our files
+        shutil.rmtree(folder, ignore_errors=True)
+        os._exit(0)
+    signal.signal(signal.SIGTERM, orphaned)
     if tied:
         from ..studies.parallel import die_with_parent
-        die_with_parent(parent)
+        die_with_parent(parent, signal.SIGTERM)
     try:
         from . import figures  # noqa: F401  (matplotlib, Agg, before the first job)
         while True:
             try:
                 item = jobs.get(timeout=POLL_S)
             except _queue.Empty:
-                if os.getppid() != parent:          # the study is gone (killed): so are we,
-                    results.cancel_join_thread()    # without waiting to send what none reads
-                    return
+                if os.getppid() != parent:
+                    orphaned()
                 continue
             if item is None:
                 return

@@ -49,9 +49,11 @@ def _limit_native_threads(n_threads: int) -> None:
     threadpool_limits(n_threads)
 
 
-def die_with_parent(parent: int) -> None:
-    """Linux: have this process killed (SIGKILL) when its parent ends, however it ends
-    (``prctl(PR_SET_PDEATHSIG)``); if the parent, process ``parent``, has ended already, end now.
+def die_with_parent(parent: int, sig=None) -> None:
+    """Linux: have this process sent ``sig`` (default SIGKILL) when its parent ends, however it
+    ends (``prctl(PR_SET_PDEATHSIG)``); if the parent, process ``parent``, has ended already,
+    end now (exit code 1; with ``sig`` given, that signal is sent to this process instead, so
+    that its handler runs).
 
     So a study or Monte Carlo run killed with -9 leaves no helper behind: a helper blocks on
     its task queue for ever, and, forked while the study held its folder's lock, it would hold
@@ -65,10 +67,12 @@ def die_with_parent(parent: int) -> None:
     import signal
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)       # 1 = PR_SET_PDEATHSIG
+        libc.prctl(1, int(signal.SIGKILL if sig is None else sig), 0, 0, 0)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):      # pragma: no cover - no prctl: as before
         return
     if os.getppid() != parent:             # it ended between the fork and the prctl
+        if sig is not None:
+            os.kill(os.getpid(), sig)
         os._exit(1)
 
 
