@@ -102,8 +102,9 @@ def test_large_outputs_come_back_through_files_and_messages_stay_short(drawer):
     t = drawer.submit(functools.partial(_raw, 20_000_000))
     assert drawer.output(t) == b"x" * 20_000_000
     assert os.listdir(drawer._folder) == []                    # taken: removed
-    huge = _portable(ValueError("y" * 100_000))                # an error's message is capped
-    assert len(pickle.dumps(huge)) <= MAX_MESSAGE < 4096 and "ValueError" in str(huge)
+    for text in ("y" * 100_000, "\U0001F600" * 100_000):   # an error's message is capped
+        huge = _portable(ValueError(text))                  # (4 bytes a character in UTF-8)
+        assert len(pickle.dumps(huge)) <= MAX_MESSAGE < 4096 and "ValueError" in str(huge)
     small = _portable(KeyError("k"))
     assert isinstance(small, KeyError)
     folder = drawer._folder

@@ -116,7 +116,7 @@ def _portable(exc: BaseException) -> BaseException:
             return exc
     except Exception:
         pass
-    return RuntimeError(f"{exc.__class__.__name__}: {str(exc)[:1000]}")
+    return RuntimeError(f"{exc.__class__.__name__}: {str(exc)[:600]}")  # <= 2.4 kB in UTF-8
 
 
 class FigureProcess:
