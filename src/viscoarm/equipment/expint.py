@@ -566,18 +566,17 @@ def _remainder1(r1, dl, rd0, rd1, dd, T0, T1, fr, c, H0, H1, cp0, cp1, cv0, cv1,
 
 
 @njit(cache=True, inline="always")
-def _square(e00, e01, e10, e11):
-    """The square of [[e00, e01], [e10, e11]]: exp(2 s M) from exp(s M)."""
-    return (e00 * e00 + e01 * e10, e00 * e01 + e01 * e11, e10 * e00 + e11 * e10,
-            e10 * e01 + e11 * e11)
-
-
-@njit(cache=True, inline="always")
 def _product(a00, a01, a10, a11, b00, b01, b10, b11):
     """The product [[a00, a01], [a10, a11]] [[b00, b01], [b10, b11]]: exp((s + u) M) from
     exp(s M) and exp(u M)."""
     return (a00 * b00 + a01 * b10, a00 * b01 + a01 * b11, a10 * b00 + a11 * b10,
             a10 * b01 + a11 * b11)
+
+
+@njit(cache=True, inline="always")
+def _square(e00, e01, e10, e11):
+    """The square of [[e00, e01], [e10, e11]]: exp(2 s M) from exp(s M)."""
+    return _product(e00, e01, e10, e11, e00, e01, e10, e11)
 
 
 @njit(cache=True)

@@ -32,7 +32,6 @@ from __future__ import annotations
 import os
 import pickle
 import queue as _queue
-import sys
 
 #: How often [s] the drawing process checks that its parent is alive while idle, and the
 #: writer thread that the drawing process is alive while it waits for a figure.
@@ -141,11 +140,6 @@ class FigureProcess:
         self._proc.start()
         self._next = 0
         self._early = {}                  # messages that came before the one waited for
-
-    @staticmethod
-    def available() -> bool:
-        """Whether a drawing process can be forked here (Linux)."""
-        return sys.platform.startswith("linux")
 
     def submit(self, fn):
         """Queue ``fn`` (no argument; returns a Figure or bytes) for drawing; returns the job's

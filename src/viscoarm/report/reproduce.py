@@ -230,7 +230,7 @@ def _prepare_forks(cfg):
     drawer = None
     # forked first, and only from a process of one thread (a second study in a process whose
     # helper pool, threads included, lives on draws on its writer thread instead)
-    if FigureProcess.available() and threading.active_count() == 1:
+    if threading.active_count() == 1:
         try:
             drawer = FigureProcess()
         except OSError:        # no temporary folder, no semaphores (/dev/shm): drawn here

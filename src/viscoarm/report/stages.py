@@ -150,18 +150,25 @@ class StageContext:
         rec = {"id": fig_id, "paper_figure": paper_figure, "title": title, "caption": caption,
                "file": f"figures/{fig_id}.png"}
         path = self.folder / rec["file"]
-        ticket = None
-        if callable(fig) and self.drawer is not None and self.writer is not None:
-            ticket = self.drawer.submit(fig)     # None: cannot be pickled; drawn here then
-        if ticket is not None:
-            self._write(lambda: atomic_write_bytes(path, self.drawer.output(ticket),
-                                                   what="output"))
-        elif callable(fig):
-            self._write(lambda: F.save_png(fig(), path))
+        if callable(fig):
+            self._draw(fig, path, "output", lambda: F.save_png(fig(), path))
         else:
             F.save_png(fig, path)
         self.figures.append(rec)
         return rec
+
+    def _draw(self, job, path, what: str, here) -> None:
+        """Make the file ``path``: ``job`` (a function of no argument returning a Figure or
+        bytes) in the :attr:`drawer`, its bytes written by the writer (``what`` names the
+        output in an error), or, with no drawer or a job that cannot be pickled, ``here`` (a
+        function of no argument that makes the file) run by :meth:`_write`."""
+        ticket = None
+        if self.drawer is not None and self.writer is not None:
+            ticket = self.drawer.submit(job)     # None: cannot be pickled; drawn here then
+        if ticket is None:
+            self._write(here)
+        else:
+            self._write(lambda: atomic_write_bytes(path, self.drawer.output(ticket), what=what))
 
     def save_animation(self, fig_id: str, runs: dict, *, paper_figure, title: str, caption: str,
                        heading: str | None = None, **options) -> dict:
@@ -173,16 +180,10 @@ class StageContext:
                "file": f"figures/{fig_id}.gif"}
         (self.folder / "figures").mkdir(parents=True, exist_ok=True)
         path = self.folder / rec["file"]
-        ticket = None
-        if self.drawer is not None and self.writer is not None:    # drawn in that process
-            ticket = self.drawer.submit(partial(animation_bytes, runs, "gif", params=self.params,
-                                                title=heading, **options))
-        if ticket is not None:
-            self._write(lambda: atomic_write_bytes(path, self.drawer.output(ticket),
-                                                   what="animation path"))
-        else:
-            self._write(lambda: animate_runs(runs, path, params=self.params, title=heading,
-                                             **options))     # matplotlib: on the writer's thread
+        self._draw(partial(animation_bytes, runs, "gif", params=self.params, title=heading,
+                           **options), path, "animation path",
+                   lambda: animate_runs(runs, path, params=self.params, title=heading,
+                                        **options))     # matplotlib: on the writer's thread
         self.figures.append(rec)
         return rec
 
