@@ -123,6 +123,9 @@ def test_full_controller_accuracy_block(results):
     assert e4[0] <= 1e-7 and e4[1] <= 1e-6 and np.all(e4 < r05 / 30), e4
     ex = results["results"]["full"]["exp4"]
     assert ex["max_error_rad"] == e4.tolist() and ex["time_ratio_loop"] > 0
+    # the loop ratio is the median of the per-repetition ratios (variants timed in turn)
+    lo, hi = ex["time_ratio_loop_spread"]
+    assert 0 < lo <= ex["time_ratio_loop"] <= hi
     assert "EXP4 against fused RK4" in format_report(results)
 
 

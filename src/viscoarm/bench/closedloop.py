@@ -112,7 +112,9 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
         ``rmse_rad`` against the RK4 reference run, ``overhead`` (time outside the compiled
         loop over the call, median over calls timed for it); plus ``duration_s``, ``n_support``, ``cold_call`` (the first call
         of a new controller: ``median_s``, ``kernel_s``, ``overhead``), ``exp4`` (time ratios
-        to fused RK4, loop and call) and, with ``accuracy``, ``accuracy``
+        to fused RK4: ``time_ratio_loop`` the median over the repetitions of the compiled
+        loops' ratio in each, ``time_ratio_loop_spread`` its smallest and largest,
+        ``time_ratio_call`` the whole calls' medians) and, with ``accuracy``, ``accuracy``
         (:func:`integration_errors`) and ``exp4["max_error_rad"]``.
     """
     params = load_params("paper")
@@ -154,19 +156,25 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
             "realtime_factor": duration / tm["median_s"],
             "max_dq_true_rad": float(np.nanmax(np.abs(r.q_true - base.q_true))),
             "rmse_rad": r.rmse().tolist()}
-    # the compiled loop alone (Run.meta["wall_time_s"]), median over repetitions
-    # and the share of a call outside it, from the same calls (median of the per-call shares)
-    for name in [nm for nm in fns if nm.startswith("fastloop")]:
-        ks, shares = [], []
-        for _ in range(max(1, int(repeats))):
+    # the compiled loop alone (Run.meta["wall_time_s"]), median over repetitions, and the
+    # share of a call outside it, from the same calls (median of the per-call shares). The
+    # variants in turn within each repetition, as in ``interleaved``: timed one variant after
+    # the other, a drift of the machine's speed between them moved EXP4's ratio to fused RK4
+    # between 0.09x and 0.14x in runs of the same code (measured); interleaved, 0.13-0.14x
+    loops = [nm for nm in fns if nm.startswith("fastloop")]
+    ks = {nm: [] for nm in loops}
+    shares = {nm: [] for nm in loops}
+    for _ in range(max(1, int(repeats))):
+        for name in loops:
             t0 = time.perf_counter()
             fns[name]()
             call = time.perf_counter() - t0
-            ks.append(runs[name].meta["wall_time_s"])
-            shares.append(overhead(call, ks[-1]))
-        out["variants"][name]["kernel_s"] = float(np.median(ks))
-        out["variants"][name]["kernel_realtime_factor"] = duration / float(np.median(ks))
-        out["variants"][name]["overhead"] = float(np.median(shares))
+            ks[name].append(runs[name].meta["wall_time_s"])
+            shares[name].append(overhead(call, ks[name][-1]))
+    for name in loops:
+        out["variants"][name]["kernel_s"] = float(np.median(ks[name]))
+        out["variants"][name]["kernel_realtime_factor"] = duration / float(np.median(ks[name]))
+        out["variants"][name]["overhead"] = float(np.median(shares[name]))
     # the first call of a new controller: its feedforward plan is computed in the call
     from ..learning.feedforward import SVRFeedforwardController
     cold = {"median_s": [], "kernel_s": [], "overhead": []}
@@ -180,7 +188,11 @@ def bench_full_controller(repeats: int = 5, *, traj=None, include_reference: boo
     cold = {key: float(np.median(val)) for key, val in cold.items()}
     out["cold_call"] = {"variant": "fastloop exp4 (flexible)", **cold}
     rk, ex = out["variants"]["fastloop rk4 (flexible)"], out["variants"]["fastloop exp4 (flexible)"]
-    out["exp4"] = {"time_ratio_loop": ex["kernel_s"] / rk["kernel_s"],
+    ex_k = np.array(ks["fastloop exp4 (flexible)"])
+    rk_k = np.array(ks["fastloop rk4 (flexible)"])
+    out["exp4"] = {"time_ratio_loop": float(np.median(ex_k / rk_k)),   # per repetition: side
+                   "time_ratio_loop_spread": [float(np.min(ex_k / rk_k)),   # by side in time
+                                              float(np.max(ex_k / rk_k))],
                    "time_ratio_call": ex["median_s"] / rk["median_s"],
                    "aims": {"time_ratio": EXP4_AIMS["time_ratio"],
                             "max_error_rad": list(EXP4_AIMS["max_error_rad"]),

@@ -284,7 +284,9 @@ def format_report(res: dict) -> str:
             es = "" if err is None else (f", max error {err[0]:.1e} / {err[1]:.1e} rad (aim "
                                          f"{e['aims']['max_error_rad'][0]:.0e} / "
                                          f"{e['aims']['max_error_rad'][1]:.0e})")
-            L.append(f"   EXP4 against fused RK4: loop {e['time_ratio_loop']:.3f}x, call "
+            sp = e.get("time_ratio_loop_spread")
+            sps = "" if sp is None else f" ({sp[0]:.3f}-{sp[1]:.3f} over the repetitions)"
+            L.append(f"   EXP4 against fused RK4: loop {e['time_ratio_loop']:.3f}x{sps}, call "
                      f"{e['time_ratio_call']:.3f}x (aim {e['aims']['time_ratio']:g}x){es}")
         if "full" in ws:
             L.append("   in reference workloads [1e-3 wl], call / loop: " + "; ".join(
