@@ -81,6 +81,33 @@ def test_commit_load_roundtrip(tmp_path):
     assert why == "cached" and got.data == {"x": [1, 2]} and got.compute_s == 0.5
     assert got.artefacts == e.artefacts
     assert cache.load("s", "j" * 64) == (None, "not cached")
+    # both know every artefact's checksum: the one committed is the one checked
+    truth = {r: sha256_file(e.folder / r) for r in e.artefacts}
+    assert e.sha256 == truth and got.sha256 == truth
+
+
+def test_publishing_reads_each_artefact_once_and_records_its_checksum(tmp_path, monkeypatch):
+    """The study's publication takes the checksums the cache checked (or computed) in this
+    process instead of reading every file again; the manifest holds the files' true ones."""
+    import viscoarm.report.publication as P
+    cache = StageCache(tmp_path / "cache")
+    _entry(cache, tmp_path)
+    got, _ = cache.load("s", "k" * 64)
+    out = tmp_path / "out"
+    out.mkdir()
+    read = []
+    real = P.sha256_file
+    monkeypatch.setattr(P, "sha256_file", lambda p: read.append(str(p)) or real(p))
+    P.publish_study(out, {"s": got}, lambda: {}, lambda msg: None)
+    assert not [p for p in read if str(cache.root) in p]       # no source read again
+    files = json.loads((out / P.MANIFEST).read_text())["files"]
+    for rel in ("figures/fig.png", "runs/s/a.csv"):
+        assert files[rel] == [real(out / rel)]
+    # an entry that does not know them (made elsewhere): read, as before
+    got.sha256.clear()
+    P.publish_study(out, {"s": got}, lambda: {}, lambda msg: None)
+    assert [p for p in read if str(cache.root) in p]
+    assert json.loads((out / P.MANIFEST).read_text())["files"] == files
 
 
 @pytest.mark.parametrize("damage", ["delete", "change", "truncate_entry", "other_key",

@@ -87,15 +87,20 @@ def safe_published_path(rel: str) -> bool:
     return safe_artefact_path(rel) is not None
 
 
-def _plan(out: Path, entries: dict) -> dict:
-    """``{relative destination: source path}`` of every artefact of the study."""
-    plan = {}
+def _plan(out: Path, entries: dict) -> tuple[dict, dict]:
+    """``{relative destination: source path}`` of every artefact of the study, and the
+    destinations' SHA-256 where the entries know it (checked or computed by the cache in this
+    process: ``CacheEntry.sha256``)."""
+    plan, digests = {}, {}
     for sid, e in entries.items():
+        known = getattr(e, "sha256", None) or {}
         for rel in e.artefacts:
             top, rest = rel.split("/", 1)
             dst = f"runs/{sid}/{rest}" if top == "runs" else rel
             plan[dst] = e.path(rel)
-    return plan
+            if rel in known:
+                digests[dst] = known[rel]
+    return plan, digests
 
 
 def _ours(out: Path, rel: str, old: dict, src=None) -> bool:
@@ -123,7 +128,7 @@ def publish_study(out: Path, entries: dict, make_docs, warn) -> None:
     the documents ``make_docs()`` returns (``{name: bytes}`` in order, results.json last, built
     once the artefacts are in place); write the final manifest."""
     old = read_manifest(out, warn)
-    plan = _plan(out, entries)
+    plan, known = _plan(out, entries)
     foreign = [rel for rel, src in plan.items() if not _ours(out, rel, old, src)]
     foreign += [name for name in DOCS if not _ours(out, name, old)]
     if foreign:
@@ -131,7 +136,7 @@ def publish_study(out: Path, entries: dict, make_docs, warn) -> None:
                           f"earlier study wrote there), got {len(foreign)} file(s) it did not "
                           f"write, first {foreign[0]!r}; move them or choose another folder "
                           f"(nothing was published)")
-    new = {rel: [sha256_file(src)] for rel, src in plan.items()}
+    new = {rel: [known[rel] if rel in known else sha256_file(src)] for rel, src in plan.items()}
     intent = {rel: sorted(set(old.get(rel, [])) | set(new.get(rel, [])))
               for rel in set(old) | set(new)}
     atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": intent},
