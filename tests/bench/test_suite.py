@@ -126,6 +126,11 @@ def test_full_controller_accuracy_block(results):
     # the loop ratio is the median of the per-repetition ratios (variants timed in turn)
     lo, hi = ex["time_ratio_loop_spread"]
     assert 0 < lo <= ex["time_ratio_loop"] <= hi
+    # ... of the same repetitions as the loops' medians (every pair within the spread, so the
+    # ratio of the medians is too)
+    v = results["results"]["full"]["variants"]
+    k = v["fastloop exp4 (flexible)"]["kernel_s"] / v["fastloop rk4 (flexible)"]["kernel_s"]
+    assert lo * (1 - 1e-12) <= k <= hi * (1 + 1e-12)
     assert "EXP4 against fused RK4" in format_report(results)
 
 

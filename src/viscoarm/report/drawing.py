@@ -110,8 +110,9 @@ def _portable(exc: BaseException) -> BaseException:
     """``exc`` if it pickles in at most :data:`MAX_MESSAGE` bytes, else a RuntimeError that
     carries its type and (the start of) its message."""
     try:
-        if len(pickle.dumps(exc)) <= MAX_MESSAGE:
-            pickle.loads(pickle.dumps(exc))
+        blob = pickle.dumps(exc)
+        if len(blob) <= MAX_MESSAGE:
+            pickle.loads(blob)
             return exc
     except Exception:
         pass

@@ -93,13 +93,12 @@ def _plan(out: Path, entries: dict) -> tuple[dict, dict]:
     process: ``CacheEntry.sha256``)."""
     plan, digests = {}, {}
     for sid, e in entries.items():
-        known = getattr(e, "sha256", None) or {}
         for rel in e.artefacts:
             top, rest = rel.split("/", 1)
             dst = f"runs/{sid}/{rest}" if top == "runs" else rel
             plan[dst] = e.path(rel)
-            if rel in known:
-                digests[dst] = known[rel]
+            if rel in e.sha256:
+                digests[dst] = e.sha256[rel]
     return plan, digests
 
 
