@@ -131,9 +131,27 @@ def test_prefix_and_chunking_and_joblib_give_the_same_study(config, short):
     np.testing.assert_array_equal(b.noise_seeds, d.noise_seeds)
 
 
-def test_shared_tasks_come_back_in_order_from_both_sides():
-    """This process takes tasks from the back, the helpers from the front; every result lands
-    in its task's place, every task runs once."""
+def test_shared_tasks_shrink_towards_the_end_of_the_queue():
+    """Local workers share one queue: the default tasks cover every run once, in order, and
+    shrink (so that the last ones, which this process cannot take back from a helper, are
+    small); a given chunk size and the serial default are one size."""
+    from viscoarm.studies.montecarlo.study import CHUNK_MAX, CHUNK_MIN_SHARED, _chunks
+    for n in (1, 7, 20, 21, 999, 2000, 10 ** 5):
+        b = _chunks(n, 2, None, shrinking=True)
+        assert b[0][0] == 0 and b[-1][1] == n
+        assert all(b[i][1] == b[i + 1][0] for i in range(len(b) - 1))
+        sizes = [stop - start for start, stop in b]
+        assert sizes == sorted(sizes, reverse=True)
+        assert max(sizes) <= CHUNK_MAX and all(s >= CHUNK_MIN_SHARED for s in sizes[:-1])
+    sizes = [stop - start for start, stop in _chunks(2000, 2, None, shrinking=True)]
+    assert sizes[0] == CHUNK_MAX and sizes[-2] == CHUNK_MIN_SHARED
+    assert {stop - start for start, stop in _chunks(2000, 2, None)} == {125}
+    assert {stop - start for start, stop in _chunks(2000, 2, 30, shrinking=True)[:-1]} == {30}
+
+
+def test_shared_tasks_come_back_in_order():
+    """This process and the helpers take tasks from one queue; every result lands in its task's
+    place, every task runs once."""
     from viscoarm.studies.parallel import share_tasks
     seen = []
     out = share_tasks(abs, list(range(-20, 0)), 1, on_result=seen.append)

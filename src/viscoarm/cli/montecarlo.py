@@ -34,7 +34,8 @@ from .main import cli
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="SVR model file (for controllers with +svr).")
 @click.option("--chunk-size", type=click.IntRange(1, None), default=None,
-              help="Runs per task (default: about four tasks per worker, at most 250).")
+              help="Runs per task (default: about eight tasks per worker, at most 250; with "
+                   "--workers > 1, tasks that shrink towards the end).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Write the study (summary and every run) to FILE.json or FILE.csv.")

@@ -148,8 +148,11 @@ def start_helpers(n: int, target: str, *args) -> None:
 
 def share_tasks(fn: Callable, tasks, n_helpers: int, *, on_result=None) -> list:
     """``[fn(t) for t in tasks]`` computed by this process and ``n_helpers`` helper processes
-    (:func:`helper_pool`) together: the helpers take tasks from the front (two queued each),
-    this process from the back, until none is left; results in task order.
+    (:func:`helper_pool`) together, all from the front of one queue (a helper keeps two
+    submitted, this process runs one between its checks on them) until none is left; results
+    in task order. Put the large tasks first and the small ones last: when the queue runs dry,
+    this process waits for the helpers' last two tasks each, which it cannot take back (a
+    submitted task is already on its way to the helper).
 
     With two cores, "two workers" are then this process and one more: one helper instead of
     two, and no third process competing for the cores. With forked helpers (Linux), call it
@@ -181,7 +184,7 @@ def share_tasks(fn: Callable, tasks, n_helpers: int, *, on_result=None) -> list:
             finished(running.pop(f), f.result())
         feed()
         if queue:
-            i, t = queue.pop()
+            i, t = queue.popleft()
             finished(i, fn(t))
         elif running:
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)

@@ -199,10 +199,34 @@ def start_study_helpers(workers: int) -> None:
     start_helpers(int(workers) - 1, __name__)
 
 
-def _chunks(n: int, workers: int, chunk_size: int | None) -> list[tuple[int, int]]:
-    if chunk_size is None:
-        chunk_size = max(1, min(250, math.ceil(n / max(1, 8 * workers))))
-    return [(s, min(n, s + chunk_size)) for s in range(0, n, chunk_size)]
+#: largest default task [runs]; with local workers, the smallest default task of the shrinking
+#: schedule [runs] (a task costs about 10 ms beside its runs, measured: 1000 rigid-arm runs in
+#: tasks of 10 took 1.2x the time of tasks of 25 or 250)
+CHUNK_MAX = 250
+CHUNK_MIN_SHARED = 20
+
+
+def _chunks(n: int, workers: int, chunk_size: int | None, *,
+            shrinking: bool = False) -> list[tuple[int, int]]:
+    """Run ranges ``(start, stop)`` of the tasks, in order. ``chunk_size`` given: all of that
+    size. Otherwise ``min(CHUNK_MAX, ceil(n / (8 workers)))`` each, or with ``shrinking`` (local
+    processes sharing one queue, :func:`~viscoarm.studies.parallel.share_tasks`) a guided
+    schedule: each task a quarter of the remaining runs' share per worker, between
+    ``CHUNK_MIN_SHARED`` and ``CHUNK_MAX``, so that the tasks left when the queue runs dry are
+    small. (With tasks of one size, a helper still held two of them when this process had
+    finished: measured at N = 2000 on two processes, 1.0 s of a 6.1 s study with one process
+    idle.) The runs, and so the study, do not depend on the chunking."""
+    if chunk_size is not None:
+        return [(s, min(n, s + chunk_size)) for s in range(0, n, chunk_size)]
+    if not shrinking:
+        size = max(1, min(CHUNK_MAX, math.ceil(n / max(1, 8 * workers))))
+        return [(s, min(n, s + size)) for s in range(0, n, size)]
+    out, s = [], 0
+    while s < n:
+        size = min(CHUNK_MAX, max(CHUNK_MIN_SHARED, math.ceil((n - s) / (4 * workers))))
+        out.append((s, min(n, s + size)))
+        s += size
+    return out
 
 
 def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloConfig | str | None = None,
@@ -230,7 +254,8 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     model : path or SVRFeedforward, optional
         SVR model for ``+svr`` controllers.
     chunk_size : int, optional
-        Runs per task (default: about eight tasks per worker, at most 250).
+        Runs per task (default: about eight tasks per worker, at most 250; with local
+        workers, tasks that shrink towards the end of the queue: :func:`_chunks`).
     progress : callable, optional
         ``progress(done_runs, n)`` after each finished chunk.
     traj : Trajectory, optional
@@ -268,7 +293,8 @@ def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloCon
     cs = build_controller(controller, nominal, traj, config, model)
     pack = pack_controller(cs, traj, describe=False)
     t0 = time.perf_counter()
-    bounds = _chunks(int(n), int(workers), chunk_size)
+    bounds = _chunks(int(n), int(workers), chunk_size,
+                     shrinking=scheduler is None and int(workers) > 1)
     tasks = [_Chunk(nominal, config, int(seed), a, b, pack, traj) for a, b in bounds]
     done = [0]
 
