@@ -135,7 +135,7 @@ def publish_study(out: Path, entries: dict, make_docs, warn) -> None:
                           f"earlier study wrote there), got {len(foreign)} file(s) it did not "
                           f"write, first {foreign[0]!r}; move them or choose another folder "
                           f"(nothing was published)")
-    new = {rel: [known[rel] if rel in known else sha256_file(src)] for rel, src in plan.items()}
+    new = {rel: [known.get(rel) or sha256_file(src)] for rel, src in plan.items()}
     intent = {rel: sorted(set(old.get(rel, [])) | set(new.get(rel, [])))
               for rel in set(old) | set(new)}
     atomic_write_json(out / MANIFEST, {"format": MANIFEST_FORMAT, "version": 1, "files": intent},

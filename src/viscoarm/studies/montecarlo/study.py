@@ -216,17 +216,15 @@ def _chunks(n: int, workers: int, chunk_size: int | None, *,
     small. (With tasks of one size, a helper still held two of them when this process had
     finished: measured at N = 2000 on two processes, 1.0 s of a 6.1 s study with one process
     idle.) The runs, and so the study, do not depend on the chunking."""
-    if chunk_size is not None:
-        return [(s, min(n, s + chunk_size)) for s in range(0, n, chunk_size)]
-    if not shrinking:
-        size = max(1, min(CHUNK_MAX, math.ceil(n / max(1, 8 * workers))))
-        return [(s, min(n, s + size)) for s in range(0, n, size)]
-    out, s = [], 0
-    while s < n:
-        size = min(CHUNK_MAX, max(CHUNK_MIN_SHARED, math.ceil((n - s) / (4 * workers))))
-        out.append((s, min(n, s + size)))
-        s += size
-    return out
+    if chunk_size is None and shrinking:
+        out, s = [], 0
+        while s < n:
+            size = min(CHUNK_MAX, max(CHUNK_MIN_SHARED, math.ceil((n - s) / (4 * workers))))
+            out.append((s, min(n, s + size)))
+            s += size
+        return out
+    size = chunk_size or max(1, min(CHUNK_MAX, math.ceil(n / max(1, 8 * workers))))
+    return [(s, min(n, s + size)) for s in range(0, n, size)]
 
 
 def run_study(n: int, controller: str = "viscoelastic", *, config: MonteCarloConfig | str | None = None,
