@@ -180,6 +180,33 @@ def test_refined_replay_is_the_simulated_arm_and_converges(params, short):
         refined_replay(params, short.q[0], run.tau, 0.01, refine=0)
 
 
+def test_exp4_accuracy_benchmark(results, params, short):
+    """Benchmark 9 (quick: two runs of the short reach): EXP4's default replay is the runs' own
+    q_true bit for bit, the tighter tolerance takes more attempts, and each summary is the
+    runs' own errors (largest, aims counted)."""
+    from viscoarm.bench.reference import exp4_replay
+    acc = results["results"]["accuracy"]
+    assert acc["n_runs"] == len(acc["runs"]) == 2 and acc["replay_equals_run"] == 0.0
+    tols = acc["tolerances"]
+    assert tols["x0.5"]["tol_rad_s"] == 0.5 * tols["default"]["tol_rad_s"]
+    assert tols["x0.5"]["attempts"] > tols["default"]["attempts"] > 0
+    aim = acc["aims"]["max_error_rad"]
+    for lab, t in tols.items():
+        E = np.array([r["max_error_rad"][lab] for r in acc["runs"]])
+        assert np.all(np.isfinite(E) & (E > 0)) and t["max_error_rad"] == E.max(axis=0).tolist()
+        assert t["runs_over_aim"] == int(np.sum((E[:, 0] > aim[0]) | (E[:, 1] > aim[1])))
+    # the replay is the fused loop's arm: the same angles as an EXP4 run of those torques
+    cs = make_controller(params, short, feedforward="mechanical", k=0.5)
+    run = fast_run(params, cs, short, seed=3, n_modes=1, integrator="exp4", describe=False)
+    q, attempts = exp4_replay(params, short.q[0], run.tau, 0.01, n_modes=1)
+    np.testing.assert_array_equal(q, run.q_true)
+    assert attempts > len(short.t)
+    q2, attempts2 = exp4_replay(params, short.q[0], run.tau, 0.01, n_modes=1, tol=1e-6)
+    assert attempts2 < attempts and np.abs(q2 - q).max() > 0
+    with pytest.raises(ParameterError, match="n_modes"):
+        exp4_replay(params, short.q[0], run.tau, 0.01, n_modes=0)
+
+
 def test_mujoco_benchmark_runs_the_same_loop(results):
     mj = results["results"]["mujoco"]
     rm = mj["rmse_rad"]
@@ -192,7 +219,7 @@ def test_mujoco_benchmark_runs_the_same_loop(results):
 def test_report_and_aims(results):
     text = format_report(results)
     for key in ("1. full controller", "2. rigid arm", "3. SVR", "4. Monte Carlo", "5. viscoarm",
-                "aims:"):
+                "9. EXP4 over", "aims:"):
         assert key in text
     a = aims(results["results"])
     assert any("MuJoCo" in k for k in a) and any("SVR" in k for k in a)

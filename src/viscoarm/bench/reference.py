@@ -100,3 +100,37 @@ def refined_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = 
         else:
             y = rk4_advance(y, tau[k].copy(), pl.fric, pl.consts, h, ns)
     return out
+
+
+def exp4_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = None,
+                tol: float | None = None) -> tuple[np.ndarray, int]:
+    """Angles [rad] (n, 2) at the start of every tick for the held torques ``tau`` [N m] (n, 2)
+    by EXP4 (:mod:`viscoarm.equipment.expint`) at the error per step ``tol`` [rad/s] (default:
+    the preset's ``exp_tolerance``), and its step attempts.
+
+    The same calls as the fused loop makes (one per tick over ``(k + 1) dt - k dt``): at the
+    preset's tolerance the angles equal ``Run.q_true`` of the EXP4 run that held ``tau``
+    (tested); at another, the error of that tolerance on the same torques. Rows after a tick
+    EXP4 could not finish are NaN.
+    """
+    from ..equipment.expint import exp4_flex1_inplace, exp4_inplace
+    pl = pack_plant(params, n_modes=n_modes, dt=dt, integrator="exp4")
+    if pl.dof < 3:
+        raise ParameterError(f"n_modes: expected a flexible arm (>= 1 mode), got {pl.dof - 2}")
+    tol = float(pl.eqp[25] if tol is None else tol)
+    hmax, h0 = float(pl.eqp[26]), float(pl.eqp[27])
+    kernel = exp4_flex1_inplace if pl.dof == 3 else exp4_inplace
+    tau = np.ascontiguousarray(tau, float)
+    n = tau.shape[0]
+    y = np.zeros(2 * pl.dof)
+    y[:2] = q0
+    stats = np.zeros(2)
+    out = np.full((n, 2), np.nan)
+    for k in range(n):
+        out[k] = y[:2]
+        if k == n - 1:
+            break
+        if not kernel(y, tau[k].copy(), pl.fric, pl.consts, (k + 1) * dt - k * dt, tol, hmax,
+                      h0, stats):
+            break
+    return out, int(stats[0])

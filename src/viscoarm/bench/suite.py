@@ -21,7 +21,7 @@ from .timing import machine
 from .workload import Workloads
 
 BENCHMARKS = ("full", "mujoco", "svr", "montecarlo", "reproduce", "environments", "realtime",
-              "device")
+              "device", "accuracy")
 
 #: the performance aims
 AIMS = {"full_controller_s": 6e-3, "mujoco_ratio": 20.0, "svr_ratio": 30.0,
@@ -137,6 +137,9 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
         elif name == "device":
             from .device import bench_device
             r = bench_device(max(1, rep if not quick else 1), runs=2 if quick else 4)
+        elif name == "accuracy":
+            from .accuracy import bench_exp4_accuracy
+            r = bench_exp4_accuracy(quick, trajs=None if traj is None else [traj])
         else:
             from .reproduce import bench_reproduce
             r = bench_reproduce(quick=reproduce_quick, compare_jobs=not reproduce_quick)
@@ -223,6 +226,12 @@ def aims(results: dict) -> dict:
         if par:
             a["viscoarm reproduce: --jobs 2 >= 1.6x --jobs 1, cold"] = {
                 "value": par["speedup"], "met": par["met"]}
+    acc = results.get("accuracy")
+    if acc and "tolerances" in acc:
+        d, aim = acc["tolerances"]["default"], acc["aims"]["max_error_rad"]
+        a[f"EXP4 max joint-angle error <= {aim[0]:.0e} / {aim[1]:.0e} rad over the accuracy "
+          f"benchmark's {acc['n_runs']} runs (exp_tolerance {d['tol_rad_s']:.2g} rad/s)"] = {
+            "value": d["max_error_rad"], "met": d["runs_over_aim"] == 0}
     env = results.get("environments")
     if env and "ratio_single" in env:
         a["single environment >= 3x Reacher-v5 (steps/s)"] = {
@@ -398,6 +407,10 @@ def format_report(res: dict) -> str:
         from .device import format_bench as format_device
         L.append("")
         L.append("8. " + format_device(r["device"]))
+    if "accuracy" in r:
+        from .accuracy import format_bench as format_accuracy
+        L.append("")
+        L.append("9. " + format_accuracy(r["accuracy"]))
     L.append("")
     L.append("aims:")
     for name, v in res["aims"].items():

@@ -7,7 +7,9 @@ cold start; 5 ``viscoarm reproduce`` end to end, cold and warm (the full study; 
 quick one), and cold on one job; 6 the Gymnasium environments against ``Reacher-v5`` (single
 and vector steps/s); 7 the real-time loop against ``viscoarm device-sim`` on the wall clock
 (pre-flight, lateness, misses, round trips); 8 runs per second through a lockstep device
-over UDP against the same runs in process. Prints ratios (medians over interleaved
+over UDP against the same runs in process; 9 EXP4's integration error over many closed-loop
+runs (the study's controllers and trajectories) at its default tolerance and a tighter one.
+Prints ratios (medians over interleaved
 repetitions), every absolute time beside the reference workload measured in the same run
 (:mod:`viscoarm.bench.workload`), and the performance aims, met or not.
 """
@@ -29,12 +31,12 @@ from .main import cli
               help="Repetitions per benchmark (default 5, quick 2).")
 @click.option("--only", default=None, metavar="LIST",
               help="Comma-separated subset of: full, mujoco, svr, montecarlo, reproduce, "
-                   "environments, realtime, device.")
+                   "environments, realtime, device, accuracy.")
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the JSON results to FILE (atomically).")
 def bench(as_json, quick, repeats, only, out_path) -> int:
     """Benchmarks: compiled loop, MuJoCo, SVR fast path, Monte Carlo, reproduce, Gymnasium, real
-    time, device runs."""
+    time, device runs, EXP4's accuracy over many runs."""
     from rich.console import Console
 
     from ..bench import format_report, run_benchmarks

@@ -191,10 +191,13 @@ class EquipmentParams:
                          "joint-angle error 6e-5 / 3e-4 rad on the full-controller 6 s reach). "
                          "Measured on that reach (viscoarm bench, benchmark 1): exp4 max "
                          "joint-angle error 3.7e-8 / 3.6e-8 rad against the tight reference "
-                         "(RK4: 9.8e-9 / 1.6e-7), and at most 9.0e-8 / 5.8e-8 over 52 runs of the "
-                         "study's controllers, trajectories and seeds, at 0.12-0.13x the fused RK4 "
-                         "loop's time. Assumed default: exp4 meets the accuracy aim of issue 17 "
-                         "(1e-7 / 1e-6 rad), not its 0.1x time aim; it is the default because the "
+                         "(RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time; over the "
+                         "36 runs of benchmark 9 (the study's controllers and trajectories) at "
+                         "most 1.35e-7 / 5.8e-8, three of them above 1e-7 on link 1 (a velocity "
+                         "error of link 1 kept while it moves out of its friction band). Assumed "
+                         "default: exp4 meets the accuracy aim of issue 17 (1e-7 / 1e-6 rad) on "
+                         "benchmark 1's run and within 1.4x on every run measured, not its 0.1x "
+                         "time aim; it is the default because the "
                          "study's flexible runs are most of its work (the full study 32 s -> 24 s "
                          "on the development machine). 'rk4' stays the reference (--integrator "
                          "rk4). On the rigid arm (n_modes = 0) 'exp4' is RK4 and 'ros2' is less "
@@ -206,7 +209,11 @@ class EquipmentParams:
                               "the 6 s default reach, four controllers, two noise seeds: max "
                               "joint-angle error against the tight reference 2.7-4.3e-8 / "
                               "0.8-27e-8 rad (links 1 / 2) at 3e-8, and about the same at 1e-8 "
-                              "with 20 % more steps.",
+                              "with 20 % more steps. Over benchmark 9's 36 runs (viscoarm bench "
+                              "--only accuracy): at 3e-8 at most 1.35e-7 / 5.8e-8, three runs "
+                              "above 1e-7 on link 1; at 1.5e-8 at most 8.3e-8 / 3.6e-8, none, "
+                              "with 15 % more step attempts (1.13x the time). Assumed: 3e-8, the "
+                              "faster of the two (the excess is 3000x below an encoder count).",
                               optional=True)
     exp_max_step: float = _f(5e-3, "s", ASSUMED,
                              "Largest step of the 'exp4' integrator (it steps over the stiff "
