@@ -31,13 +31,18 @@ from .reference import exp4_replay, refined_replay
 TOLERANCE_FACTORS = (0.5,)
 
 
+def _design(quick: bool) -> tuple[tuple, tuple]:
+    """The feedforwards and operator k of the runs."""
+    return (("none", "mechanical"), (0.5,)) if quick else (("none", "mechanical", "svr"),
+                                                           (0.1, 0.5))
+
+
 def _runs(params, trajs, quick: bool):
     """(name, controller, trajectory, seed) of the runs."""
     from ..control.system import make_controller
     from ..learning.feedforward import SVRFeedforwardController
     ff_svr = None if quick else train_svr_feedforward(params, trajs[0], C=0.1)
-    kinds = ("none", "mechanical") if quick else ("none", "mechanical", "svr")
-    ks = (0.5,) if quick else (0.1, 0.5)
+    kinds, ks = _design(quick)
     for ti, traj in enumerate(trajs):
         for kind in kinds:
             for k in ks:
@@ -64,7 +69,8 @@ def bench_exp4_accuracy(quick: bool = False, *, trajs=None,
     Returns
     -------
     dict
-        ``runs`` (per run: ``name``, ``max_error_rad`` per tolerance label), ``tolerances`` (per
+        ``runs`` (per run: ``name``, ``max_error_rad`` per tolerance label), ``design`` (the
+        feedforwards, k and trajectory names), ``tolerances`` (per
         label: ``tol_rad_s``, ``max_error_rad`` and ``median_error_rad`` (2,) [rad],
         ``runs_over_aim``, ``attempts``, ``replay_s``, ``time_ratio`` to the default),
         ``replay_equals_run`` (the default replay's largest difference to the runs' own
@@ -102,7 +108,10 @@ def bench_exp4_accuracy(quick: bool = False, *, trajs=None,
             if lab == "default":
                 same = max(same, float(np.max(np.abs(q - run.q_true))))
         rows.append({"name": name, "max_error_rad": {lab: errs[lab] for lab in tols}})
+    kinds, ks = _design(quick)
     out = {"n_runs": len(rows), "runs": rows, "replay_equals_run": same,
+           "design": {"feedforward": list(kinds), "k": list(ks),
+                      "trajectories": [t.name for t in trajs]},
            "aims": {"max_error_rad": list(aim)},
            "reference": "RK4 at 1/4 of the reference substep", "tolerances": {}}
     for lab, tol in tols.items():
@@ -119,9 +128,11 @@ def bench_exp4_accuracy(quick: bool = False, *, trajs=None,
 def format_bench(res: dict) -> str:
     """Plain-text block of :func:`bench_exp4_accuracy` for ``viscoarm bench``."""
     aim = res["aims"]["max_error_rad"]
-    L = [f"EXP4 over {res['n_runs']} closed-loop runs (feedforward none / mechanical / SVR, "
-         f"k = 0.1 / 0.5, five trajectories), each on its own held torques against "
-         f"{res['reference']}; max error per link [rad] (aim {aim[0]:.0e} / {aim[1]:.0e}):",
+    d = res["design"]
+    L = [f"EXP4 over {res['n_runs']} closed-loop runs (feedforward {' / '.join(d['feedforward'])}, "
+         f"k = {' / '.join(f'{k:g}' for k in d['k'])}; {', '.join(d['trajectories'])}), each "
+         f"on its own held torques against {res['reference']}; max error per link [rad] (aim "
+         f"{aim[0]:.0e} / {aim[1]:.0e}):",
          f"   {'exp_tolerance [rad/s]':<24}{'max link 1':>12}{'max link 2':>12}"
          f"{'median 1':>11}{'median 2':>11}{'over aim':>10}{'attempts':>10}{'time':>8}"]
     for lab, t in res["tolerances"].items():
