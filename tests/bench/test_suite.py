@@ -207,6 +207,16 @@ def test_exp4_accuracy_benchmark(results, params, short):
         exp4_replay(params, short.q[0], run.tau, 0.01, n_modes=0)
 
 
+def test_exp4_accuracy_summary_counts_a_stopped_run_as_over_the_aim():
+    from viscoarm.bench.accuracy import summarise
+    s = summarise([[1e-8, 2e-8], [np.nan, 1e-8], [2e-7, 1e-8], [1e-8, 2e-6]], (1e-7, 1e-6))
+    assert s["runs_over_aim"] == 3 and np.isnan(s["max_error_rad"][0])
+    assert s["max_error_rad"][1] == 2e-6
+    s = summarise([[1e-8, 2e-8], [3e-8, 1e-8]], (1e-7, 1e-6))
+    assert s["max_error_rad"] == [3e-8, 2e-8] and s["runs_over_aim"] == 0
+    np.testing.assert_allclose(s["median_error_rad"], [2e-8, 1.5e-8], rtol=1e-12)
+
+
 def test_mujoco_benchmark_runs_the_same_loop(results):
     mj = results["results"]["mujoco"]
     rm = mj["rmse_rad"]

@@ -105,8 +105,11 @@ def bench_exp4_accuracy(quick: bool = False, *, trajs=None,
             wall[lab] += time.perf_counter() - t0
             work[lab] += attempts
             errs[lab] = np.max(np.abs(q - ref), axis=0).tolist()
-            if lab == "default":
-                same = max(same, float(np.max(np.abs(q - run.q_true))))
+            if lab == "default":              # NaN where the run stopped: in both, or inf
+                qt = np.asarray(run.q_true, float)
+                d = np.abs(q - qt)
+                same = max(same, float(np.inf if np.any(np.isnan(q) != np.isnan(qt)) else
+                                       np.max(d, initial=0.0, where=~np.isnan(d))))
         rows.append({"name": name, "max_error_rad": {lab: errs[lab] for lab in tols}})
     kinds, ks = _design(quick)
     out = {"n_runs": len(rows), "runs": rows, "replay_equals_run": same,
@@ -116,13 +119,20 @@ def bench_exp4_accuracy(quick: bool = False, *, trajs=None,
            "reference": "RK4 at 1/4 of the reference substep", "tolerances": {}}
     for lab, tol in tols.items():
         E = np.array([r["max_error_rad"][lab] for r in rows])
-        out["tolerances"][lab] = {
-            "tol_rad_s": tol, "max_error_rad": E.max(axis=0).tolist(),
-            "median_error_rad": np.median(E, axis=0).tolist(),
-            "runs_over_aim": int(np.sum((E[:, 0] > aim[0]) | (E[:, 1] > aim[1]))),
-            "attempts": int(work[lab]), "replay_s": wall[lab],
-            "time_ratio": wall[lab] / wall["default"]}
+        out["tolerances"][lab] = {"tol_rad_s": tol, **summarise(E, aim),
+                                  "attempts": int(work[lab]), "replay_s": wall[lab],
+                                  "time_ratio": wall[lab] / wall["default"]}
     return out
+
+
+def summarise(E, aim) -> dict:
+    """``max_error_rad``, ``median_error_rad`` (per link [rad]) and ``runs_over_aim`` of the
+    runs' errors ``E`` (n, 2) [rad] against ``aim`` (2,): a run whose error is not finite (it
+    stopped) counts as over the aim, and makes the largest error NaN."""
+    E = np.asarray(E, float)
+    over = ~np.all(np.isfinite(E), axis=1) | (E[:, 0] > aim[0]) | (E[:, 1] > aim[1])
+    return {"max_error_rad": E.max(axis=0).tolist(),
+            "median_error_rad": np.median(E, axis=0).tolist(), "runs_over_aim": int(over.sum())}
 
 
 def format_bench(res: dict) -> str:
