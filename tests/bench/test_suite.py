@@ -188,13 +188,16 @@ def test_exp4_accuracy_benchmark(results, params, short):
     acc = results["results"]["accuracy"]
     assert acc["n_runs"] == len(acc["runs"]) == 2 and acc["replay_equals_run"] == 0.0
     tols = acc["tolerances"]
-    assert tols["x0.5"]["tol_rad_s"] == 0.5 * tols["default"]["tol_rad_s"]
+    assert tols["x0.5"]["tol_rad_per_s"] == 0.5 * tols["default"]["tol_rad_per_s"]
     assert tols["x0.5"]["attempts"] > tols["default"]["attempts"] > 0
     aim = acc["aims"]["max_error_rad"]
     for lab, t in tols.items():
         E = np.array([r["max_error_rad"][lab] for r in acc["runs"]])
         assert np.all(np.isfinite(E) & (E > 0)) and t["max_error_rad"] == E.max(axis=0).tolist()
         assert t["runs_over_aim"] == int(np.sum((E[:, 0] > aim[0]) | (E[:, 1] > aim[1])))
+    se = np.array(acc["reference_self_error_rad"])     # refine 4 against 8, on the worst run
+    assert np.all(np.isfinite(se) & (se >= 0)) and acc["reference_self_error_run"] in {
+        r["name"] for r in acc["runs"]}
     # the replay is the fused loop's arm: the same angles as an EXP4 run of those torques
     cs = make_controller(params, short, feedforward="mechanical", k=0.5)
     run = fast_run(params, cs, short, seed=3, n_modes=1, integrator="exp4", describe=False)
@@ -210,7 +213,7 @@ def test_exp4_accuracy_benchmark(results, params, short):
 def test_exp4_accuracy_summary_counts_a_stopped_run_as_over_the_aim():
     from viscoarm.bench.accuracy import summarise
     s = summarise([[1e-8, 2e-8], [np.nan, 1e-8], [2e-7, 1e-8], [1e-8, 2e-6]], (1e-7, 1e-6))
-    assert s["runs_over_aim"] == 3 and np.isnan(s["max_error_rad"][0])
+    assert s["runs_over_aim"] == 3 and s["max_error_rad"][0] is None    # strict JSON: null
     assert s["max_error_rad"][1] == 2e-6
     s = summarise([[1e-8, 2e-8], [3e-8, 1e-8]], (1e-7, 1e-6))
     assert s["max_error_rad"] == [3e-8, 2e-8] and s["runs_over_aim"] == 0

@@ -105,8 +105,9 @@ def refined_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = 
 def exp4_replay(params: Params, q0, tau, dt: float, *, n_modes: int | None = None,
                 tol: float | None = None) -> tuple[np.ndarray, int]:
     """Angles [rad] (n, 2) at the start of every tick for the held torques ``tau`` [N m] (n, 2)
-    by EXP4 (:mod:`viscoarm.equipment.expint`) at the error per step ``tol`` [rad/s] (default:
-    the preset's ``exp_tolerance``), and its step attempts.
+    from the joint angles ``q0`` [rad] (2,) at rest, ticks of ``dt`` [s], by EXP4
+    (:mod:`viscoarm.equipment.expint`) at the error per step ``tol`` [rad/s] (default: the
+    preset's ``exp_tolerance``), and its step attempts.
 
     The same calls as the fused loop makes (one per tick over ``(k + 1) dt - k dt``): at the
     preset's tolerance the angles equal ``Run.q_true`` of the EXP4 run that held ``tau``

@@ -65,7 +65,8 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
     only : sequence of str, optional
         Subset of :data:`BENCHMARKS`.
     traj : Trajectory, optional
-        Reference of benchmarks 1-2 (default: the 6 s default reach); tests pass a short one.
+        Reference of benchmarks 1-2 (default: the 6 s default reach), and benchmark 9's one
+        trajectory (default: the generalisation study's five); tests pass a short one.
     mc_sizes, mc_parallel_n : optional
         Monte Carlo sizes (default (10, 100, 1000), quick (10, 100)) and parallel N.
     svr_kwargs : dict, optional
@@ -139,7 +140,8 @@ def run_benchmarks(*, quick: bool = False, repeats: int | None = None, only=None
             r = bench_device(max(1, rep if not quick else 1), runs=2 if quick else 4)
         elif name == "accuracy":
             from .accuracy import bench_exp4_accuracy
-            r = bench_exp4_accuracy(quick, trajs=None if traj is None else [traj])
+            r = bench_exp4_accuracy(quick, trajs=None if traj is None else [traj],
+                                    repeats=max(1, min(rep, 3)))
         else:
             from .reproduce import bench_reproduce
             r = bench_reproduce(quick=reproduce_quick, compare_jobs=not reproduce_quick)
@@ -229,8 +231,9 @@ def aims(results: dict) -> dict:
     acc = results.get("accuracy")
     if acc and "tolerances" in acc:
         d, aim = acc["tolerances"]["default"], acc["aims"]["max_error_rad"]
-        a[f"EXP4 max joint-angle error <= {aim[0]:.0e} / {aim[1]:.0e} rad over the accuracy "
-          f"benchmark's {acc['n_runs']} runs (exp_tolerance {d['tol_rad_s']:.2g} rad/s)"] = {
+        lim = " / ".join(f"{x:.0e}".replace("e-0", "e-") for x in aim)
+        a[f"EXP4 max joint-angle error <= {lim} rad over the accuracy "
+          f"benchmark's {acc['n_runs']} runs (exp_tolerance {d['tol_rad_per_s']:.2g} rad/s)"] = {
             "value": d["max_error_rad"], "met": d["runs_over_aim"] == 0}
     env = results.get("environments")
     if env and "ratio_single" in env:

@@ -192,9 +192,10 @@ class EquipmentParams:
                          "Measured on that reach (viscoarm bench, benchmark 1): exp4 max "
                          "joint-angle error 3.7e-8 / 3.6e-8 rad against the tight reference "
                          "(RK4: 9.8e-9 / 1.6e-7) at 0.12-0.13x the fused RK4 loop's time; over the "
-                         "36 runs of benchmark 9 (the study's controllers and trajectories) at "
-                         "most 1.35e-7 / 5.8e-8, three of them above 1e-7 on link 1 (a velocity "
-                         "error of link 1 kept while it moves out of its friction band). Assumed "
+                         "36 runs of benchmark 9 (controllers of the study's kinds on its five "
+                         "trajectories) at most 1.35e-7 / 5.8e-8, three of them above 1e-7 on "
+                         "link 1 (traced on the worst runs: a velocity error of link 1 kept "
+                         "while it moves out of its friction band). Assumed "
                          "default: exp4 meets the accuracy aim of issue 17 (1e-7 / 1e-6 rad) on "
                          "benchmark 1's run and within 1.4x on every run measured, not its 0.1x "
                          "time aim; it is the default because the "
@@ -206,14 +207,15 @@ class EquipmentParams:
     exp_tolerance: float = _f(3e-8, "rad/s", ASSUMED,
                               "Largest local joint-velocity error of one step of the 'exp4' "
                               "integrator (its defect estimate; a simulation setting). Measured on "
-                              "the 6 s default reach, four controllers, two noise seeds: max "
-                              "joint-angle error against the tight reference 2.7-4.3e-8 / "
-                              "0.8-27e-8 rad (links 1 / 2) at 3e-8, and about the same at 1e-8 "
-                              "with 20 % more steps. Over benchmark 9's 36 runs (viscoarm bench "
+                              "the 6 s default reach, four controllers, two noise seeds, before "
+                              "the friction-band guard: max joint-angle error against the tight "
+                              "reference 2.7-4.3e-8 / 0.8-27e-8 rad (links 1 / 2) at 3e-8, and "
+                              "about the same at 1e-8 with 20 % more steps. Over benchmark 9's 36 runs (viscoarm bench "
                               "--only accuracy): at 3e-8 at most 1.35e-7 / 5.8e-8, three runs "
                               "above 1e-7 on link 1; at 1.5e-8 at most 8.3e-8 / 3.6e-8, none, "
                               "with 15 % more step attempts (1.13x the time). Assumed: 3e-8, the "
-                              "faster of the two (the excess is 3000x below an encoder count).",
+                              "faster of the two (the largest error is 2800x below an encoder "
+                              "count, 3.8e-4 rad).",
                               optional=True)
     exp_max_step: float = _f(5e-3, "s", ASSUMED,
                              "Largest step of the 'exp4' integrator (it steps over the stiff "
